@@ -1,0 +1,58 @@
+//! Angles on the circle.
+
+use std::f64::consts::{PI, TAU};
+
+/// Maps an angle in radians into (-pi, pi].
+pub fn wrap(angle_rad: f64) -> f64 {
+    let a = angle_rad.rem_euclid(TAU); // [0, 2 pi)
+    if a > PI { a - TAU } else { a }
+}
+
+/// The circular mean of a set of headings, in (-pi, pi]; `None` when the set is empty
+/// or the headings cancel out (no mean direction).
+pub fn circular_mean(headings_rad: impl IntoIterator<Item = f64>) -> Option<f64> {
+    let (mut s, mut c, mut n) = (0.0, 0.0, 0usize);
+    for h in headings_rad {
+        s += h.sin();
+        c += h.cos();
+        n += 1;
+    }
+    if n == 0 || s.hypot(c) < 1e-12 * n as f64 {
+        return None;
+    }
+    Some(wrap(s.atan2(c)))
+}
+
+/// `sin(a) / a`, with the limit 1 at 0.
+pub fn sinc(a: f64) -> f64 {
+    if a.abs() < 1e-9 { 1.0 } else { a.sin() / a }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_lands_in_half_open_interval() {
+        assert_eq!(wrap(PI), PI);
+        assert!((wrap(-PI) - PI).abs() < 1e-12);
+        assert!((wrap(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+        assert!((wrap(-7.0 * PI) - PI).abs() < 1e-9);
+        assert_eq!(wrap(0.25), 0.25);
+    }
+
+    #[test]
+    fn circular_mean_straddles_pi() {
+        let m = circular_mean([170f64.to_radians(), -170f64.to_radians()]).unwrap();
+        assert!((m.abs() - PI).abs() < 1e-9, "mean {m}");
+        assert!(circular_mean([0.0, PI]).is_none());
+        assert!(circular_mean(std::iter::empty()).is_none());
+    }
+
+    #[test]
+    fn sinc_is_continuous_at_zero() {
+        assert_eq!(sinc(0.0), 1.0);
+        assert!((sinc(1e-6) - 1.0).abs() < 1e-12);
+        assert!((sinc(PI / 2.0) - 2.0 / PI).abs() < 1e-12);
+    }
+}

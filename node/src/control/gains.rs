@@ -1,0 +1,186 @@
+//! Every gain, radius and limit of the law in one validated struct, with the defaults
+//! documented where they are defined.
+
+use serde::{Deserialize, Serialize};
+
+/// The law's gains and radii. Deserialises from a TOML table in which every field is
+/// optional (the default applies) and unknown fields are an error; call
+/// [`Gains::validate`] before use.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Gains {
+    /// `k_x` of (30): gain on the along-track error, 1/s. Paper: 1.
+    pub k_x: f64,
+    /// `k_y` of (30): gain on the cross-track error, rad/m². Paper: 1.5.
+    pub k_y: f64,
+    /// `k_θ` of (30): gain on the heading error, 1/s. Paper: 1.
+    pub k_theta: f64,
+    /// `k_0` of (31), m/s: the feed-forward speed's peak is `k_0 e^{-τ}`. The paper does
+    /// not give it; default 0.5, a peak of 0.18 m/s, well inside a Create's 0.5 m/s.
+    pub k_0_mps: f64,
+    /// `τ` of (31)-(32), the bump's shape, dimensionless. Default 1.
+    pub tau: f64,
+    /// `κ` of (31), m/s: neighbours' commanded speeds closer than this count as agreeing.
+    /// Default 0.05 m/s.
+    pub kappa_mps: f64,
+    /// `n` of (32), s: how long the bump takes to bring the feed-forward speed from its
+    /// peak to zero. Default 4 s.
+    pub bump_duration_s: f64,
+    /// `ε_tol`, m: the robot's own position error `‖p_id − p_i*‖` below which it may
+    /// start the bump (see [`super::feed_forward`]). Default 0.01 m.
+    pub formed_tolerance_m: f64,
+    /// `R`, m: sensing radius; only obstacles this close are avoided. Paper: 2.0 m in
+    /// simulation, 0.95 m in the experiment.
+    pub sensing_radius_m: f64,
+    /// `r`, m: avoidance radius of (45). Paper: 0.5 m in simulation, 0.4 m in the
+    /// experiment.
+    pub avoidance_radius_m: f64,
+    /// `‖p_io⊥‖`, m: length of the avoidance vector; Assumption 3.2 needs it longer than
+    /// `r`. Default 0.75 m.
+    pub avoidance_vector_length_m: f64,
+    /// Radius of a robot's body, m; two bodies closer than twice this have collided.
+    /// Default 0.17 m (an iRobot Create).
+    pub body_radius_m: f64,
+    /// Clearance the safety layer keeps beyond touching bodies, m. Default 0.05 m.
+    pub safety_margin_m: f64,
+    /// Deceleration the safety layer assumes the robot can brake with, m/s². Default 1.
+    pub max_decel_mps2: f64,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Self {
+            k_x: 1.0,
+            k_y: 1.5,
+            k_theta: 1.0,
+            k_0_mps: 0.5,
+            tau: 1.0,
+            kappa_mps: 0.05,
+            bump_duration_s: 4.0,
+            formed_tolerance_m: 0.01,
+            sensing_radius_m: 2.0,
+            avoidance_radius_m: 0.5,
+            avoidance_vector_length_m: 0.75,
+            body_radius_m: 0.17,
+            safety_margin_m: 0.05,
+            max_decel_mps2: 1.0,
+        }
+    }
+}
+
+/// A gain or limit out of its range; `field` is the struct field's name.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct GainsError {
+    /// The offending field.
+    pub field: &'static str,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+fn positive(field: &'static str, value: f64) -> Result<(), GainsError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(GainsError { field, reason: format!("must be a positive finite number, got {value}") })
+    }
+}
+
+fn non_negative(field: &'static str, value: f64) -> Result<(), GainsError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(GainsError { field, reason: format!("must be a finite number >= 0, got {value}") })
+    }
+}
+
+impl Gains {
+    /// Checks every field's range and the relations between radii.
+    pub fn validate(&self) -> Result<(), GainsError> {
+        positive("k_x", self.k_x)?;
+        positive("k_y", self.k_y)?;
+        positive("k_theta", self.k_theta)?;
+        non_negative("k_0_mps", self.k_0_mps)?;
+        positive("tau", self.tau)?;
+        positive("kappa_mps", self.kappa_mps)?;
+        positive("bump_duration_s", self.bump_duration_s)?;
+        positive("formed_tolerance_m", self.formed_tolerance_m)?;
+        positive("sensing_radius_m", self.sensing_radius_m)?;
+        positive("avoidance_radius_m", self.avoidance_radius_m)?;
+        positive("avoidance_vector_length_m", self.avoidance_vector_length_m)?;
+        non_negative("body_radius_m", self.body_radius_m)?;
+        non_negative("safety_margin_m", self.safety_margin_m)?;
+        positive("max_decel_mps2", self.max_decel_mps2)?;
+        if self.avoidance_radius_m > self.sensing_radius_m {
+            return Err(GainsError {
+                field: "avoidance_radius_m",
+                reason: format!(
+                    "must not exceed sensing_radius_m ({}), got {}",
+                    self.sensing_radius_m, self.avoidance_radius_m
+                ),
+            });
+        }
+        if self.avoidance_vector_length_m <= self.avoidance_radius_m {
+            return Err(GainsError {
+                field: "avoidance_vector_length_m",
+                reason: format!(
+                    "must be longer than avoidance_radius_m ({}) (Assumption 3.2), got {}",
+                    self.avoidance_radius_m, self.avoidance_vector_length_m
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// The feed-forward speed's peak, `k_0 e^{-τ}`, m/s.
+    pub fn peak_feed_forward_mps(&self) -> f64 {
+        self.k_0_mps * (-self.tau).exp()
+    }
+}
+
+/// A differential drive's geometry and wheel limit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DriveLimits {
+    /// Distance between the wheels' contact points, m. Default 0.235 m (Create 2).
+    pub wheel_base_m: f64,
+    /// Fastest either wheel may turn, m/s at the rim. Default 0.5 m/s (Create).
+    pub max_wheel_speed_mps: f64,
+}
+
+impl Default for DriveLimits {
+    fn default() -> Self {
+        Self { wheel_base_m: 0.235, max_wheel_speed_mps: 0.5 }
+    }
+}
+
+impl DriveLimits {
+    /// Checks both fields are positive and finite.
+    pub fn validate(&self) -> Result<(), GainsError> {
+        positive("wheel_base_m", self.wheel_base_m)?;
+        positive("max_wheel_speed_mps", self.max_wheel_speed_mps)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_are_valid() {
+        Gains::default().validate().unwrap();
+        DriveLimits::default().validate().unwrap();
+    }
+
+    #[test]
+    fn errors_name_the_field() {
+        let g = Gains { k_y: -1.0, ..Gains::default() };
+        assert_eq!(g.validate().unwrap_err().field, "k_y");
+        let g = Gains { sensing_radius_m: f64::NAN, ..Gains::default() };
+        assert_eq!(g.validate().unwrap_err().field, "sensing_radius_m");
+        let g = Gains { avoidance_vector_length_m: 0.4, ..Gains::default() };
+        assert_eq!(g.validate().unwrap_err().field, "avoidance_vector_length_m");
+        let d = DriveLimits { wheel_base_m: 0.0, ..DriveLimits::default() };
+        assert_eq!(d.validate().unwrap_err().field, "wheel_base_m");
+    }
+}

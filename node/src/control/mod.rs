@@ -1,0 +1,32 @@
+//! The control law of Jin & Gans (2017), "Collision-free formation and heading consensus
+//! of nonholonomic robots as a pose regulation problem", as pure functions.
+//!
+//! Nothing here is async, reads a clock or does I/O: time comes in as an argument, and
+//! the only state is the feed-forward speed's bump timer ([`FeedForward`]), which the
+//! caller owns. Equation numbers in the docs are the paper's. Where the paper is
+//! ambiguous or wrong, the decision taken is marked **Decision** where it is implemented:
+//!
+//! - [`consensus`]: headings are averaged on the circle, and the consensus target is the
+//!   neighbour mean (which converges to the degree-weighted average, not the plain one).
+//! - [`feed_forward`]: the feed-forward speed keeps its peak until the robot's own
+//!   position error is small, not only until speeds agree.
+//! - [`avoidance`]: the avoidance goal is a world pose, compared with the real pose.
+//! - [`safety`]: a layer beyond the paper that keeps bodies apart.
+//! - [`wheels`]: wheel saturation that keeps the commanded curvature.
+
+pub mod angle;
+pub mod avoidance;
+pub mod consensus;
+pub mod feed_forward;
+pub mod gains;
+pub mod law;
+pub mod regulation;
+pub mod safety;
+pub mod types;
+pub mod wheels;
+
+pub use feed_forward::FeedForward;
+pub use gains::{DriveLimits, Gains, GainsError};
+pub use law::{command, LawInput};
+pub use types::{Command, Mode, Neighbour, Objective, Obstacle, ObstacleKind, Pose};
+pub use wheels::WheelSpeeds;

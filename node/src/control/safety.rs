@@ -1,0 +1,92 @@
+//! The safety layer, **beyond the paper**: the switching rule of (45) alone does not
+//! keep bodies apart (in a reference implementation two robots came to 0.25 m centre to
+//! centre, less than two Create bodies). After the law, the linear speed is limited so
+//! that the robot never closes the gap to an obstacle faster than it could stop before
+//! the clearance, and never closes more than the gap within one control period.
+//!
+//! - Clearance: `2 · body + margin` to another robot, `body + radius + margin` to a
+//!   static circle.
+//! - Another robot may be closing too, so each robot takes only half of the gap to it.
+//! - The closing speed counts the heading's turn during the period: with `φ` the angle
+//!   between the direction of travel and the obstacle, the worst case over the period is
+//!   `|v| cos(max(0, φ − |w| T))`.
+//! - Allowed closing speed: `min(√(2 a g), g / T)` for a share `g` of the gap, 0 once
+//!   the gap is gone. Turning in place is never limited, so a blocked robot can always
+//!   turn away.
+
+use super::gains::Gains;
+use super::types::{Obstacle, ObstacleKind, Pose};
+
+/// Limits `v_mps` for the obstacles around `me`; returns the limited speed (same sign,
+/// never larger in magnitude).
+pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], gains: &Gains, period_s: f64) -> f64 {
+    if v_mps == 0.0 {
+        return 0.0;
+    }
+    let travel = me.heading_unit() * v_mps.signum();
+    let turn_rad = w_radps.abs() * period_s;
+    let mut speed = v_mps.abs();
+    for o in obstacles {
+        let to_obstacle = o.centre_m - me.position_m;
+        let centre_distance = to_obstacle.norm();
+        let (clearance, share) = match o.kind {
+            ObstacleKind::Robot => (2.0 * gains.body_radius_m + gains.safety_margin_m, 0.5),
+            ObstacleKind::Static => (gains.body_radius_m + o.radius_m + gains.safety_margin_m, 1.0),
+        };
+        let gap = (centre_distance - clearance) * share;
+        if !gap.is_finite() {
+            continue;
+        }
+        let cos_now = if centre_distance > 1e-12 { travel.dot(&to_obstacle) / centre_distance } else { 1.0 };
+        let angle_now = cos_now.clamp(-1.0, 1.0).acos();
+        let worst_cos = (angle_now - turn_rad).max(0.0).cos();
+        if worst_cos <= 1e-9 {
+            continue;
+        }
+        let closing_max = if gap <= 0.0 {
+            0.0
+        } else {
+            (2.0 * gains.max_decel_mps2 * gap).sqrt().min(gap / period_s)
+        };
+        speed = speed.min(closing_max / worst_cos);
+    }
+    speed * v_mps.signum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    #[test]
+    fn slows_down_in_front_of_a_robot_and_stops_at_the_clearance() {
+        let g = Gains::default();
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let far = [Obstacle::robot(Vector2::new(5.0, 0.0))];
+        assert_eq!(limit_speed(&me, 0.3, 0.0, &far, &g, 0.1), 0.3);
+        let near = [Obstacle::robot(Vector2::new(0.45, 0.0))];
+        let v = limit_speed(&me, 0.3, 0.0, &near, &g, 0.1);
+        assert!(v < 0.3 && v > 0.0, "{v}");
+        let touching = [Obstacle::robot(Vector2::new(0.38, 0.0))];
+        assert_eq!(limit_speed(&me, 0.3, 0.0, &touching, &g, 0.1), 0.0);
+        assert_eq!(limit_speed(&me, -0.3, 0.0, &touching, &g, 0.1), -0.3, "backing away is free");
+    }
+
+    #[test]
+    fn never_limits_motion_away_or_turning() {
+        let g = Gains::default();
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let behind = [Obstacle::robot(Vector2::new(-0.36, 0.0))];
+        assert_eq!(limit_speed(&me, 0.4, 0.0, &behind, &g, 0.1), 0.4);
+        assert_eq!(limit_speed(&me, 0.0, 2.0, &behind, &g, 0.1), 0.0);
+    }
+
+    #[test]
+    fn a_turn_toward_the_obstacle_counts() {
+        let g = Gains::default();
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let side = [Obstacle::robot(Vector2::new(0.0, 0.38))];
+        assert_eq!(limit_speed(&me, 0.3, 0.0, &side, &g, 0.1), 0.3, "square to it: not closing");
+        assert_eq!(limit_speed(&me, 0.3, 3.0, &side, &g, 0.1), 0.0, "turning into it: closing");
+    }
+}

@@ -1,0 +1,137 @@
+//! The plain values the law works on.
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+/// A planar pose in the common world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// Position in the world frame, metres.
+    pub position_m: Vector2<f64>,
+    /// Heading in the world frame, radians in (-pi, pi].
+    pub heading_rad: f64,
+}
+
+impl Pose {
+    /// A pose from world coordinates; the heading is wrapped into (-pi, pi].
+    pub fn new(x_m: f64, y_m: f64, heading_rad: f64) -> Self {
+        Self {
+            position_m: Vector2::new(x_m, y_m),
+            heading_rad: super::angle::wrap(heading_rad),
+        }
+    }
+
+    /// Unit vector along the heading, world frame.
+    pub fn heading_unit(&self) -> Vector2<f64> {
+        Vector2::new(self.heading_rad.cos(), self.heading_rad.sin())
+    }
+
+    /// True when every number is finite.
+    pub fn is_finite(&self) -> bool {
+        self.position_m.x.is_finite() && self.position_m.y.is_finite() && self.heading_rad.is_finite()
+    }
+}
+
+/// What the group is asked to do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Objective {
+    /// Formation and heading consensus (the paper's main law).
+    #[default]
+    Formation,
+    /// Heading consensus alone (Remark 3.3): robots turn in place to a common heading.
+    Heading,
+}
+
+/// What a robot is doing on this tick; the wire's `mode` field.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// Regulating to the formation pose.
+    Formation,
+    /// Heading-only consensus.
+    Heading,
+    /// Regulating to the temporary avoidance pose (γ = 1).
+    Avoid,
+    /// No neighbours (or no place in the formation): holding still.
+    Hold,
+    /// Halted by a stop command.
+    Stopped,
+}
+
+impl Mode {
+    /// The wire name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Mode::Formation => "formation",
+            Mode::Heading => "heading",
+            Mode::Avoid => "avoid",
+            Mode::Hold => "hold",
+            Mode::Stopped => "stopped",
+        }
+    }
+}
+
+/// A unicycle command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Linear speed along the heading, m/s.
+    pub v_mps: f64,
+    /// Angular speed, rad/s, counter-clockwise positive.
+    pub w_radps: f64,
+    /// What produced it.
+    pub mode: Mode,
+}
+
+impl Command {
+    /// Standing still in `mode`.
+    pub fn still(mode: Mode) -> Self {
+        Self { v_mps: 0.0, w_radps: 0.0, mode }
+    }
+}
+
+/// What the law needs of one graph neighbour.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Neighbour {
+    /// The neighbour's pose, world frame.
+    pub pose: Pose,
+    /// The neighbour's formation offset `o_j`, metres, world frame.
+    pub offset_m: Vector2<f64>,
+    /// The neighbour's last commanded linear speed, m/s.
+    pub commanded_speed_mps: f64,
+}
+
+/// Where an obstacle comes from; it decides the clearance the safety layer keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObstacleKind {
+    /// Another robot (any robot heard, not only graph neighbours). It moves too, so the
+    /// safety layer lets each robot close only half of the gap.
+    Robot,
+    /// A static circular obstacle of the environment.
+    Static,
+}
+
+/// A circular obstacle in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacle {
+    /// Centre, metres, world frame.
+    pub centre_m: Vector2<f64>,
+    /// Radius of the obstacle's own body, metres: 0 for a robot (the avoidance radius
+    /// `r` already allows for robot bodies; the safety layer adds them), the circle's
+    /// radius for a static obstacle.
+    pub radius_m: f64,
+    /// Robot or static.
+    pub kind: ObstacleKind,
+}
+
+impl Obstacle {
+    /// Another robot at `centre_m`.
+    pub fn robot(centre_m: Vector2<f64>) -> Self {
+        Self { centre_m, radius_m: 0.0, kind: ObstacleKind::Robot }
+    }
+
+    /// A static circle.
+    pub fn circle(centre_m: Vector2<f64>, radius_m: f64) -> Self {
+        Self { centre_m, radius_m, kind: ObstacleKind::Static }
+    }
+}

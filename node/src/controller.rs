@@ -1,0 +1,250 @@
+//! The node-side control tick, the same code in the simulator and on a robot: take the
+//! neighbour table and the formation, build the law's inputs, run the law, saturate
+//! for the drive, remember the command.
+
+use crate::control::{
+    command, wheels, Command, DriveLimits, FeedForward, Gains, LawInput, Mode, Neighbour, Objective, Obstacle,
+    Pose,
+};
+use crate::id::RobotId;
+use crate::neighbours::NeighbourTable;
+use nalgebra::Vector2;
+use std::collections::BTreeMap;
+
+/// A formation to hold: revision, objective and every robot's offset.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Formation {
+    /// Revision: a higher one replaces a lower one; an equal or lower one is ignored.
+    pub rev: u64,
+    /// Formation or heading-only consensus.
+    pub objective: Objective,
+    /// Offset `o_i` of each robot from the formation's reference point, m, world frame.
+    pub offsets_m: BTreeMap<RobotId, Vector2<f64>>,
+}
+
+/// How a controller is set up.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerConfig {
+    /// The law's gains and radii.
+    pub gains: Gains,
+    /// The drive's wheel base and limit.
+    pub drive: DriveLimits,
+    /// Control period, s.
+    pub period_s: f64,
+    /// A neighbour's state older than this is stale, s (default: 3 control periods).
+    pub neighbour_timeout_s: f64,
+    /// When set, peers farther than this are not neighbours, m.
+    pub max_range_m: Option<f64>,
+}
+
+impl ControllerConfig {
+    /// Defaults for a control period: default gains and drive, timeout of 3 periods.
+    pub fn with_period(period_s: f64) -> Self {
+        Self {
+            gains: Gains::default(),
+            drive: DriveLimits::default(),
+            period_s,
+            neighbour_timeout_s: 3.0 * period_s,
+            max_range_m: None,
+        }
+    }
+}
+
+/// One robot's controller.
+#[derive(Debug, Clone)]
+pub struct Controller {
+    id: RobotId,
+    config: ControllerConfig,
+    formation: Formation,
+    table: NeighbourTable,
+    feed_forward: FeedForward,
+    last: Command,
+    stopped: bool,
+    static_obstacles: Vec<Obstacle>,
+    neighbours: Vec<Neighbour>,
+    obstacles: Vec<Obstacle>,
+}
+
+impl Controller {
+    /// A controller for robot `id`, holding no formation yet (it holds still).
+    pub fn new(id: RobotId, config: ControllerConfig) -> Self {
+        Self {
+            id,
+            table: NeighbourTable::new(config.neighbour_timeout_s, config.max_range_m),
+            config,
+            formation: Formation::default(),
+            feed_forward: FeedForward::default(),
+            last: Command::still(Mode::Hold),
+            stopped: false,
+            static_obstacles: Vec::new(),
+            neighbours: Vec::new(),
+            obstacles: Vec::new(),
+        }
+    }
+
+    /// This robot's id.
+    pub fn id(&self) -> RobotId {
+        self.id
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ControllerConfig {
+        &self.config
+    }
+
+    /// Applies `formation` if its revision is higher than the one held; returns whether
+    /// it was applied.
+    pub fn apply_formation(&mut self, formation: Formation) -> bool {
+        if formation.rev <= self.formation.rev {
+            return false;
+        }
+        self.formation = formation;
+        true
+    }
+
+    /// The formation held.
+    pub fn formation(&self) -> &Formation {
+        &self.formation
+    }
+
+    /// Stops (the next tick commands zero and holds) or resumes.
+    pub fn set_stopped(&mut self, stopped: bool) {
+        self.stopped = stopped;
+    }
+
+    /// The static obstacles of the environment this robot knows of.
+    pub fn set_static_obstacles(&mut self, obstacles: Vec<Obstacle>) {
+        self.static_obstacles = obstacles;
+    }
+
+    /// The neighbour table, to read.
+    pub fn table(&self) -> &NeighbourTable {
+        &self.table
+    }
+
+    /// The neighbour table, to feed (from zenoh, or from a simulated graph).
+    pub fn table_mut(&mut self) -> &mut NeighbourTable {
+        &mut self.table
+    }
+
+    /// The last command issued.
+    pub fn last_command(&self) -> Command {
+        self.last
+    }
+
+    /// How many neighbours the last tick used.
+    pub fn neighbour_count(&self) -> usize {
+        self.neighbours.len()
+    }
+
+    /// One control tick at `now_s` with the robot's pose: returns the command to hold
+    /// for one period, already saturated for the drive.
+    pub fn step(&mut self, now_s: f64, pose: Pose) -> Command {
+        self.table.prune(now_s);
+        let gains = &self.config.gains;
+        self.neighbours.clear();
+        self.obstacles.clear();
+        for (id, s) in self.table.neighbours(now_s, pose.position_m) {
+            let offset_m = match self.formation.objective {
+                Objective::Heading => Some(Vector2::zeros()),
+                Objective::Formation => self.formation.offsets_m.get(&id).copied(),
+            };
+            if let Some(offset_m) = offset_m {
+                self.neighbours.push(Neighbour { pose: s.pose, offset_m, commanded_speed_mps: s.commanded_speed_mps });
+            }
+        }
+        let sensing_m = gains.sensing_radius_m;
+        self.obstacles.extend(
+            self.table
+                .heard(now_s)
+                .filter(|(id, s)| *id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m)
+                .map(|(_, s)| Obstacle::robot(s.pose.position_m)),
+        );
+        self.obstacles.extend_from_slice(&self.static_obstacles);
+
+        let own_offset = match self.formation.objective {
+            Objective::Heading => Some(Vector2::zeros()),
+            Objective::Formation => self.formation.offsets_m.get(&self.id).copied(),
+        };
+        let cmd = match (self.stopped, own_offset) {
+            (true, _) => {
+                self.feed_forward = FeedForward::default();
+                Command::still(Mode::Stopped)
+            }
+            (false, None) => Command::still(Mode::Hold),
+            (false, Some(offset_m)) => {
+                let input = LawInput {
+                    pose,
+                    offset_m,
+                    commanded_speed_mps: self.last.v_mps,
+                    neighbours: &self.neighbours,
+                    obstacles: &self.obstacles,
+                    objective: self.formation.objective,
+                    t_s: now_s,
+                    period_s: self.config.period_s,
+                };
+                wheels::saturate(command(&input, &mut self.feed_forward, gains), &self.config.drive)
+            }
+        };
+        self.last = cmd;
+        cmd
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::neighbours::PeerState;
+
+    fn id(s: &str) -> RobotId {
+        RobotId::new(s).unwrap()
+    }
+
+    fn formation(rev: u64) -> Formation {
+        Formation {
+            rev,
+            objective: Objective::Formation,
+            offsets_m: [(id("a"), Vector2::new(0.0, 0.0)), (id("b"), Vector2::new(1.0, 0.0))].into_iter().collect(),
+        }
+    }
+
+    #[test]
+    fn higher_revision_wins() {
+        let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
+        assert!(c.apply_formation(formation(2)));
+        assert!(!c.apply_formation(formation(2)));
+        assert!(!c.apply_formation(formation(1)));
+        assert!(c.apply_formation(formation(3)));
+        assert_eq!(c.formation().rev, 3);
+    }
+
+    #[test]
+    fn drives_with_a_neighbour_and_stops_on_command() {
+        let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
+        c.apply_formation(formation(1));
+        let peer = PeerState {
+            pose: Pose::new(4.0, 0.0, 0.0),
+            commanded_speed_mps: 0.0,
+            commanded_turn_radps: 0.0,
+            mode: Mode::Formation,
+            formation_rev: 1,
+        };
+        c.table_mut().record(id("b"), peer, 0.0);
+        c.table_mut().set_reachable(id("b"), true);
+        let cmd = c.step(0.0, Pose::new(0.0, 0.0, 0.0));
+        assert_eq!(cmd.mode, Mode::Formation);
+        assert!(cmd.v_mps > 0.0);
+        assert!(cmd.v_mps <= c.config().drive.max_wheel_speed_mps + 1e-12, "saturated");
+        c.set_stopped(true);
+        assert_eq!(c.step(0.1, Pose::new(0.0, 0.0, 0.0)), Command::still(Mode::Stopped));
+        c.set_stopped(false);
+        assert_eq!(c.step(0.2, Pose::new(0.0, 0.0, 0.0)).mode, Mode::Formation);
+    }
+
+    #[test]
+    fn a_robot_outside_the_formation_holds() {
+        let mut c = Controller::new(id("z"), ControllerConfig::with_period(0.1));
+        c.apply_formation(formation(1));
+        assert_eq!(c.step(0.0, Pose::new(0.0, 0.0, 0.0)), Command::still(Mode::Hold));
+    }
+}

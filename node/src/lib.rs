@@ -1,0 +1,21 @@
+//! # mesh-node: the robot
+//!
+//! This crate owns everything one robot runs: the Jin & Gans (2017) control law as pure
+//! functions ([`control`]), the table of peers the robot hears ([`neighbours`]), the
+//! [`controller::Controller`] that ties them into one control tick, the fleet metrics
+//! every tool reports ([`metrics`]), and the uniform grid used to find nearby robots
+//! ([`spatial`]).
+//!
+//! It must not know about the simulator, the viewer or any particular robot base: those
+//! feed it poses and neighbour states and take its commands.
+
+pub mod control;
+pub mod controller;
+pub mod id;
+pub mod metrics;
+pub mod neighbours;
+pub mod spatial;
+
+pub use control::{Command, Gains, Mode, Objective, Pose};
+pub use controller::Controller;
+pub use id::RobotId;

@@ -1,0 +1,101 @@
+//! Fleet metrics, defined once and used by every report, test and plot
+//! (control-law.md, "Metrics").
+//!
+//! - formation error `e_f = sqrt(mean_i ‖(p_i − p̄) − (o_i − ō)‖²)`, translation-aligned,
+//!   world frame;
+//! - heading spread `max_i |wrap(θ_i − θ̄)|`, `θ̄` the circular mean;
+//! - minimum centre-to-centre distance.
+
+use crate::control::angle::{circular_mean, wrap};
+use crate::control::Pose;
+use crate::spatial::Grid;
+use nalgebra::Vector2;
+
+/// Formation error is below this for a converged fleet, m.
+pub const CONVERGED_FORMATION_ERROR_M: f64 = 0.05;
+/// Heading spread is below this for a converged fleet, rad (2 degrees).
+pub const CONVERGED_HEADING_SPREAD_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
+
+/// The translation-aligned formation error, m; `None` for an empty fleet.
+pub fn formation_error_m(poses: &[Pose], offsets_m: &[Vector2<f64>]) -> Option<f64> {
+    let n = poses.len().min(offsets_m.len());
+    if n == 0 {
+        return None;
+    }
+    let mean_p = poses[..n].iter().fold(Vector2::zeros(), |s, p| s + p.position_m) / n as f64;
+    let mean_o = offsets_m[..n].iter().sum::<Vector2<f64>>() / n as f64;
+    let sum_sq: f64 = poses[..n]
+        .iter()
+        .zip(&offsets_m[..n])
+        .map(|(p, o)| ((p.position_m - mean_p) - (o - mean_o)).norm_squared())
+        .sum();
+    Some((sum_sq / n as f64).sqrt())
+}
+
+/// The largest heading deviation from the circular mean, rad; 0 for fewer than two
+/// robots, pi when the headings cancel out.
+pub fn heading_spread_rad(poses: &[Pose]) -> f64 {
+    if poses.len() < 2 {
+        return 0.0;
+    }
+    match circular_mean(poses.iter().map(|p| p.heading_rad)) {
+        Some(mean) => poses.iter().map(|p| wrap(p.heading_rad - mean).abs()).fold(0.0, f64::max),
+        None => std::f64::consts::PI,
+    }
+}
+
+/// The smallest centre-to-centre distance between two of `positions`, m, using `grid`
+/// (built over the same positions) for the pairs closer than its cell size; falls back
+/// to all pairs when no pair is that close. `None` for fewer than two robots.
+pub fn min_separation_m(positions: &[Vector2<f64>], grid: &Grid) -> Option<f64> {
+    if positions.len() < 2 {
+        return None;
+    }
+    let mut best = f64::INFINITY;
+    for (i, p) in positions.iter().enumerate() {
+        grid.for_each_within(positions, *p, grid.cell_size_m(), |j, d| {
+            if j > i {
+                best = best.min(d);
+            }
+        });
+    }
+    if best.is_finite() {
+        return Some(best);
+    }
+    for (i, p) in positions.iter().enumerate() {
+        for q in &positions[i + 1..] {
+            best = best.min((p - q).norm());
+        }
+    }
+    Some(best)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn formation_error_ignores_translation() {
+        let offsets = [Vector2::new(0.0, 0.0), Vector2::new(1.0, 0.0)];
+        let poses = [Pose::new(5.0, 5.0, 0.0), Pose::new(6.0, 5.0, 0.0)];
+        assert!(formation_error_m(&poses, &offsets).unwrap() < 1e-12);
+        let poses = [Pose::new(5.0, 5.0, 0.0), Pose::new(7.0, 5.0, 0.0)];
+        assert!((formation_error_m(&poses, &offsets).unwrap() - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn heading_spread_is_circular() {
+        let poses = [Pose::new(0.0, 0.0, 179f64.to_radians()), Pose::new(0.0, 0.0, -179f64.to_radians())];
+        assert!((heading_spread_rad(&poses) - 1f64.to_radians()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn min_separation_is_exact_near_and_far() {
+        let near = [Vector2::new(0.0, 0.0), Vector2::new(0.3, 0.4), Vector2::new(3.0, 0.0)];
+        let grid = Grid::build(&near, 1.0);
+        assert!((min_separation_m(&near, &grid).unwrap() - 0.5).abs() < 1e-12);
+        let far = [Vector2::new(0.0, 0.0), Vector2::new(30.0, 40.0)];
+        let grid = Grid::build(&far, 1.0);
+        assert!((min_separation_m(&far, &grid).unwrap() - 50.0).abs() < 1e-12);
+    }
+}

@@ -1,0 +1,197 @@
+//! The neighbour table: every peer this robot hears, and which of them are neighbours.
+//!
+//! A peer is a **neighbour** while it is *reachable* (on the mesh: its liveliness token
+//! is alive; in the simulator: the graph source has an edge to it), its last state
+//! arrived within the neighbour timeout, and, when a range is set, it is within range.
+//! Every peer with a fresh state is **heard** and counts as an obstacle, neighbour or
+//! not. Entries are kept sorted by id, so iteration order (and therefore the law's
+//! floating-point sums) does not depend on the order messages arrived in.
+
+use crate::control::{Mode, Pose};
+use crate::id::RobotId;
+use nalgebra::Vector2;
+
+/// What a robot last heard from a peer (the wire's state message, validated).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PeerState {
+    /// The peer's pose, world frame.
+    pub pose: Pose,
+    /// Its last commanded linear speed, m/s.
+    pub commanded_speed_mps: f64,
+    /// Its last commanded angular speed, rad/s.
+    pub commanded_turn_radps: f64,
+    /// What it was doing.
+    pub mode: Mode,
+    /// The formation revision it holds.
+    pub formation_rev: u64,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    id: RobotId,
+    state: Option<PeerState>,
+    heard_at_s: f64,
+    reachable: bool,
+}
+
+/// The peers one robot knows of.
+#[derive(Debug, Clone)]
+pub struct NeighbourTable {
+    entries: Vec<Entry>,
+    timeout_s: f64,
+    max_range_m: Option<f64>,
+}
+
+impl NeighbourTable {
+    /// An empty table: states older than `timeout_s` are stale; with `max_range_m`,
+    /// farther peers are not neighbours.
+    pub fn new(timeout_s: f64, max_range_m: Option<f64>) -> Self {
+        Self { entries: Vec::new(), timeout_s, max_range_m }
+    }
+
+    fn slot(&mut self, id: RobotId) -> &mut Entry {
+        let at = match self.entries.binary_search_by(|e| e.id.cmp(&id)) {
+            Ok(at) => at,
+            Err(at) => {
+                self.entries.insert(at, Entry { id, state: None, heard_at_s: f64::NEG_INFINITY, reachable: false });
+                at
+            }
+        };
+        &mut self.entries[at]
+    }
+
+    /// Records a state heard at `heard_at_s`. A state with a non-finite number is
+    /// refused (returns false) and never reaches the law.
+    pub fn record(&mut self, id: RobotId, state: PeerState, heard_at_s: f64) -> bool {
+        let finite = state.pose.is_finite()
+            && state.commanded_speed_mps.is_finite()
+            && state.commanded_turn_radps.is_finite()
+            && heard_at_s.is_finite();
+        if finite {
+            let e = self.slot(id);
+            e.state = Some(state);
+            e.heard_at_s = heard_at_s;
+        }
+        finite
+    }
+
+    /// Marks one peer reachable or not (a liveliness token appearing or going).
+    pub fn set_reachable(&mut self, id: RobotId, reachable: bool) {
+        if reachable {
+            self.slot(id).reachable = true;
+        } else if let Ok(at) = self.entries.binary_search_by(|e| e.id.cmp(&id)) {
+            self.entries[at].reachable = false;
+        }
+    }
+
+    /// Makes exactly `ids` reachable and every other peer unreachable (a graph source's
+    /// edges for this tick).
+    pub fn set_reachable_exactly(&mut self, ids: &[RobotId]) {
+        for e in &mut self.entries {
+            e.reachable = false;
+        }
+        for id in ids {
+            self.slot(*id).reachable = true;
+        }
+    }
+
+    fn fresh(&self, e: &Entry, now_s: f64) -> bool {
+        e.state.is_some() && now_s - e.heard_at_s <= self.timeout_s
+    }
+
+    /// The neighbours at `now_s` for a robot at `own_position_m`, in id order.
+    pub fn neighbours(&self, now_s: f64, own_position_m: Vector2<f64>) -> impl Iterator<Item = (RobotId, &PeerState)> {
+        self.entries.iter().filter_map(move |e| {
+            let state = e.state.as_ref()?;
+            let in_range = self
+                .max_range_m
+                .is_none_or(|range| (state.pose.position_m - own_position_m).norm() <= range);
+            (e.reachable && in_range && self.fresh(e, now_s)).then_some((e.id, state))
+        })
+    }
+
+    /// Every peer with a fresh state at `now_s`, in id order.
+    pub fn heard(&self, now_s: f64) -> impl Iterator<Item = (RobotId, &PeerState)> {
+        self.entries
+            .iter()
+            .filter(move |e| self.fresh(e, now_s))
+            .filter_map(|e| Some((e.id, e.state.as_ref()?)))
+    }
+
+    /// Forgets peers that are neither reachable nor fresh.
+    pub fn prune(&mut self, now_s: f64) {
+        let timeout_s = self.timeout_s;
+        self.entries
+            .retain(|e| e.reachable || (e.state.is_some() && now_s - e.heard_at_s <= timeout_s));
+    }
+
+    /// How many peers the table holds (heard or reachable).
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// True when the table holds no peer.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn id(s: &str) -> RobotId {
+        RobotId::new(s).unwrap()
+    }
+
+    fn state(x: f64) -> PeerState {
+        PeerState {
+            pose: Pose::new(x, 0.0, 0.0),
+            commanded_speed_mps: 0.0,
+            commanded_turn_radps: 0.0,
+            mode: Mode::Formation,
+            formation_rev: 1,
+        }
+    }
+
+    #[test]
+    fn neighbour_needs_reachable_fresh_and_in_range() {
+        let mut t = NeighbourTable::new(0.3, Some(5.0));
+        t.record(id("b"), state(1.0), 0.0);
+        assert_eq!(t.neighbours(0.0, Vector2::zeros()).count(), 0, "heard but not reachable");
+        assert_eq!(t.heard(0.0).count(), 1);
+        t.set_reachable(id("b"), true);
+        assert_eq!(t.neighbours(0.1, Vector2::zeros()).count(), 1);
+        assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "stale");
+        t.record(id("b"), state(9.0), 0.5);
+        assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "out of range");
+        t.record(id("b"), state(1.0), 0.6);
+        t.set_reachable(id("b"), false);
+        assert_eq!(t.neighbours(0.6, Vector2::zeros()).count(), 0, "token gone");
+    }
+
+    #[test]
+    fn iterates_in_id_order_whatever_the_arrival_order() {
+        let mut t = NeighbourTable::new(1.0, None);
+        for name in ["r3", "r1", "r2"] {
+            t.record(id(name), state(0.0), 0.0);
+        }
+        t.set_reachable_exactly(&[id("r2"), id("r1"), id("r3")]);
+        let order: Vec<String> = t.neighbours(0.0, Vector2::zeros()).map(|(i, _)| i.to_string()).collect();
+        assert_eq!(order, ["r1", "r2", "r3"]);
+        t.set_reachable_exactly(&[id("r2")]);
+        assert_eq!(t.neighbours(0.0, Vector2::zeros()).count(), 1);
+    }
+
+    #[test]
+    fn refuses_non_finite_states_and_prunes_the_stale() {
+        let mut t = NeighbourTable::new(0.3, None);
+        let mut bad = state(0.0);
+        bad.pose.position_m.x = f64::NAN;
+        assert!(!t.record(id("x"), bad, 0.0));
+        assert!(t.is_empty());
+        t.record(id("y"), state(0.0), 0.0);
+        t.prune(1.0);
+        assert!(t.is_empty());
+    }
+}

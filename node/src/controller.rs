@@ -3,8 +3,8 @@
 //! for the drive, remember the command.
 
 use crate::control::{
-    command, wheels, Command, DriveLimits, FeedForward, Gains, LawInput, Mode, Neighbour, Objective, Obstacle,
-    Pose,
+    Command, DriveLimits, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose,
+    command, wheels,
 };
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
@@ -57,10 +57,11 @@ pub struct Controller {
     config: ControllerConfig,
     formation: Formation,
     table: NeighbourTable,
-    feed_forward: FeedForward,
+    law_state: LawState,
     last: Command,
     stopped: bool,
     static_obstacles: Vec<Obstacle>,
+    sensed_robots: Vec<Obstacle>,
     neighbours: Vec<Neighbour>,
     obstacles: Vec<Obstacle>,
 }
@@ -73,10 +74,11 @@ impl Controller {
             table: NeighbourTable::new(config.neighbour_timeout_s, config.max_range_m),
             config,
             formation: Formation::default(),
-            feed_forward: FeedForward::default(),
+            law_state: LawState::default(),
             last: Command::still(Mode::Hold),
             stopped: false,
             static_obstacles: Vec::new(),
+            sensed_robots: Vec::new(),
             neighbours: Vec::new(),
             obstacles: Vec::new(),
         }
@@ -117,6 +119,13 @@ impl Controller {
         self.static_obstacles = obstacles;
     }
 
+    /// Robots an on-board range sensor sees this tick; they count as obstacles beside
+    /// the robots heard on the network, until replaced.
+    pub fn set_sensed_robots(&mut self, robots: impl IntoIterator<Item = Obstacle>) {
+        self.sensed_robots.clear();
+        self.sensed_robots.extend(robots);
+    }
+
     /// The neighbour table, to read.
     pub fn table(&self) -> &NeighbourTable {
         &self.table
@@ -150,16 +159,23 @@ impl Controller {
                 Objective::Formation => self.formation.offsets_m.get(&id).copied(),
             };
             if let Some(offset_m) = offset_m {
-                self.neighbours.push(Neighbour { pose: s.pose, offset_m, commanded_speed_mps: s.commanded_speed_mps });
+                self.neighbours.push(Neighbour {
+                    pose: s.pose,
+                    offset_m,
+                    commanded_speed_mps: s.commanded_speed_mps,
+                });
             }
         }
         let sensing_m = gains.sensing_radius_m;
         self.obstacles.extend(
             self.table
                 .heard(now_s)
-                .filter(|(id, s)| *id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m)
-                .map(|(_, s)| Obstacle::robot(s.pose.position_m)),
+                .filter(|(id, s)| {
+                    *id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m
+                })
+                .map(|(_, s)| Obstacle::robot_at(&s.pose, s.commanded_speed_mps)),
         );
+        self.obstacles.extend_from_slice(&self.sensed_robots);
         self.obstacles.extend_from_slice(&self.static_obstacles);
 
         let own_offset = match self.formation.objective {
@@ -168,7 +184,7 @@ impl Controller {
         };
         let cmd = match (self.stopped, own_offset) {
             (true, _) => {
-                self.feed_forward = FeedForward::default();
+                self.law_state = LawState::default();
                 Command::still(Mode::Stopped)
             }
             (false, None) => Command::still(Mode::Hold),
@@ -183,7 +199,10 @@ impl Controller {
                     t_s: now_s,
                     period_s: self.config.period_s,
                 };
-                wheels::saturate(command(&input, &mut self.feed_forward, gains), &self.config.drive)
+                wheels::saturate(
+                    command(&input, &mut self.law_state, gains),
+                    &self.config.drive,
+                )
             }
         };
         self.last = cmd;
@@ -204,7 +223,12 @@ mod tests {
         Formation {
             rev,
             objective: Objective::Formation,
-            offsets_m: [(id("a"), Vector2::new(0.0, 0.0)), (id("b"), Vector2::new(1.0, 0.0))].into_iter().collect(),
+            offsets_m: [
+                (id("a"), Vector2::new(0.0, 0.0)),
+                (id("b"), Vector2::new(1.0, 0.0)),
+            ]
+            .into_iter()
+            .collect(),
         }
     }
 
@@ -234,9 +258,15 @@ mod tests {
         let cmd = c.step(0.0, Pose::new(0.0, 0.0, 0.0));
         assert_eq!(cmd.mode, Mode::Formation);
         assert!(cmd.v_mps > 0.0);
-        assert!(cmd.v_mps <= c.config().drive.max_wheel_speed_mps + 1e-12, "saturated");
+        assert!(
+            cmd.v_mps <= c.config().drive.max_wheel_speed_mps + 1e-12,
+            "saturated"
+        );
         c.set_stopped(true);
-        assert_eq!(c.step(0.1, Pose::new(0.0, 0.0, 0.0)), Command::still(Mode::Stopped));
+        assert_eq!(
+            c.step(0.1, Pose::new(0.0, 0.0, 0.0)),
+            Command::still(Mode::Stopped)
+        );
         c.set_stopped(false);
         assert_eq!(c.step(0.2, Pose::new(0.0, 0.0, 0.0)).mode, Mode::Formation);
     }
@@ -245,6 +275,9 @@ mod tests {
     fn a_robot_outside_the_formation_holds() {
         let mut c = Controller::new(id("z"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));
-        assert_eq!(c.step(0.0, Pose::new(0.0, 0.0, 0.0)), Command::still(Mode::Hold));
+        assert_eq!(
+            c.step(0.0, Pose::new(0.0, 0.0, 0.0)),
+            Command::still(Mode::Hold)
+        );
     }
 }

@@ -6,8 +6,8 @@
 //! - heading spread `max_i |wrap(θ_i − θ̄)|`, `θ̄` the circular mean;
 //! - minimum centre-to-centre distance.
 
-use crate::control::angle::{circular_mean, wrap};
 use crate::control::Pose;
+use crate::control::angle::{circular_mean, wrap};
 use crate::spatial::Grid;
 use nalgebra::Vector2;
 
@@ -22,7 +22,10 @@ pub fn formation_error_m(poses: &[Pose], offsets_m: &[Vector2<f64>]) -> Option<f
     if n == 0 {
         return None;
     }
-    let mean_p = poses[..n].iter().fold(Vector2::zeros(), |s, p| s + p.position_m) / n as f64;
+    let mean_p = poses[..n]
+        .iter()
+        .fold(Vector2::zeros(), |s, p| s + p.position_m)
+        / n as f64;
     let mean_o = offsets_m[..n].iter().sum::<Vector2<f64>>() / n as f64;
     let sum_sq: f64 = poses[..n]
         .iter()
@@ -39,7 +42,10 @@ pub fn heading_spread_rad(poses: &[Pose]) -> f64 {
         return 0.0;
     }
     match circular_mean(poses.iter().map(|p| p.heading_rad)) {
-        Some(mean) => poses.iter().map(|p| wrap(p.heading_rad - mean).abs()).fold(0.0, f64::max),
+        Some(mean) => poses
+            .iter()
+            .map(|p| wrap(p.heading_rad - mean).abs())
+            .fold(0.0, f64::max),
         None => std::f64::consts::PI,
     }
 }
@@ -85,13 +91,20 @@ mod tests {
 
     #[test]
     fn heading_spread_is_circular() {
-        let poses = [Pose::new(0.0, 0.0, 179f64.to_radians()), Pose::new(0.0, 0.0, -179f64.to_radians())];
+        let poses = [
+            Pose::new(0.0, 0.0, 179f64.to_radians()),
+            Pose::new(0.0, 0.0, -179f64.to_radians()),
+        ];
         assert!((heading_spread_rad(&poses) - 1f64.to_radians()).abs() < 1e-9);
     }
 
     #[test]
     fn min_separation_is_exact_near_and_far() {
-        let near = [Vector2::new(0.0, 0.0), Vector2::new(0.3, 0.4), Vector2::new(3.0, 0.0)];
+        let near = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(0.3, 0.4),
+            Vector2::new(3.0, 0.0),
+        ];
         let grid = Grid::build(&near, 1.0);
         assert!((min_separation_m(&near, &grid).unwrap() - 0.5).abs() < 1e-12);
         let far = [Vector2::new(0.0, 0.0), Vector2::new(30.0, 40.0)];

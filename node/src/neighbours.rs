@@ -46,14 +46,26 @@ impl NeighbourTable {
     /// An empty table: states older than `timeout_s` are stale; with `max_range_m`,
     /// farther peers are not neighbours.
     pub fn new(timeout_s: f64, max_range_m: Option<f64>) -> Self {
-        Self { entries: Vec::new(), timeout_s, max_range_m }
+        Self {
+            entries: Vec::new(),
+            timeout_s,
+            max_range_m,
+        }
     }
 
     fn slot(&mut self, id: RobotId) -> &mut Entry {
         let at = match self.entries.binary_search_by(|e| e.id.cmp(&id)) {
             Ok(at) => at,
             Err(at) => {
-                self.entries.insert(at, Entry { id, state: None, heard_at_s: f64::NEG_INFINITY, reachable: false });
+                self.entries.insert(
+                    at,
+                    Entry {
+                        id,
+                        state: None,
+                        heard_at_s: f64::NEG_INFINITY,
+                        reachable: false,
+                    },
+                );
                 at
             }
         };
@@ -100,7 +112,11 @@ impl NeighbourTable {
     }
 
     /// The neighbours at `now_s` for a robot at `own_position_m`, in id order.
-    pub fn neighbours(&self, now_s: f64, own_position_m: Vector2<f64>) -> impl Iterator<Item = (RobotId, &PeerState)> {
+    pub fn neighbours(
+        &self,
+        now_s: f64,
+        own_position_m: Vector2<f64>,
+    ) -> impl Iterator<Item = (RobotId, &PeerState)> {
         self.entries.iter().filter_map(move |e| {
             let state = e.state.as_ref()?;
             let in_range = self
@@ -158,13 +174,21 @@ mod tests {
     fn neighbour_needs_reachable_fresh_and_in_range() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
         t.record(id("b"), state(1.0), 0.0);
-        assert_eq!(t.neighbours(0.0, Vector2::zeros()).count(), 0, "heard but not reachable");
+        assert_eq!(
+            t.neighbours(0.0, Vector2::zeros()).count(),
+            0,
+            "heard but not reachable"
+        );
         assert_eq!(t.heard(0.0).count(), 1);
         t.set_reachable(id("b"), true);
         assert_eq!(t.neighbours(0.1, Vector2::zeros()).count(), 1);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "stale");
         t.record(id("b"), state(9.0), 0.5);
-        assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "out of range");
+        assert_eq!(
+            t.neighbours(0.5, Vector2::zeros()).count(),
+            0,
+            "out of range"
+        );
         t.record(id("b"), state(1.0), 0.6);
         t.set_reachable(id("b"), false);
         assert_eq!(t.neighbours(0.6, Vector2::zeros()).count(), 0, "token gone");
@@ -177,7 +201,10 @@ mod tests {
             t.record(id(name), state(0.0), 0.0);
         }
         t.set_reachable_exactly(&[id("r2"), id("r1"), id("r3")]);
-        let order: Vec<String> = t.neighbours(0.0, Vector2::zeros()).map(|(i, _)| i.to_string()).collect();
+        let order: Vec<String> = t
+            .neighbours(0.0, Vector2::zeros())
+            .map(|(i, _)| i.to_string())
+            .collect();
         assert_eq!(order, ["r1", "r2", "r3"]);
         t.set_reachable_exactly(&[id("r2")]);
         assert_eq!(t.neighbours(0.0, Vector2::zeros()).count(), 1);

@@ -16,7 +16,10 @@ pub struct Grid {
 fn cell_of(p: Vector2<f64>, cell_size_m: f64) -> Cell {
     // `as` saturates, so far-out or non-finite positions land in an edge cell; their
     // distances still decide membership.
-    ((p.x / cell_size_m).floor() as i64, (p.y / cell_size_m).floor() as i64)
+    (
+        (p.x / cell_size_m).floor() as i64,
+        (p.y / cell_size_m).floor() as i64,
+    )
 }
 
 impl Grid {
@@ -31,8 +34,12 @@ impl Grid {
     pub fn rebuild(&mut self, positions: &[Vector2<f64>], cell_size_m: f64) {
         self.cell_size_m = cell_size_m;
         self.entries.clear();
-        self.entries
-            .extend(positions.iter().enumerate().map(|(i, p)| (cell_of(*p, cell_size_m), i as u32)));
+        self.entries.extend(
+            positions
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (cell_of(*p, cell_size_m), i as u32)),
+        );
         self.entries.sort_unstable();
     }
 
@@ -92,7 +99,9 @@ mod tests {
                 let mut found = Vec::new();
                 grid.for_each_within(&pts, *c, radius, |j, _| found.push(j));
                 found.sort_unstable();
-                let expected: Vec<usize> = (0..pts.len()).filter(|&j| (pts[j] - c).norm() <= radius).collect();
+                let expected: Vec<usize> = (0..pts.len())
+                    .filter(|&j| (pts[j] - c).norm() <= radius)
+                    .collect();
                 assert_eq!(found, expected, "point {i}, radius {radius}");
             }
         }

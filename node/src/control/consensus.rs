@@ -37,7 +37,10 @@ pub fn virtual_position(position_m: Vector2<f64>, offset_m: Vector2<f64>) -> Vec
 }
 
 /// The circle-safe mean heading of the neighbours, seen from `own_heading_rad`.
-pub fn reference_heading(own_heading_rad: f64, neighbour_headings_rad: impl Iterator<Item = f64>) -> Option<f64> {
+pub fn reference_heading(
+    own_heading_rad: f64,
+    neighbour_headings_rad: impl Iterator<Item = f64>,
+) -> Option<f64> {
     let (mut sum, mut n) = (0.0, 0usize);
     for h in neighbour_headings_rad {
         sum += wrap(h - own_heading_rad);
@@ -51,11 +54,17 @@ pub fn reference(me: &Pose, neighbours: &[Neighbour]) -> Option<Reference> {
     if neighbours.is_empty() {
         return None;
     }
-    let sum = neighbours
-        .iter()
-        .fold(Vector2::zeros(), |acc, n| acc + virtual_position(n.pose.position_m, n.offset_m));
-    let heading_rad = reference_heading(me.heading_rad, neighbours.iter().map(|n| n.pose.heading_rad))?;
-    Some(Reference { virtual_position_m: sum / neighbours.len() as f64, heading_rad })
+    let sum = neighbours.iter().fold(Vector2::zeros(), |acc, n| {
+        acc + virtual_position(n.pose.position_m, n.offset_m)
+    });
+    let heading_rad = reference_heading(
+        me.heading_rad,
+        neighbours.iter().map(|n| n.pose.heading_rad),
+    )?;
+    Some(Reference {
+        virtual_position_m: sum / neighbours.len() as f64,
+        heading_rad,
+    })
 }
 
 #[cfg(test)]
@@ -80,12 +89,25 @@ mod tests {
 
     #[test]
     fn headings_straddling_pi_average_near_pi() {
-        let h = reference_heading(170f64.to_radians(), [-170f64.to_radians(), 180f64.to_radians()].into_iter())
-            .unwrap();
-        assert!((h - (-175f64).to_radians()).abs() < 1e-9, "mean of -170 and 180 is -175, got {h}");
-        let h = reference_heading(170f64.to_radians(), [-170f64.to_radians(), -175f64.to_radians()].into_iter())
-            .unwrap();
-        assert!((h - (-172.5f64).to_radians()).abs() < 1e-9, "got {}", h.to_degrees());
+        let h = reference_heading(
+            170f64.to_radians(),
+            [-170f64.to_radians(), 180f64.to_radians()].into_iter(),
+        )
+        .unwrap();
+        assert!(
+            (h - (-175f64).to_radians()).abs() < 1e-9,
+            "mean of -170 and 180 is -175, got {h}"
+        );
+        let h = reference_heading(
+            170f64.to_radians(),
+            [-170f64.to_radians(), -175f64.to_radians()].into_iter(),
+        )
+        .unwrap();
+        assert!(
+            (h - (-172.5f64).to_radians()).abs() < 1e-9,
+            "got {}",
+            h.to_degrees()
+        );
     }
 
     /// Single-integrator consensus `ṗ_i* = p_id − p_i*` on a fixed irregular graph.
@@ -103,14 +125,29 @@ mod tests {
             .map(|i| {
                 edges
                     .iter()
-                    .filter_map(|&(a, b)| if a == i { Some(b) } else if b == i { Some(a) } else { None })
+                    .filter_map(|&(a, b)| {
+                        if a == i {
+                            Some(b)
+                        } else if b == i {
+                            Some(a)
+                        } else {
+                            None
+                        }
+                    })
                     .collect()
             })
             .collect();
         let total_deg: f64 = adj.iter().map(|n| n.len() as f64).sum();
-        let weighted = p.iter().zip(&adj).fold(Vector2::zeros(), |s, (x, n)| s + x * n.len() as f64) / total_deg;
+        let weighted = p
+            .iter()
+            .zip(&adj)
+            .fold(Vector2::zeros(), |s, (x, n)| s + x * n.len() as f64)
+            / total_deg;
         let plain = p.iter().sum::<Vector2<f64>>() / p.len() as f64;
-        assert!((weighted - plain).norm() > 0.5, "the test graph must tell the two apart");
+        assert!(
+            (weighted - plain).norm() > 0.5,
+            "the test graph must tell the two apart"
+        );
 
         let dt = 0.01;
         for _ in 0..5000 {
@@ -118,7 +155,10 @@ mod tests {
                 .iter()
                 .enumerate()
                 .map(|(i, &pi)| {
-                    let ns: Vec<Neighbour> = adj[i].iter().map(|&j| at(p[j].x, p[j].y, (0.0, 0.0))).collect();
+                    let ns: Vec<Neighbour> = adj[i]
+                        .iter()
+                        .map(|&j| at(p[j].x, p[j].y, (0.0, 0.0)))
+                        .collect();
                     let r = reference(&Pose::new(pi.x, pi.y, 0.0), &ns).unwrap();
                     pi + dt * (r.virtual_position_m - pi)
                 })
@@ -126,7 +166,10 @@ mod tests {
             p = next;
         }
         for x in &p {
-            assert!((x - weighted).norm() < 1e-6, "{x} vs degree-weighted {weighted}");
+            assert!(
+                (x - weighted).norm() < 1e-6,
+                "{x} vs degree-weighted {weighted}"
+            );
         }
     }
 }

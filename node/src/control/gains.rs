@@ -16,7 +16,8 @@ pub struct Gains {
     /// `k_θ` of (30): gain on the heading error, 1/s. Paper: 1.
     pub k_theta: f64,
     /// `k_0` of (31), m/s: the feed-forward speed's peak is `k_0 e^{-τ}`. The paper does
-    /// not give it; default 0.5, a peak of 0.18 m/s, well inside a Create's 0.5 m/s.
+    /// not give it; default 1, a peak of 0.37 m/s, inside a Create's 0.5 m/s. Keep the
+    /// peak below the drive's wheel limit: a fleet that saturates cannot catch up.
     pub k_0_mps: f64,
     /// `τ` of (31)-(32), the bump's shape, dimensionless. Default 1.
     pub tau: f64,
@@ -27,7 +28,7 @@ pub struct Gains {
     /// peak to zero. Default 4 s.
     pub bump_duration_s: f64,
     /// `ε_tol`, m: the robot's own position error `‖p_id − p_i*‖` below which it may
-    /// start the bump (see [`super::feed_forward`]). Default 0.01 m.
+    /// start the bump (see [`super::feed_forward`]). Default 0.02 m.
     pub formed_tolerance_m: f64,
     /// `R`, m: sensing radius; only obstacles this close are avoided. Paper: 2.0 m in
     /// simulation, 0.95 m in the experiment.
@@ -53,11 +54,11 @@ impl Default for Gains {
             k_x: 1.0,
             k_y: 1.5,
             k_theta: 1.0,
-            k_0_mps: 0.5,
+            k_0_mps: 1.0,
             tau: 1.0,
             kappa_mps: 0.05,
             bump_duration_s: 4.0,
-            formed_tolerance_m: 0.01,
+            formed_tolerance_m: 0.02,
             sensing_radius_m: 2.0,
             avoidance_radius_m: 0.5,
             avoidance_vector_length_m: 0.75,
@@ -82,7 +83,10 @@ fn positive(field: &'static str, value: f64) -> Result<(), GainsError> {
     if value.is_finite() && value > 0.0 {
         Ok(())
     } else {
-        Err(GainsError { field, reason: format!("must be a positive finite number, got {value}") })
+        Err(GainsError {
+            field,
+            reason: format!("must be a positive finite number, got {value}"),
+        })
     }
 }
 
@@ -90,7 +94,10 @@ fn non_negative(field: &'static str, value: f64) -> Result<(), GainsError> {
     if value.is_finite() && value >= 0.0 {
         Ok(())
     } else {
-        Err(GainsError { field, reason: format!("must be a finite number >= 0, got {value}") })
+        Err(GainsError {
+            field,
+            reason: format!("must be a finite number >= 0, got {value}"),
+        })
     }
 }
 
@@ -150,7 +157,10 @@ pub struct DriveLimits {
 
 impl Default for DriveLimits {
     fn default() -> Self {
-        Self { wheel_base_m: 0.235, max_wheel_speed_mps: 0.5 }
+        Self {
+            wheel_base_m: 0.235,
+            max_wheel_speed_mps: 0.5,
+        }
     }
 }
 
@@ -174,13 +184,25 @@ mod tests {
 
     #[test]
     fn errors_name_the_field() {
-        let g = Gains { k_y: -1.0, ..Gains::default() };
+        let g = Gains {
+            k_y: -1.0,
+            ..Gains::default()
+        };
         assert_eq!(g.validate().unwrap_err().field, "k_y");
-        let g = Gains { sensing_radius_m: f64::NAN, ..Gains::default() };
+        let g = Gains {
+            sensing_radius_m: f64::NAN,
+            ..Gains::default()
+        };
         assert_eq!(g.validate().unwrap_err().field, "sensing_radius_m");
-        let g = Gains { avoidance_vector_length_m: 0.4, ..Gains::default() };
+        let g = Gains {
+            avoidance_vector_length_m: 0.4,
+            ..Gains::default()
+        };
         assert_eq!(g.validate().unwrap_err().field, "avoidance_vector_length_m");
-        let d = DriveLimits { wheel_base_m: 0.0, ..DriveLimits::default() };
+        let d = DriveLimits {
+            wheel_base_m: 0.0,
+            ..DriveLimits::default()
+        };
         assert_eq!(d.validate().unwrap_err().field, "wheel_base_m");
     }
 }

@@ -4,10 +4,10 @@
 use super::angle::wrap;
 use super::avoidance::avoidance_goal;
 use super::consensus::{reference, reference_heading, virtual_position};
-use super::feed_forward::FeedForward;
 use super::gains::Gains;
 use super::regulation::{pose_error, regulate};
 use super::safety::limit_speed;
+use super::state::LawState;
 use super::types::{Command, Mode, Neighbour, Objective, Obstacle, Pose};
 use nalgebra::Vector2;
 
@@ -32,7 +32,8 @@ pub struct LawInput<'a> {
     pub period_s: f64,
 }
 
-/// The command for one tick. `feed_forward` is this robot's bump timer, updated here.
+/// The command for one tick. `state` is this robot's memory between ticks (the bump
+/// timer and the avoidance latch), updated here.
 ///
 /// - Heading objective (Remark 3.3): `v = 0`, `w = k_θ wrap(θ_id − θ_i)`.
 /// - Formation objective: regulate (30) to `q_id`, or to `q_ic` when `γ = 1`.
@@ -40,55 +41,103 @@ pub struct LawInput<'a> {
 /// - Non-finite pose or time: hold. The caller keeps non-finite neighbour data out.
 ///
 /// The linear speed then passes the [`super::safety`] layer.
-pub fn command(input: &LawInput<'_>, feed_forward: &mut FeedForward, gains: &Gains) -> Command {
+pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Command {
     let me = &input.pose;
     if !(me.is_finite() && input.t_s.is_finite() && input.period_s.is_finite()) {
         return Command::still(Mode::Hold);
     }
     match input.objective {
         Objective::Heading => {
-            let Some(target) = reference_heading(me.heading_rad, input.neighbours.iter().map(|n| n.pose.heading_rad))
-            else {
+            state.avoiding = false;
+            let Some(target) = reference_heading(
+                me.heading_rad,
+                input.neighbours.iter().map(|n| n.pose.heading_rad),
+            ) else {
                 return Command::still(Mode::Hold);
             };
-            Command { v_mps: 0.0, w_radps: gains.k_theta * wrap(target - me.heading_rad), mode: Mode::Heading }
+            Command {
+                v_mps: 0.0,
+                w_radps: gains.k_theta * wrap(target - me.heading_rad),
+                mode: Mode::Heading,
+            }
         }
-        Objective::Formation => formation(input, feed_forward, gains),
+        Objective::Formation => formation(input, state, gains),
     }
 }
 
-fn formation(input: &LawInput<'_>, feed_forward: &mut FeedForward, gains: &Gains) -> Command {
+fn formation(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Command {
     let me = &input.pose;
-    let virtual_me = Pose { position_m: virtual_position(me.position_m, input.offset_m), ..*me };
+    let virtual_me = Pose {
+        position_m: virtual_position(me.position_m, input.offset_m),
+        ..*me
+    };
     let target = reference(me, input.neighbours);
-    let attractive_m = target.map_or(Vector2::zeros(), |r| r.virtual_position_m - virtual_me.position_m);
+    let attractive_m = target.map_or(Vector2::zeros(), |r| {
+        r.virtual_position_m - virtual_me.position_m
+    });
     let speeds_agree = input
         .neighbours
         .iter()
         .all(|n| (n.commanded_speed_mps - input.commanded_speed_mps).abs() < gains.kappa_mps);
-    let settled = target.is_some() && speeds_agree && attractive_m.norm() < gains.formed_tolerance_m;
-    let v_d = feed_forward.speed_mps(settled, input.t_s, gains);
+    let settled =
+        target.is_some() && speeds_agree && attractive_m.norm() < gains.formed_tolerance_m;
+    let v_d = state.feed_forward.speed_mps(settled, input.t_s, gains);
 
-    let (error, mode) = if let Some(goal) = avoidance_goal(me, attractive_m, input.obstacles, gains) {
-        (pose_error(me, goal.position_m, goal.heading_rad), Mode::Avoid)
-    } else if let Some(r) = target {
-        (pose_error(&virtual_me, r.virtual_position_m, r.heading_rad), Mode::Formation)
-    } else {
-        return Command::still(Mode::Hold);
+    let formation_command = target.map(|r| {
+        regulate(
+            &pose_error(&virtual_me, r.virtual_position_m, r.heading_rad),
+            v_d,
+            gains,
+        )
+    });
+    let travel_speed_mps = formation_command.map_or(0.0, |(v, _)| v);
+    let goal = avoidance_goal(
+        me,
+        attractive_m,
+        travel_speed_mps,
+        state.avoiding,
+        input.obstacles,
+        gains,
+        input.period_s,
+    );
+    state.avoiding = goal.is_some();
+    let ((v, w_radps), mode) = match (goal, formation_command) {
+        (Some(goal), _) => (
+            regulate(
+                &pose_error(me, goal.position_m, goal.heading_rad),
+                v_d,
+                gains,
+            ),
+            Mode::Avoid,
+        ),
+        (None, Some(command)) => (command, Mode::Formation),
+        (None, None) => return Command::still(Mode::Hold),
     };
-    let (v, w_radps) = regulate(&error, v_d, gains);
     let v_mps = limit_speed(me, v, w_radps, input.obstacles, gains, input.period_s);
-    Command { v_mps, w_radps, mode }
+    Command {
+        v_mps,
+        w_radps,
+        mode,
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     fn neighbour(x: f64, y: f64, heading_rad: f64) -> Neighbour {
-        Neighbour { pose: Pose::new(x, y, heading_rad), offset_m: Vector2::zeros(), commanded_speed_mps: 0.0 }
+        Neighbour {
+            pose: Pose::new(x, y, heading_rad),
+            offset_m: Vector2::zeros(),
+            commanded_speed_mps: 0.0,
+        }
     }
 
-    fn input<'a>(pose: Pose, neighbours: &'a [Neighbour], obstacles: &'a [Obstacle], objective: Objective) -> LawInput<'a> {
+    fn input<'a>(
+        pose: Pose,
+        neighbours: &'a [Neighbour],
+        obstacles: &'a [Obstacle],
+        objective: Objective,
+    ) -> LawInput<'a> {
         LawInput {
             pose,
             offset_m: Vector2::zeros(),
@@ -104,9 +153,13 @@ mod tests {
     #[test]
     fn no_neighbours_holds() {
         let g = Gains::default();
-        let mut ff = FeedForward::default();
+        let mut ff = LawState::default();
         for objective in [Objective::Formation, Objective::Heading] {
-            let c = command(&input(Pose::new(0.0, 0.0, 0.0), &[], &[], objective), &mut ff, &g);
+            let c = command(
+                &input(Pose::new(0.0, 0.0, 0.0), &[], &[], objective),
+                &mut ff,
+                &g,
+            );
             assert_eq!(c, Command::still(Mode::Hold));
         }
     }
@@ -114,11 +167,23 @@ mod tests {
     #[test]
     fn heading_only_turns_the_short_way_across_pi() {
         let g = Gains::default();
-        let mut ff = FeedForward::default();
+        let mut ff = LawState::default();
         let ns = [neighbour(1.0, 0.0, -170f64.to_radians())];
-        let c = command(&input(Pose::new(0.0, 0.0, 170f64.to_radians()), &ns, &[], Objective::Heading), &mut ff, &g);
+        let c = command(
+            &input(
+                Pose::new(0.0, 0.0, 170f64.to_radians()),
+                &ns,
+                &[],
+                Objective::Heading,
+            ),
+            &mut ff,
+            &g,
+        );
         assert_eq!(c.v_mps, 0.0);
-        assert!(c.w_radps > 0.0, "from 170 deg to -170 deg the short way is counter-clockwise");
+        assert!(
+            c.w_radps > 0.0,
+            "from 170 deg to -170 deg the short way is counter-clockwise"
+        );
         assert!((c.w_radps - g.k_theta * 20f64.to_radians()).abs() < 1e-9);
         assert_eq!(c.mode, Mode::Heading);
     }
@@ -126,9 +191,13 @@ mod tests {
     #[test]
     fn formation_drives_toward_the_reference() {
         let g = Gains::default();
-        let mut ff = FeedForward::default();
+        let mut ff = LawState::default();
         let ns = [neighbour(3.0, 0.0, 0.0)];
-        let c = command(&input(Pose::new(0.0, 0.0, 0.0), &ns, &[], Objective::Formation), &mut ff, &g);
+        let c = command(
+            &input(Pose::new(0.0, 0.0, 0.0), &ns, &[], Objective::Formation),
+            &mut ff,
+            &g,
+        );
         assert_eq!(c.mode, Mode::Formation);
         assert!(c.v_mps > 0.0 && c.w_radps.abs() < 1e-12);
     }
@@ -136,10 +205,19 @@ mod tests {
     #[test]
     fn obstacle_ahead_switches_to_avoidance() {
         let g = Gains::default();
-        let mut ff = FeedForward::default();
+        let mut ff = LawState::default();
         let ns = [neighbour(3.0, 0.1, 0.0)];
-        let obstacles = [Obstacle::robot(Vector2::new(1.0, 0.0))];
-        let c = command(&input(Pose::new(0.0, 0.0, 0.0), &ns, &obstacles, Objective::Formation), &mut ff, &g);
+        let obstacles = [Obstacle::robot(Vector2::new(1.0, 0.0), Vector2::zeros())];
+        let c = command(
+            &input(
+                Pose::new(0.0, 0.0, 0.0),
+                &ns,
+                &obstacles,
+                Objective::Formation,
+            ),
+            &mut ff,
+            &g,
+        );
         assert_eq!(c.mode, Mode::Avoid);
         assert!(c.w_radps > 0.0, "detour to the side of the goal (left)");
     }

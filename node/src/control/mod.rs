@@ -22,11 +22,13 @@ pub mod gains;
 pub mod law;
 pub mod regulation;
 pub mod safety;
+pub mod state;
 pub mod types;
 pub mod wheels;
 
 pub use feed_forward::FeedForward;
 pub use gains::{DriveLimits, Gains, GainsError};
-pub use law::{command, LawInput};
+pub use law::{LawInput, command};
+pub use state::LawState;
 pub use types::{Command, Mode, Neighbour, Objective, Obstacle, ObstacleKind, Pose};
 pub use wheels::WheelSpeeds;

@@ -37,7 +37,8 @@ pub fn pose_error(from: &Pose, goal_position_m: Vector2<f64>, goal_heading_rad: 
 /// Returns `(v_mps, w_radps)`.
 pub fn regulate(e: &PoseError, feed_forward_mps: f64, gains: &Gains) -> (f64, f64) {
     let v = feed_forward_mps * e.heading_rad.cos() + gains.k_x * e.along_m;
-    let w = gains.k_y * feed_forward_mps * e.left_m * sinc(e.heading_rad) + gains.k_theta * e.heading_rad;
+    let w = gains.k_y * feed_forward_mps * e.left_m * sinc(e.heading_rad)
+        + gains.k_theta * e.heading_rad;
     (v, w)
 }
 
@@ -54,14 +55,24 @@ mod tests {
         assert!(e.left_m.abs() < 1e-12);
         assert!((e.heading_rad + FRAC_PI_2).abs() < 1e-12);
         let e = pose_error(&me, Vector2::new(0.0, 1.0), FRAC_PI_2);
-        assert!((e.left_m - 1.0).abs() < 1e-12, "a goal at -x is on the left of a robot facing +y");
+        assert!(
+            (e.left_m - 1.0).abs() < 1e-12,
+            "a goal at -x is on the left of a robot facing +y"
+        );
     }
 
     #[test]
     fn zero_error_and_zero_feed_forward_give_zero_command() {
-        let e = PoseError { along_m: 0.0, left_m: 0.0, heading_rad: 0.0 };
+        let e = PoseError {
+            along_m: 0.0,
+            left_m: 0.0,
+            heading_rad: 0.0,
+        };
         assert_eq!(regulate(&e, 0.0, &Gains::default()), (0.0, 0.0));
         let (v, w) = regulate(&e, 0.3, &Gains::default());
-        assert!((v - 0.3).abs() < 1e-12 && w == 0.0, "aligned: drive at the feed-forward speed");
+        assert!(
+            (v - 0.3).abs() < 1e-12 && w == 0.0,
+            "aligned: drive at the feed-forward speed"
+        );
     }
 }

@@ -9,7 +9,13 @@
 //! - Another robot may be closing too, so each robot takes only half of the gap to it.
 //! - The closing speed counts the heading's turn during the period: with `φ` the angle
 //!   between the direction of travel and the obstacle, the worst case over the period is
-//!   `|v| cos(max(0, φ − |w| T))`.
+//!   `|v| cos(max(0, φ − |w| T))` when the robot turns toward the obstacle, `|v| cos φ`
+//!   when it turns away.
+//! - Travel within [`TANGENT_DEADBAND_RAD`] of square to the obstacle does not count as
+//!   closing: a straight line at `φ ≥ 85°` passes the centre at no less than
+//!   `d · sin 85° ≈ 0.996 d` (1.5 mm at the Create clearance), which the margin absorbs.
+//!   Without it, a robot stopped at the clearance and turning to pass tangentially
+//!   approaches 90° only asymptotically and stays blocked.
 //! - Allowed closing speed: `min(√(2 a g), g / T)` for a share `g` of the gap, 0 once
 //!   the gap is gone. Turning in place is never limited, so a blocked robot can always
 //!   turn away.
@@ -17,36 +23,64 @@
 use super::gains::Gains;
 use super::types::{Obstacle, ObstacleKind, Pose};
 
+/// How far from square to the obstacle travel may point and still not count as
+/// closing, rad (5 degrees).
+pub const TANGENT_DEADBAND_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+
 /// Limits `v_mps` for the obstacles around `me`; returns the limited speed (same sign,
 /// never larger in magnitude).
-pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], gains: &Gains, period_s: f64) -> f64 {
+pub fn limit_speed(
+    me: &Pose,
+    v_mps: f64,
+    w_radps: f64,
+    obstacles: &[Obstacle],
+    gains: &Gains,
+    period_s: f64,
+) -> f64 {
     if v_mps == 0.0 {
         return 0.0;
     }
     let travel = me.heading_unit() * v_mps.signum();
-    let turn_rad = w_radps.abs() * period_s;
+    let turn_rad = w_radps * period_s;
     let mut speed = v_mps.abs();
     for o in obstacles {
         let to_obstacle = o.centre_m - me.position_m;
         let centre_distance = to_obstacle.norm();
         let (clearance, share) = match o.kind {
             ObstacleKind::Robot => (2.0 * gains.body_radius_m + gains.safety_margin_m, 0.5),
-            ObstacleKind::Static => (gains.body_radius_m + o.radius_m + gains.safety_margin_m, 1.0),
+            ObstacleKind::Static => (
+                gains.body_radius_m + o.radius_m + gains.safety_margin_m,
+                1.0,
+            ),
         };
         let gap = (centre_distance - clearance) * share;
         if !gap.is_finite() {
             continue;
         }
-        let cos_now = if centre_distance > 1e-12 { travel.dot(&to_obstacle) / centre_distance } else { 1.0 };
-        let angle_now = cos_now.clamp(-1.0, 1.0).acos();
-        let worst_cos = (angle_now - turn_rad).max(0.0).cos();
-        if worst_cos <= 1e-9 {
+        if centre_distance < 1e-12 {
+            speed = 0.0;
+            continue;
+        }
+        // Signed angle from the direction of travel to the obstacle, counter-clockwise.
+        let angle_now = (travel.perp(&to_obstacle)).atan2(travel.dot(&to_obstacle));
+        let turning_toward = angle_now * turn_rad > 0.0;
+        let worst_angle = if turning_toward {
+            (angle_now.abs() - turn_rad.abs()).max(0.0)
+        } else {
+            angle_now.abs()
+        };
+        let worst_cos = (worst_angle + TANGENT_DEADBAND_RAD)
+            .min(std::f64::consts::PI)
+            .cos();
+        if worst_cos <= 0.0 {
             continue;
         }
         let closing_max = if gap <= 0.0 {
             0.0
         } else {
-            (2.0 * gains.max_decel_mps2 * gap).sqrt().min(gap / period_s)
+            (2.0 * gains.max_decel_mps2 * gap)
+                .sqrt()
+                .min(gap / period_s)
         };
         speed = speed.min(closing_max / worst_cos);
     }
@@ -62,21 +96,25 @@ mod tests {
     fn slows_down_in_front_of_a_robot_and_stops_at_the_clearance() {
         let g = Gains::default();
         let me = Pose::new(0.0, 0.0, 0.0);
-        let far = [Obstacle::robot(Vector2::new(5.0, 0.0))];
+        let far = [Obstacle::robot(Vector2::new(5.0, 0.0), Vector2::zeros())];
         assert_eq!(limit_speed(&me, 0.3, 0.0, &far, &g, 0.1), 0.3);
-        let near = [Obstacle::robot(Vector2::new(0.45, 0.0))];
+        let near = [Obstacle::robot(Vector2::new(0.45, 0.0), Vector2::zeros())];
         let v = limit_speed(&me, 0.3, 0.0, &near, &g, 0.1);
         assert!(v < 0.3 && v > 0.0, "{v}");
-        let touching = [Obstacle::robot(Vector2::new(0.38, 0.0))];
+        let touching = [Obstacle::robot(Vector2::new(0.38, 0.0), Vector2::zeros())];
         assert_eq!(limit_speed(&me, 0.3, 0.0, &touching, &g, 0.1), 0.0);
-        assert_eq!(limit_speed(&me, -0.3, 0.0, &touching, &g, 0.1), -0.3, "backing away is free");
+        assert_eq!(
+            limit_speed(&me, -0.3, 0.0, &touching, &g, 0.1),
+            -0.3,
+            "backing away is free"
+        );
     }
 
     #[test]
     fn never_limits_motion_away_or_turning() {
         let g = Gains::default();
         let me = Pose::new(0.0, 0.0, 0.0);
-        let behind = [Obstacle::robot(Vector2::new(-0.36, 0.0))];
+        let behind = [Obstacle::robot(Vector2::new(-0.36, 0.0), Vector2::zeros())];
         assert_eq!(limit_speed(&me, 0.4, 0.0, &behind, &g, 0.1), 0.4);
         assert_eq!(limit_speed(&me, 0.0, 2.0, &behind, &g, 0.1), 0.0);
     }
@@ -85,8 +123,30 @@ mod tests {
     fn a_turn_toward_the_obstacle_counts() {
         let g = Gains::default();
         let me = Pose::new(0.0, 0.0, 0.0);
-        let side = [Obstacle::robot(Vector2::new(0.0, 0.38))];
-        assert_eq!(limit_speed(&me, 0.3, 0.0, &side, &g, 0.1), 0.3, "square to it: not closing");
-        assert_eq!(limit_speed(&me, 0.3, 3.0, &side, &g, 0.1), 0.0, "turning into it: closing");
+        let side = [Obstacle::robot(Vector2::new(0.0, 0.38), Vector2::zeros())];
+        assert_eq!(
+            limit_speed(&me, 0.3, 0.0, &side, &g, 0.1),
+            0.3,
+            "square to it: not closing"
+        );
+        assert_eq!(
+            limit_speed(&me, 0.3, 3.0, &side, &g, 0.1),
+            0.0,
+            "turning into it: closing"
+        );
+        assert_eq!(
+            limit_speed(&me, 0.3, -3.0, &side, &g, 0.1),
+            0.3,
+            "turning away from it: free"
+        );
+        let nearly_square = [Obstacle::robot(
+            Vector2::new(0.38 * 0.06, 0.38),
+            Vector2::zeros(),
+        )];
+        assert_eq!(
+            limit_speed(&me, 0.3, 0.0, &nearly_square, &g, 0.1),
+            0.3,
+            "within the tangent deadband"
+        );
     }
 }

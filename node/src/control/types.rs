@@ -28,7 +28,9 @@ impl Pose {
 
     /// True when every number is finite.
     pub fn is_finite(&self) -> bool {
-        self.position_m.x.is_finite() && self.position_m.y.is_finite() && self.heading_rad.is_finite()
+        self.position_m.x.is_finite()
+            && self.position_m.y.is_finite()
+            && self.heading_rad.is_finite()
     }
 }
 
@@ -86,7 +88,11 @@ pub struct Command {
 impl Command {
     /// Standing still in `mode`.
     pub fn still(mode: Mode) -> Self {
-        Self { v_mps: 0.0, w_radps: 0.0, mode }
+        Self {
+            v_mps: 0.0,
+            w_radps: 0.0,
+            mode,
+        }
     }
 }
 
@@ -120,18 +126,36 @@ pub struct Obstacle {
     /// `r` already allows for robot bodies; the safety layer adds them), the circle's
     /// radius for a static obstacle.
     pub radius_m: f64,
+    /// The obstacle's velocity, m/s, world frame: a heard robot's last commanded
+    /// velocity, a sensed robot's measured one, zero for a static circle.
+    pub velocity_mps: Vector2<f64>,
     /// Robot or static.
     pub kind: ObstacleKind,
 }
 
 impl Obstacle {
-    /// Another robot at `centre_m`.
-    pub fn robot(centre_m: Vector2<f64>) -> Self {
-        Self { centre_m, radius_m: 0.0, kind: ObstacleKind::Robot }
+    /// Another robot at `centre_m` moving at `velocity_mps`.
+    pub fn robot(centre_m: Vector2<f64>, velocity_mps: Vector2<f64>) -> Self {
+        Self {
+            centre_m,
+            radius_m: 0.0,
+            velocity_mps,
+            kind: ObstacleKind::Robot,
+        }
+    }
+
+    /// Another robot at `pose` driving at `speed_mps` along its heading.
+    pub fn robot_at(pose: &Pose, speed_mps: f64) -> Self {
+        Self::robot(pose.position_m, pose.heading_unit() * speed_mps)
     }
 
     /// A static circle.
     pub fn circle(centre_m: Vector2<f64>, radius_m: f64) -> Self {
-        Self { centre_m, radius_m, kind: ObstacleKind::Static }
+        Self {
+            centre_m,
+            radius_m,
+            velocity_mps: Vector2::zeros(),
+            kind: ObstacleKind::Static,
+        }
     }
 }

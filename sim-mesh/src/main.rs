@@ -1,0 +1,86 @@
+//! `sim-mesh`: run a scenario of simulated robots and report.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use sim_mesh::scenario::Scenario;
+use sim_mesh::trace::TraceWriter;
+use sim_mesh::{NoObserver, TickObserver, run};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+
+/// Simulated robot fleets running the mesh-node control law.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario in lockstep and print its metrics.
+    Run {
+        /// Scenario file (TOML, see docs/scenarios.md); the embedded paper-fig4 when
+        /// omitted.
+        scenario: Option<PathBuf>,
+        /// Seed for noise and radio loss, replacing the scenario's.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Simulated time to run, s, replacing the scenario's.
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Write the report as JSON here.
+        #[arg(long, value_name = "FILE.json")]
+        report: Option<PathBuf>,
+        /// Write one CSV row per robot per control tick here: t,id,x,y,theta,v,w,mode.
+        #[arg(long, value_name = "FILE.csv")]
+        trace: Option<PathBuf>,
+    },
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        Cmd::Run {
+            scenario,
+            seed,
+            duration_s,
+            report,
+            trace,
+        } => {
+            let mut sc = match &scenario {
+                Some(path) => Scenario::load(path)?,
+                None => Scenario::default_scenario()?,
+            };
+            if let Some(seed) = seed {
+                sc.seed = seed;
+            }
+            if let Some(d) = duration_s {
+                anyhow::ensure!(
+                    d.is_finite() && d > 0.0,
+                    "--duration-s must be positive, got {d}"
+                );
+                sc.duration_s = d;
+            }
+            let result = match &trace {
+                Some(path) => {
+                    let file = File::create(path)
+                        .with_context(|| format!("cannot create {}", path.display()))?;
+                    let mut writer = TraceWriter::new(BufWriter::new(file))?;
+                    let r = run(&sc, &mut writer as &mut dyn TickObserver);
+                    writer.finish()?;
+                    r
+                }
+                None => run(&sc, &mut NoObserver),
+            };
+            let result = result.map_err(|e| anyhow::anyhow!(e))?;
+            print!("{result}");
+            if let Some(path) = &report {
+                let json = serde_json::to_string_pretty(&result)?;
+                std::fs::write(path, json + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,310 @@
+//! The lockstep runner: every robot's controller ticks on one simulated clock, with the
+//! graph source in place of the network.
+//!
+//! Each control tick at `t = k·T`:
+//! 1. formations due by `t` are applied to every controller (revision = position in the
+//!    file, from 1), as an operator's command would be;
+//! 2. the fleet metrics are sampled on the true poses;
+//! 3. each robot measures its pose (plus seeded noise) and publishes its state: that
+//!    pose and the command it issued on the previous tick;
+//! 4. each robot's neighbour table gets the graph's links as reachability and the
+//!    linked robots' states (each lost with the radio's loss probability); its range
+//!    sensor sees every robot within the sensing radius `R` (true positions), as
+//!    obstacles only;
+//! 5. every controller steps (all from the same snapshot, so the robots' order does not
+//!    matter), and the commands are held for `T` while the unicycles are integrated in
+//!    steps of `dt`, checking separation and collisions at every step.
+
+use crate::graph::GraphSource;
+use crate::report::{ConvergenceTracker, FinalPose, FormationReport, Report};
+use crate::scenario::{Graph, Scenario};
+use crate::world::integrate;
+use mesh_node::control::{Command, Mode, Objective, Obstacle};
+use mesh_node::controller::{ControllerConfig, Formation};
+use mesh_node::metrics::{formation_error_m, heading_spread_rad, min_separation_m};
+use mesh_node::neighbours::PeerState;
+use mesh_node::spatial::Grid;
+use mesh_node::{Controller, Pose, RobotId};
+use nalgebra::Vector2;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use std::collections::BTreeSet;
+
+/// An observer's failure (e.g. the trace file could not be written); it ends the run.
+pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
+
+/// What one control tick looked like, for traces and viewers.
+#[derive(Debug, Clone, Copy)]
+pub struct TickView<'a> {
+    /// Tick index from 0.
+    pub step: u64,
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// Robot ids, by index.
+    pub ids: &'a [RobotId],
+    /// True poses at `t_s`, by index.
+    pub poses: &'a [Pose],
+    /// Commands issued at `t_s`, held until the next tick.
+    pub commands: &'a [Command],
+    /// Each robot's graph links this tick, by index.
+    pub links: &'a [Vec<usize>],
+    /// The formation in force.
+    pub formation_rev: u64,
+    /// Its objective.
+    pub objective: Objective,
+    /// Its offsets, by index.
+    pub offsets_m: &'a [Vector2<f64>],
+    /// Formation error now (formation objective), m.
+    pub formation_error_m: Option<f64>,
+    /// Heading spread now, rad.
+    pub heading_spread_rad: f64,
+    /// Smallest centre distance now, m.
+    pub min_separation_m: Option<f64>,
+}
+
+/// Something that watches a run tick by tick.
+pub trait TickObserver {
+    /// Called once per control tick, after the controllers stepped.
+    fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError>;
+}
+
+/// An observer that watches nothing.
+pub struct NoObserver;
+
+impl TickObserver for NoObserver {
+    fn on_tick(&mut self, _: &TickView<'_>) -> Result<(), ObserverError> {
+        Ok(())
+    }
+}
+
+/// Runs `scenario` to its end in lockstep and reports.
+pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Report, ObserverError> {
+    let n = scenario.robots.len();
+    let period_s = scenario.control_period_s;
+    let ticks = ((scenario.duration_s / period_s).round() as u64).max(1);
+    let substeps = ((period_s / scenario.integration_step_s).round() as usize).max(1);
+    let dt_s = period_s / substeps as f64;
+    let gains = scenario.gains;
+    let contact_m = 2.0 * gains.body_radius_m;
+    let loss_probability = match scenario.graph {
+        Graph::Radio {
+            loss_probability, ..
+        } => loss_probability,
+        _ => 0.0,
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed);
+    let position_noise = Normal::new(0.0, scenario.position_stddev_m).ok();
+    let heading_noise = Normal::new(0.0, scenario.heading_stddev_rad).ok();
+
+    let config = ControllerConfig {
+        gains,
+        drive: scenario.drive,
+        ..ControllerConfig::with_period(period_s)
+    };
+    let statics: Vec<Obstacle> = scenario
+        .obstacles
+        .iter()
+        .map(|(c, r)| Obstacle::circle(*c, *r))
+        .collect();
+    let ids: Vec<RobotId> = scenario.robots.iter().map(|r| r.id).collect();
+    let mut controllers: Vec<Controller> = ids
+        .iter()
+        .map(|id| {
+            let mut c = Controller::new(*id, config);
+            c.set_static_obstacles(statics.clone());
+            c
+        })
+        .collect();
+    let mut poses: Vec<Pose> = scenario
+        .robots
+        .iter()
+        .map(|r| Pose::new(r.start_m.x, r.start_m.y, r.start_heading_rad))
+        .collect();
+    let mut positions: Vec<Vector2<f64>> = poses.iter().map(|p| p.position_m).collect();
+    let mut measured = poses.clone();
+    let mut commands = vec![Command::still(Mode::Hold); n];
+    let mut graph = GraphSource::new(&scenario.graph, n);
+    let mut grid = Grid::default();
+    let mut link_ids: Vec<RobotId> = Vec::new();
+
+    let mut next_formation = 0usize;
+    let mut segments: Vec<FormationReport> = Vec::new();
+    let mut overall = ConvergenceTracker::default();
+    let mut segment = ConvergenceTracker::default();
+    let mut min_separation: Option<f64> = None;
+    let mut in_contact: BTreeSet<(usize, usize)> = BTreeSet::new();
+    let mut collisions = 0u64;
+    let mut avoid_ticks = 0u64;
+    let mut last_metrics = (None, 0.0);
+
+    grid.rebuild(&positions, gains.sensing_radius_m);
+    min_separation = min_of(min_separation, min_separation_m(&positions, &grid));
+
+    for k in 0..=ticks {
+        let t_s = k as f64 * period_s;
+        while next_formation < scenario.formations.len()
+            && scenario.formations[next_formation].at_s <= t_s + 1e-9
+        {
+            if let Some(done) = segments.last_mut() {
+                done.converged_at_s = segment.since_s();
+            }
+            let change = &scenario.formations[next_formation];
+            let rev = next_formation as u64 + 1;
+            let formation = Formation {
+                rev,
+                objective: change.objective,
+                offsets_m: ids
+                    .iter()
+                    .copied()
+                    .zip(change.offsets_m.iter().copied())
+                    .collect(),
+            };
+            for c in &mut controllers {
+                c.apply_formation(formation.clone());
+            }
+            segments.push(FormationReport {
+                rev,
+                objective: change.objective,
+                from_s: t_s,
+                converged_at_s: None,
+            });
+            segment = ConvergenceTracker::default();
+            next_formation += 1;
+        }
+        let current = &scenario.formations[next_formation - 1];
+        let formation_error = match current.objective {
+            Objective::Formation => formation_error_m(&poses, &current.offsets_m),
+            Objective::Heading => None,
+        };
+        let spread = heading_spread_rad(&poses);
+        let converged = ConvergenceTracker::is_converged(formation_error, spread);
+        overall.observe(t_s, converged);
+        segment.observe(t_s, converged);
+        last_metrics = (formation_error, spread);
+        if k == ticks {
+            break;
+        }
+
+        for (m, p) in measured.iter_mut().zip(&poses) {
+            *m = *p;
+            if let Some(noise) = position_noise {
+                m.position_m.x += noise.sample(&mut rng);
+                m.position_m.y += noise.sample(&mut rng);
+            }
+            if let Some(noise) = heading_noise {
+                m.heading_rad =
+                    mesh_node::control::angle::wrap(m.heading_rad + noise.sample(&mut rng));
+            }
+        }
+        let published: Vec<PeerState> = measured
+            .iter()
+            .zip(&commands)
+            .map(|(pose, cmd)| PeerState {
+                pose: *pose,
+                commanded_speed_mps: cmd.v_mps,
+                commanded_turn_radps: cmd.w_radps,
+                mode: cmd.mode,
+                formation_rev: segments.len() as u64,
+            })
+            .collect();
+        let links = graph.links_at(t_s, &positions);
+        grid.rebuild(&positions, gains.sensing_radius_m);
+        for (i, c) in controllers.iter_mut().enumerate() {
+            link_ids.clear();
+            link_ids.extend(links[i].iter().map(|&j| ids[j]));
+            let table = c.table_mut();
+            table.set_reachable_exactly(&link_ids);
+            for &j in &links[i] {
+                if loss_probability == 0.0 || rng.random::<f64>() >= loss_probability {
+                    table.record(ids[j], published[j], t_s);
+                }
+            }
+            let mut sensed: Vec<Obstacle> = Vec::new();
+            grid.for_each_within(&positions, positions[i], gains.sensing_radius_m, |j, _| {
+                if j != i {
+                    sensed.push(Obstacle::robot_at(&poses[j], commands[j].v_mps));
+                }
+            });
+            c.set_sensed_robots(sensed);
+        }
+        for (i, c) in controllers.iter_mut().enumerate() {
+            commands[i] = c.step(t_s, measured[i]);
+            if commands[i].mode == Mode::Avoid {
+                avoid_ticks += 1;
+            }
+        }
+        observer.on_tick(&TickView {
+            step: k,
+            t_s,
+            ids: &ids,
+            poses: &poses,
+            commands: &commands,
+            links,
+            formation_rev: segments.len() as u64,
+            objective: current.objective,
+            offsets_m: &current.offsets_m,
+            formation_error_m: formation_error,
+            heading_spread_rad: spread,
+            min_separation_m: min_separation_m(&positions, &grid),
+        })?;
+
+        for _ in 0..substeps {
+            for ((pose, p), cmd) in poses.iter_mut().zip(&mut positions).zip(&commands) {
+                integrate(pose, cmd.v_mps, cmd.w_radps, dt_s);
+                *p = pose.position_m;
+            }
+            grid.rebuild(&positions, gains.sensing_radius_m);
+            let closest = min_separation_m(&positions, &grid);
+            min_separation = min_of(min_separation, closest);
+            if closest.is_some_and(|d| d < contact_m) || !in_contact.is_empty() {
+                let mut now_touching = BTreeSet::new();
+                for (i, p) in positions.iter().enumerate() {
+                    grid.for_each_within(&positions, *p, contact_m, |j, d| {
+                        if j > i && d < contact_m {
+                            now_touching.insert((i, j));
+                        }
+                    });
+                }
+                collisions += now_touching.difference(&in_contact).count() as u64;
+                in_contact = now_touching;
+            }
+        }
+    }
+    if let Some(done) = segments.last_mut() {
+        done.converged_at_s = segment.since_s();
+    }
+
+    Ok(Report {
+        scenario: scenario.name.clone(),
+        seed: scenario.seed,
+        robots: n,
+        duration_s: ticks as f64 * period_s,
+        control_period_s: period_s,
+        ticks,
+        converged_at_s: overall.since_s(),
+        final_formation_error_m: last_metrics.0,
+        final_heading_spread_rad: last_metrics.1,
+        min_separation_m: min_separation,
+        collisions,
+        avoidance_time_fraction: avoid_ticks as f64 / (ticks as f64 * n as f64),
+        formations: segments,
+        final_poses: ids
+            .iter()
+            .zip(&poses)
+            .map(|(id, p)| FinalPose {
+                id: id.to_string(),
+                x_m: p.position_m.x,
+                y_m: p.position_m.y,
+                theta_rad: p.heading_rad,
+            })
+            .collect(),
+    })
+}
+
+fn min_of(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.min(b)),
+        (a, b) => a.or(b),
+    }
+}

@@ -60,7 +60,8 @@ impl RobotId {
 
 impl Ord for RobotId {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.as_str().cmp(other.as_str())
+        // ASCII only, so byte order is text order.
+        self.bytes[..usize::from(self.len)].cmp(&other.bytes[..usize::from(other.len)])
     }
 }
 

@@ -9,6 +9,7 @@
 //!
 //! It must not know how a node talks to the network or how a run is drawn.
 
+pub mod bench;
 pub mod graph;
 pub mod report;
 pub mod run;

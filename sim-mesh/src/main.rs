@@ -37,6 +37,22 @@ enum Cmd {
         #[arg(long, value_name = "FILE.csv")]
         trace: Option<PathBuf>,
     },
+    /// Measure lockstep throughput on generated fleets (radio range, about six
+    /// neighbours each, avoidance on) and print a table; release builds only make sense.
+    Bench {
+        /// Fleet sizes, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "10,100,1000")]
+        robots: Vec<usize>,
+        /// Control ticks per run.
+        #[arg(long, default_value_t = 100)]
+        ticks: u64,
+        /// Runs per size (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+        /// Write the rows as JSON here too.
+        #[arg(long, value_name = "FILE.json")]
+        json: Option<PathBuf>,
+    },
 }
 
 fn main() -> anyhow::Result<()> {
@@ -78,6 +94,20 @@ fn main() -> anyhow::Result<()> {
             if let Some(path) = &report {
                 let json = serde_json::to_string_pretty(&result)?;
                 std::fs::write(path, json + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            Ok(())
+        }
+        Cmd::Bench { robots, ticks, repeats, json } => {
+            anyhow::ensure!(ticks > 0 && repeats > 0, "--ticks and --repeats must be positive");
+            let mut rows = Vec::with_capacity(robots.len());
+            for n in robots {
+                anyhow::ensure!(n > 0, "--robots sizes must be positive");
+                rows.push(sim_mesh::bench::measure(n, ticks, repeats).map_err(|e| anyhow::anyhow!(e))?);
+            }
+            print!("{}", sim_mesh::bench::table(&rows));
+            if let Some(path) = &json {
+                std::fs::write(path, serde_json::to_string_pretty(&rows)? + "\n")
                     .with_context(|| format!("cannot write {}", path.display()))?;
             }
             Ok(())

@@ -132,14 +132,15 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
     let mut segments: Vec<FormationReport> = Vec::new();
     let mut overall = ConvergenceTracker::default();
     let mut segment = ConvergenceTracker::default();
-    let mut min_separation: Option<f64> = None;
+    let mut min_separation: Option<f64>;
     let mut in_contact: BTreeSet<(usize, usize)> = BTreeSet::new();
     let mut collisions = 0u64;
     let mut avoid_ticks = 0u64;
     let mut last_metrics = (None, 0.0);
 
     grid.rebuild(&positions, gains.sensing_radius_m);
-    min_separation = min_of(min_separation, min_separation_m(&positions, &grid));
+    let mut closest_now = min_separation_m(&positions, &grid);
+    min_separation = closest_now;
 
     for k in 0..=ticks {
         let t_s = k as f64 * period_s;
@@ -246,7 +247,7 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
             offsets_m: &current.offsets_m,
             formation_error_m: formation_error,
             heading_spread_rad: spread,
-            min_separation_m: min_separation_m(&positions, &grid),
+            min_separation_m: closest_now,
         })?;
 
         for _ in 0..substeps {
@@ -255,9 +256,9 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 *p = pose.position_m;
             }
             grid.rebuild(&positions, gains.sensing_radius_m);
-            let closest = min_separation_m(&positions, &grid);
-            min_separation = min_of(min_separation, closest);
-            if closest.is_some_and(|d| d < contact_m) || !in_contact.is_empty() {
+            closest_now = min_separation_m(&positions, &grid);
+            min_separation = min_of(min_separation, closest_now);
+            if closest_now.is_some_and(|d| d < contact_m) || !in_contact.is_empty() {
                 let mut now_touching = BTreeSet::new();
                 for (i, p) in positions.iter().enumerate() {
                     grid.for_each_within(&positions, *p, contact_m, |j, d| {

@@ -571,3 +571,116 @@ fn check_connected(
         )),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+        [graph]
+        kind = "fixed"
+        edges = [["a", "b"]]
+        [[robots]]
+        id = "a"
+        x_m = 0.0
+        y_m = 0.0
+        [[robots]]
+        id = "b"
+        x_m = 1.0
+        y_m = 0.0
+        [[formations]]
+        at_s = 0.0
+        offsets_m = { a = [0.0, 0.0], b = [1.0, 0.0] }
+    "#;
+
+    fn error_of(text: &str) -> String {
+        match Scenario::parse(text, "t") {
+            Ok(_) => panic!("accepted:\n{text}"),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn the_good_file_loads_with_defaults() {
+        let s = Scenario::parse(GOOD, "t").unwrap();
+        assert_eq!(s.name, "t");
+        assert_eq!(s.duration_s, 60.0);
+        assert_eq!(s.graph, Graph::Fixed(vec![(0, 1)]));
+        assert_eq!(s.gains, Gains::default());
+    }
+
+    #[test]
+    fn shipped_scenarios_and_the_default_load() {
+        Scenario::default_scenario().unwrap();
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+        let mut n = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            Scenario::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            n += 1;
+        }
+        assert!(n >= 4);
+    }
+
+    #[test]
+    fn unknown_fields_are_named() {
+        let e = error_of(&GOOD.replace("x_m = 1.0", "x_m = 1.0\nspeed = 3"));
+        assert!(e.contains("unknown field `speed`"), "{e}");
+        let e = error_of(&format!("durration_s = 5\n{GOOD}"));
+        assert!(e.contains("durration_s"), "{e}");
+        let e = error_of(&GOOD.replace("[graph]", "[gains]\nk_z = 1.0\n[graph]"));
+        assert!(e.contains("k_z"), "{e}");
+    }
+
+    #[test]
+    fn wrong_types_are_named() {
+        let e = error_of(&GOOD.replace("x_m = 1.0", "x_m = \"one\""));
+        assert!(e.contains("x_m") || e.contains("line"), "{e}");
+    }
+
+    #[test]
+    fn negative_radius_is_named() {
+        let e = error_of(&format!("{GOOD}\n[[obstacles]]\nx_m = 0.0\ny_m = 3.0\nradius_m = 1.0\n[[obstacles]]\nx_m = 0.0\ny_m = 3.0\nradius_m = -0.5\n"));
+        assert_eq!(e, "obstacles[1].radius_m: must be positive, got -0.5");
+        let e = error_of(&GOOD.replace("[graph]", "[gains]\nsensing_radius_m = -2.0\n[graph]"));
+        assert!(e.starts_with("gains.sensing_radius_m:"), "{e}");
+    }
+
+    #[test]
+    fn a_disconnected_fixed_graph_is_refused_unless_allowed() {
+        let three = GOOD.replace(
+            "[[formations]]",
+            "[[robots]]\nid = \"c\"\nx_m = 3.0\ny_m = 0.0\n[[formations]]",
+        )
+        .replace("b = [1.0, 0.0] }", "b = [1.0, 0.0], c = [2.0, 0.0] }");
+        let e = error_of(&three);
+        assert!(e.starts_with("graph.edges: the graph is not connected"), "{e}");
+        assert!(e.contains("\"c\""), "names the unreachable robot: {e}");
+        let allowed = three.replace("edges = [[\"a\", \"b\"]]", "edges = [[\"a\", \"b\"]]\nrequire_connected = false");
+        Scenario::parse(&allowed, "t").unwrap();
+    }
+
+    #[test]
+    fn duplicate_and_bad_ids_are_named() {
+        let e = error_of(&GOOD.replace("id = \"b\"", "id = \"a\""));
+        assert_eq!(e, "robots[1].id: duplicate id \"a\"");
+        let e = error_of(&GOOD.replace("id = \"b\"", "id = \"b/2\""));
+        assert!(e.starts_with("robots[1].id:"), "{e}");
+        let e = error_of(&GOOD.replace("[\"a\", \"b\"]", "[\"a\", \"zz\"]"));
+        assert_eq!(e, "graph.edges[0][1]: no robot has id \"zz\"");
+    }
+
+    #[test]
+    fn formations_must_place_every_robot_and_start_at_zero() {
+        let e = error_of(&GOOD.replace(", b = [1.0, 0.0]", ""));
+        assert_eq!(e, "formations[0].offsets_m: robot \"b\" has no offset");
+        let e = error_of(&GOOD.replace("at_s = 0.0", "at_s = 2.0"));
+        assert!(e.starts_with("formations[0].at_s:"), "{e}");
+    }
+
+    #[test]
+    fn integration_step_cannot_exceed_the_control_period() {
+        let e = error_of(&format!("integration_step_s = 0.5\n{GOOD}"));
+        assert!(e.starts_with("integration_step_s:"), "{e}");
+    }
+}

@@ -1,0 +1,110 @@
+//! `sim-mesh bench`: lockstep throughput on a generated fleet.
+//!
+//! N robots start on a jittered square lattice whose spacing gives about six robots
+//! within the radio range (`spacing = range · sqrt(π/6)`), with random headings, and
+//! must reach the lattice itself as their formation (so every robot moves, and avoidance
+//! is live). Each size runs `ticks` control ticks, `repeats` times; the figure is
+//! robot-control-steps per second (robots × ticks / wall time of the run, set-up
+//! excluded), reported as the median with the min-max spread.
+
+use crate::run::{run, NoObserver};
+use crate::scenario::{FormationChange, Graph, Robot, Scenario};
+use mesh_node::control::{DriveLimits, Gains, Objective};
+use mesh_node::RobotId;
+use nalgebra::Vector2;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Radio range of the generated fleet, m.
+pub const RADIO_RANGE_M: f64 = 2.0;
+
+/// One size's measurement.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    /// Robots in the fleet.
+    pub robots: usize,
+    /// Control ticks per run.
+    pub ticks: u64,
+    /// Runs measured.
+    pub repeats: usize,
+    /// Median robot-control-steps per second.
+    pub steps_per_s_median: f64,
+    /// Slowest run's robot-control-steps per second.
+    pub steps_per_s_min: f64,
+    /// Fastest run's robot-control-steps per second.
+    pub steps_per_s_max: f64,
+    /// Median nanoseconds per robot-step (including integration and metrics).
+    pub ns_per_robot_step_median: f64,
+}
+
+/// A fleet of `robots` as described in the module docs, seeded.
+pub fn fleet(robots: usize, ticks: u64, seed: u64) -> Scenario {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let spacing_m = RADIO_RANGE_M * (std::f64::consts::PI / 6.0).sqrt();
+    let side = (robots as f64).sqrt().ceil() as usize;
+    let mut members = Vec::with_capacity(robots);
+    let mut offsets_m = Vec::with_capacity(robots);
+    for k in 0..robots {
+        let slot = Vector2::new((k % side) as f64, (k / side) as f64) * spacing_m;
+        let jitter = Vector2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)) * spacing_m;
+        let id = RobotId::new(&format!("b{k}")).unwrap_or_else(|_| unreachable!("b<number> is a valid id"));
+        members.push(Robot {
+            id,
+            start_m: slot + jitter,
+            start_heading_rad: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+        });
+        offsets_m.push(slot);
+    }
+    Scenario {
+        name: format!("bench-{robots}"),
+        duration_s: ticks as f64 * 0.1,
+        control_period_s: 0.1,
+        integration_step_s: 0.1,
+        seed,
+        gains: Gains::default(),
+        drive: DriveLimits::default(),
+        robots: members,
+        graph: Graph::Radio { range_m: RADIO_RANGE_M, loss_probability: 0.0 },
+        formations: vec![FormationChange { at_s: 0.0, objective: Objective::Formation, offsets_m }],
+        obstacles: Vec::new(),
+        position_stddev_m: 0.0,
+        heading_stddev_rad: 0.0,
+    }
+}
+
+/// Measures one size.
+pub fn measure(robots: usize, ticks: u64, repeats: usize) -> Result<BenchRow, crate::run::ObserverError> {
+    let scenario = fleet(robots, ticks, 1);
+    let mut rates = Vec::with_capacity(repeats);
+    for _ in 0..repeats.max(1) {
+        let started = Instant::now();
+        let report = run(&scenario, &mut NoObserver)?;
+        let wall_s = started.elapsed().as_secs_f64();
+        rates.push((report.robots as f64 * report.ticks as f64) / wall_s);
+    }
+    rates.sort_by(f64::total_cmp);
+    let median = rates[rates.len() / 2];
+    Ok(BenchRow {
+        robots,
+        ticks,
+        repeats: rates.len(),
+        steps_per_s_median: median,
+        steps_per_s_min: rates[0],
+        steps_per_s_max: rates[rates.len() - 1],
+        ns_per_robot_step_median: 1e9 / median,
+    })
+}
+
+/// The table printed for a set of rows.
+pub fn table(rows: &[BenchRow]) -> String {
+    let mut out = String::from("robots  ticks  runs  robot-steps/s (median)  spread (min..max)        ns/robot-step\n");
+    for r in rows {
+        out += &format!(
+            "{:>6}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}\n",
+            r.robots, r.ticks, r.repeats, r.steps_per_s_median, r.steps_per_s_min, r.steps_per_s_max, r.ns_per_robot_step_median
+        );
+    }
+    out
+}

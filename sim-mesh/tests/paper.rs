@@ -1,0 +1,139 @@
+//! The paper's scenarios, run in lockstep: each must converge and never collide.
+
+use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
+use sim_mesh::run::{ObserverError, TickObserver, TickView};
+use sim_mesh::{run, NoObserver, Report, Scenario};
+use std::path::PathBuf;
+
+fn scenario(name: &str) -> Scenario {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
+    Scenario::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn assert_converged_without_collisions(r: &Report) {
+    assert!(r.converged_at_s.is_some(), "{} never converged:\n{r}", r.scenario);
+    assert!(r.final_heading_spread_rad < CONVERGED_HEADING_SPREAD_RAD, "{r}");
+    if let Some(e) = r.final_formation_error_m {
+        assert!(e < CONVERGED_FORMATION_ERROR_M, "{r}");
+    }
+    assert_eq!(r.collisions, 0, "{r}");
+    let contact_m = 2.0 * 0.17;
+    assert!(r.min_separation_m.is_none_or(|d| d >= contact_m), "{r}");
+}
+
+#[test]
+fn fig4_converges_after_avoiding() {
+    let r = run(&scenario("paper-fig4"), &mut NoObserver).unwrap();
+    assert_converged_without_collisions(&r);
+    assert!(r.avoidance_time_fraction > 0.0, "paths cross, so avoidance must trigger:\n{r}");
+    assert_eq!(r.robots, 7);
+}
+
+#[test]
+fn fig7_converges_to_the_pentagon_then_again_to_the_line() {
+    let r = run(&scenario("paper-fig7"), &mut NoObserver).unwrap();
+    assert_converged_without_collisions(&r);
+    assert_eq!(r.formations.len(), 2, "{r}");
+    let (pentagon, line) = (&r.formations[0], &r.formations[1]);
+    assert!(pentagon.converged_at_s.is_some_and(|t| t < line.from_s), "pentagon before the switch:\n{r}");
+    assert!((line.from_s - 15.0).abs() < 1e-9);
+    assert!(line.converged_at_s.is_some(), "re-converges to the line:\n{r}");
+}
+
+#[test]
+fn fig12_converges_with_create_bodies() {
+    let r = run(&scenario("paper-fig12"), &mut NoObserver).unwrap();
+    assert_converged_without_collisions(&r);
+    assert_eq!(r.robots, 4);
+}
+
+#[test]
+fn heading_only_agrees_from_headings_all_round_the_circle() {
+    let sc = scenario("heading-only");
+    let r = run(&sc, &mut NoObserver).unwrap();
+    assert_converged_without_collisions(&r);
+    assert!(r.final_formation_error_m.is_none(), "no formation under the heading objective");
+    for (start, end) in sc.robots.iter().zip(&r.final_poses) {
+        let moved = ((start.start_m.x - end.x_m).powi(2) + (start.start_m.y - end.y_m).powi(2)).sqrt();
+        assert!(moved < 1e-9, "heading-only consensus turns in place, {} moved {moved} m", end.id);
+    }
+}
+
+/// Watches every robot's heading on every tick.
+struct HeadingWatch {
+    min_abs_heading_rad: f64,
+}
+
+impl TickObserver for HeadingWatch {
+    fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
+        for p in view.poses {
+            self.min_abs_heading_rad = self.min_abs_heading_rad.min(p.heading_rad.abs());
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn headings_straddling_pi_meet_near_pi_the_short_way() {
+    let text = r#"
+        duration_s = 20.0
+        [graph]
+        kind = "fixed"
+        edges = [["a", "b"], ["b", "c"], ["c", "d"]]
+        [[robots]]
+        id = "a"
+        x_m = 0.0
+        y_m = 0.0
+        heading_deg = 170.0
+        [[robots]]
+        id = "b"
+        x_m = 1.0
+        y_m = 0.0
+        heading_deg = -170.0
+        [[robots]]
+        id = "c"
+        x_m = 2.0
+        y_m = 0.0
+        heading_deg = 175.0
+        [[robots]]
+        id = "d"
+        x_m = 3.0
+        y_m = 0.0
+        heading_deg = -165.0
+        [[formations]]
+        at_s = 0.0
+        objective = "heading"
+    "#;
+    let sc = Scenario::parse(text, "straddle").unwrap();
+    let mut watch = HeadingWatch { min_abs_heading_rad: f64::INFINITY };
+    let r = run(&sc, &mut watch).unwrap();
+    assert!(r.converged_at_s.is_some(), "{r}");
+    for p in &r.final_poses {
+        let off_pi = std::f64::consts::PI - p.theta_rad.abs();
+        assert!(off_pi < 10f64.to_radians(), "{} ends at {} deg, not near 180", p.id, p.theta_rad.to_degrees());
+    }
+    // Turning the long way round would sweep through 0; the short way stays beyond 160 deg.
+    assert!(watch.min_abs_heading_rad > 160f64.to_radians(), "a robot swung to {} deg", watch.min_abs_heading_rad.to_degrees());
+}
+
+#[test]
+fn same_scenario_and_seed_give_identical_reports() {
+    let mut sc = scenario("paper-fig12");
+    sc.position_stddev_m = 0.005;
+    sc.heading_stddev_rad = 0.005;
+    sc.duration_s = 10.0;
+    let a = serde_json::to_string(&run(&sc, &mut NoObserver).unwrap()).unwrap();
+    let b = serde_json::to_string(&run(&sc, &mut NoObserver).unwrap()).unwrap();
+    assert_eq!(a, b);
+    sc.seed += 1;
+    let c = serde_json::to_string(&run(&sc, &mut NoObserver).unwrap()).unwrap();
+    assert_ne!(a, c, "the seed drives the noise");
+}
+
+#[test]
+fn radio_range_graph_with_loss_converges() {
+    let mut sc = scenario("paper-fig12");
+    sc.graph = sim_mesh::scenario::Graph::Radio { range_m: 5.0, loss_probability: 0.3 };
+    let r = run(&sc, &mut NoObserver).unwrap();
+    assert_converged_without_collisions(&r);
+}

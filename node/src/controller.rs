@@ -3,8 +3,7 @@
 //! for the drive, remember the command.
 
 use crate::control::{
-    Command, DriveLimits, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose,
-    command, wheels,
+    Command, DriveLimits, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command, wheels,
 };
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
@@ -62,6 +61,7 @@ pub struct Controller {
     stopped: bool,
     static_obstacles: Vec<Obstacle>,
     sensed_robots: Vec<Obstacle>,
+    rejected_obstacles: u64,
     neighbours: Vec<Neighbour>,
     obstacles: Vec<Obstacle>,
 }
@@ -79,6 +79,7 @@ impl Controller {
             stopped: false,
             static_obstacles: Vec::new(),
             sensed_robots: Vec::new(),
+            rejected_obstacles: 0,
             neighbours: Vec::new(),
             obstacles: Vec::new(),
         }
@@ -94,13 +95,17 @@ impl Controller {
         &self.config
     }
 
-    /// Applies `formation` if its revision is higher than the one held; returns whether
-    /// it was applied.
+    /// Applies `formation` if its revision is higher than the one held and every offset
+    /// is finite; returns whether it was applied. A new formation restarts the law's
+    /// memory (bump timer, avoidance latch), so the fleet drives at the feed-forward peak
+    /// again until it has re-formed.
     pub fn apply_formation(&mut self, formation: Formation) -> bool {
-        if formation.rev <= self.formation.rev {
+        let finite = formation.offsets_m.values().all(|o| o.x.is_finite() && o.y.is_finite());
+        if formation.rev <= self.formation.rev || !finite {
             return false;
         }
         self.formation = formation;
+        self.law_state = LawState::default();
         true
     }
 
@@ -114,16 +119,32 @@ impl Controller {
         self.stopped = stopped;
     }
 
-    /// The static obstacles of the environment this robot knows of.
+    /// The static obstacles of the environment this robot knows of; any with a
+    /// non-finite number is dropped (and counted in [`Controller::rejected_obstacles`]).
     pub fn set_static_obstacles(&mut self, obstacles: Vec<Obstacle>) {
         self.static_obstacles = obstacles;
+        let before = self.static_obstacles.len();
+        self.static_obstacles.retain(obstacle_is_finite);
+        self.rejected_obstacles += (before - self.static_obstacles.len()) as u64;
+    }
+
+    /// How many obstacles were dropped for a non-finite number.
+    pub fn rejected_obstacles(&self) -> u64 {
+        self.rejected_obstacles
     }
 
     /// Robots an on-board range sensor sees this tick; they count as obstacles beside
-    /// the robots heard on the network, until replaced.
+    /// the robots heard on the network, until replaced. Any with a non-finite number is
+    /// dropped and counted.
     pub fn set_sensed_robots(&mut self, robots: impl IntoIterator<Item = Obstacle>) {
         self.sensed_robots.clear();
-        self.sensed_robots.extend(robots);
+        for o in robots {
+            if obstacle_is_finite(&o) {
+                self.sensed_robots.push(o);
+            } else {
+                self.rejected_obstacles += 1;
+            }
+        }
     }
 
     /// The neighbour table, to read.
@@ -170,9 +191,7 @@ impl Controller {
         self.obstacles.extend(
             self.table
                 .heard(now_s)
-                .filter(|(id, s)| {
-                    *id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m
-                })
+                .filter(|(id, s)| *id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m)
                 .map(|(_, s)| Obstacle::robot_at(&s.pose, s.commanded_speed_mps)),
         );
         self.obstacles.extend_from_slice(&self.sensed_robots);
@@ -199,15 +218,24 @@ impl Controller {
                     t_s: now_s,
                     period_s: self.config.period_s,
                 };
-                wheels::saturate(
-                    command(&input, &mut self.law_state, gains),
-                    &self.config.drive,
-                )
+                wheels::saturate(command(&input, &mut self.law_state, gains), &self.config.drive)
             }
         };
         self.last = cmd;
         cmd
     }
+}
+
+fn obstacle_is_finite(o: &Obstacle) -> bool {
+    [
+        o.centre_m.x,
+        o.centre_m.y,
+        o.radius_m,
+        o.velocity_mps.x,
+        o.velocity_mps.y,
+    ]
+    .iter()
+    .all(|v| v.is_finite())
 }
 
 #[cfg(test)]
@@ -223,12 +251,9 @@ mod tests {
         Formation {
             rev,
             objective: Objective::Formation,
-            offsets_m: [
-                (id("a"), Vector2::new(0.0, 0.0)),
-                (id("b"), Vector2::new(1.0, 0.0)),
-            ]
-            .into_iter()
-            .collect(),
+            offsets_m: [(id("a"), Vector2::new(0.0, 0.0)), (id("b"), Vector2::new(1.0, 0.0))]
+                .into_iter()
+                .collect(),
         }
     }
 
@@ -258,26 +283,28 @@ mod tests {
         let cmd = c.step(0.0, Pose::new(0.0, 0.0, 0.0));
         assert_eq!(cmd.mode, Mode::Formation);
         assert!(cmd.v_mps > 0.0);
-        assert!(
-            cmd.v_mps <= c.config().drive.max_wheel_speed_mps + 1e-12,
-            "saturated"
-        );
+        assert!(cmd.v_mps <= c.config().drive.max_wheel_speed_mps + 1e-12, "saturated");
         c.set_stopped(true);
-        assert_eq!(
-            c.step(0.1, Pose::new(0.0, 0.0, 0.0)),
-            Command::still(Mode::Stopped)
-        );
+        assert_eq!(c.step(0.1, Pose::new(0.0, 0.0, 0.0)), Command::still(Mode::Stopped));
         c.set_stopped(false);
         assert_eq!(c.step(0.2, Pose::new(0.0, 0.0, 0.0)).mode, Mode::Formation);
+    }
+
+    #[test]
+    fn non_finite_obstacles_and_offsets_are_refused() {
+        let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
+        let mut bad = formation(1);
+        bad.offsets_m.insert(id("b"), Vector2::new(f64::NAN, 0.0));
+        assert!(!c.apply_formation(bad));
+        c.set_static_obstacles(vec![Obstacle::circle(Vector2::new(1.0, 0.0), f64::NAN)]);
+        c.set_sensed_robots([Obstacle::robot(Vector2::new(f64::INFINITY, 0.0), Vector2::zeros())]);
+        assert_eq!(c.rejected_obstacles(), 2);
     }
 
     #[test]
     fn a_robot_outside_the_formation_holds() {
         let mut c = Controller::new(id("z"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));
-        assert_eq!(
-            c.step(0.0, Pose::new(0.0, 0.0, 0.0)),
-            Command::still(Mode::Hold)
-        );
+        assert_eq!(c.step(0.0, Pose::new(0.0, 0.0, 0.0)), Command::still(Mode::Hold));
     }
 }

@@ -117,10 +117,7 @@ mod tests {
     #[test]
     fn rejects_what_the_wire_forbids() {
         assert_eq!(RobotId::new(""), Err(IdError::Empty));
-        assert!(matches!(
-            RobotId::new(&"x".repeat(33)),
-            Err(IdError::TooLong(_))
-        ));
+        assert!(matches!(RobotId::new(&"x".repeat(33)), Err(IdError::TooLong(_))));
         assert!(matches!(RobotId::new("a/b"), Err(IdError::BadCharacter(_))));
         assert!(matches!(RobotId::new("é"), Err(IdError::BadCharacter(_))));
     }
@@ -129,9 +126,6 @@ mod tests {
     fn orders_by_text() {
         let a = RobotId::new("r10").unwrap();
         let b = RobotId::new("r2").unwrap();
-        assert!(
-            a < b,
-            "ordering must follow the text, as a BTreeMap of strings would"
-        );
+        assert!(a < b, "ordering must follow the text, as a BTreeMap of strings would");
     }
 }

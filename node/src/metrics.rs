@@ -18,14 +18,12 @@ pub const CONVERGED_HEADING_SPREAD_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0
 
 /// The translation-aligned formation error, m; `None` for an empty fleet.
 pub fn formation_error_m(poses: &[Pose], offsets_m: &[Vector2<f64>]) -> Option<f64> {
+    debug_assert_eq!(poses.len(), offsets_m.len(), "one offset per pose");
     let n = poses.len().min(offsets_m.len());
     if n == 0 {
         return None;
     }
-    let mean_p = poses[..n]
-        .iter()
-        .fold(Vector2::zeros(), |s, p| s + p.position_m)
-        / n as f64;
+    let mean_p = poses[..n].iter().fold(Vector2::zeros(), |s, p| s + p.position_m) / n as f64;
     let mean_o = offsets_m[..n].iter().sum::<Vector2<f64>>() / n as f64;
     let sum_sq: f64 = poses[..n]
         .iter()
@@ -100,11 +98,7 @@ mod tests {
 
     #[test]
     fn min_separation_is_exact_near_and_far() {
-        let near = [
-            Vector2::new(0.0, 0.0),
-            Vector2::new(0.3, 0.4),
-            Vector2::new(3.0, 0.0),
-        ];
+        let near = [Vector2::new(0.0, 0.0), Vector2::new(0.3, 0.4), Vector2::new(3.0, 0.0)];
         let grid = Grid::build(&near, 1.0);
         assert!((min_separation_m(&near, &grid).unwrap() - 0.5).abs() < 1e-12);
         let far = [Vector2::new(0.0, 0.0), Vector2::new(30.0, 40.0)];

@@ -112,11 +112,7 @@ impl NeighbourTable {
     }
 
     /// The neighbours at `now_s` for a robot at `own_position_m`, in id order.
-    pub fn neighbours(
-        &self,
-        now_s: f64,
-        own_position_m: Vector2<f64>,
-    ) -> impl Iterator<Item = (RobotId, &PeerState)> {
+    pub fn neighbours(&self, now_s: f64, own_position_m: Vector2<f64>) -> impl Iterator<Item = (RobotId, &PeerState)> {
         self.entries.iter().filter_map(move |e| {
             let state = e.state.as_ref()?;
             let in_range = self
@@ -184,11 +180,7 @@ mod tests {
         assert_eq!(t.neighbours(0.1, Vector2::zeros()).count(), 1);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "stale");
         t.record(id("b"), state(9.0), 0.5);
-        assert_eq!(
-            t.neighbours(0.5, Vector2::zeros()).count(),
-            0,
-            "out of range"
-        );
+        assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "out of range");
         t.record(id("b"), state(1.0), 0.6);
         t.set_reachable(id("b"), false);
         assert_eq!(t.neighbours(0.6, Vector2::zeros()).count(), 0, "token gone");

@@ -16,10 +16,7 @@ pub struct Grid {
 fn cell_of(p: Vector2<f64>, cell_size_m: f64) -> Cell {
     // `as` saturates, so far-out or non-finite positions land in an edge cell; their
     // distances still decide membership.
-    (
-        (p.x / cell_size_m).floor() as i64,
-        (p.y / cell_size_m).floor() as i64,
-    )
+    ((p.x / cell_size_m).floor() as i64, (p.y / cell_size_m).floor() as i64)
 }
 
 impl Grid {
@@ -57,7 +54,7 @@ impl Grid {
         radius_m: f64,
         mut f: impl FnMut(usize, f64),
     ) {
-        if self.entries.is_empty() || !(radius_m >= 0.0) {
+        if self.entries.is_empty() || radius_m.is_nan() || radius_m < 0.0 {
             return;
         }
         let rings = (radius_m / self.cell_size_m).ceil().min(1e6) as i64;
@@ -99,9 +96,7 @@ mod tests {
                 let mut found = Vec::new();
                 grid.for_each_within(&pts, *c, radius, |j, _| found.push(j));
                 found.sort_unstable();
-                let expected: Vec<usize> = (0..pts.len())
-                    .filter(|&j| (pts[j] - c).norm() <= radius)
-                    .collect();
+                let expected: Vec<usize> = (0..pts.len()).filter(|&j| (pts[j] - c).norm() <= radius).collect();
                 assert_eq!(found, expected, "point {i}, radius {radius}");
             }
         }

@@ -1,8 +1,8 @@
 //! Properties of the pure law that must hold for any input.
 
 use mesh_node::control::{
-    command, wheels::WheelSpeeds, Command, DriveLimits, Gains, LawInput, LawState, Mode, Neighbour, Objective,
-    Obstacle, Pose,
+    Command, DriveLimits, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
+    wheels::WheelSpeeds,
 };
 use nalgebra::Vector2;
 use proptest::prelude::*;

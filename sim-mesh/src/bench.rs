@@ -7,10 +7,10 @@
 //! robot-control-steps per second (robots × ticks / wall time of the run, set-up
 //! excluded), reported as the median with the min-max spread.
 
-use crate::run::{run, NoObserver};
+use crate::run::{NoObserver, run};
 use crate::scenario::{FormationChange, Graph, Robot, Scenario};
-use mesh_node::control::{DriveLimits, Gains, Objective};
 use mesh_node::RobotId;
+use mesh_node::control::{DriveLimits, Gains, Objective};
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -66,8 +66,15 @@ pub fn fleet(robots: usize, ticks: u64, seed: u64) -> Scenario {
         gains: Gains::default(),
         drive: DriveLimits::default(),
         robots: members,
-        graph: Graph::Radio { range_m: RADIO_RANGE_M, loss_probability: 0.0 },
-        formations: vec![FormationChange { at_s: 0.0, objective: Objective::Formation, offsets_m }],
+        graph: Graph::Radio {
+            range_m: RADIO_RANGE_M,
+            loss_probability: 0.0,
+        },
+        formations: vec![FormationChange {
+            at_s: 0.0,
+            objective: Objective::Formation,
+            offsets_m,
+        }],
         obstacles: Vec::new(),
         position_stddev_m: 0.0,
         heading_stddev_rad: 0.0,
@@ -103,7 +110,13 @@ pub fn table(rows: &[BenchRow]) -> String {
     for r in rows {
         out += &format!(
             "{:>6}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}\n",
-            r.robots, r.ticks, r.repeats, r.steps_per_s_median, r.steps_per_s_min, r.steps_per_s_max, r.ns_per_robot_step_median
+            r.robots,
+            r.ticks,
+            r.repeats,
+            r.steps_per_s_median,
+            r.steps_per_s_min,
+            r.steps_per_s_max,
+            r.ns_per_robot_step_median
         );
     }
     out

@@ -108,11 +108,7 @@ mod tests {
         let mut s = GraphSource::new(&g, 3);
         let p = [Vector2::zeros(); 3];
         assert_eq!(s.links_at(0.0, &p)[0], vec![1]);
-        assert_eq!(
-            s.links_at(0.3, &p)[1],
-            vec![2],
-            "t = 3 * 0.1 is the second graph"
-        );
+        assert_eq!(s.links_at(0.3, &p)[1], vec![2], "t = 3 * 0.1 is the second graph");
         assert_eq!(s.links_at(0.2, &p)[1], vec![0]);
     }
 
@@ -123,11 +119,7 @@ mod tests {
             loss_probability: 0.0,
         };
         let mut s = GraphSource::new(&g, 3);
-        let p = [
-            Vector2::new(0.0, 0.0),
-            Vector2::new(0.9, 0.0),
-            Vector2::new(2.5, 0.0),
-        ];
+        let p = [Vector2::new(0.0, 0.0), Vector2::new(0.9, 0.0), Vector2::new(2.5, 0.0)];
         let links = s.links_at(0.0, &p);
         assert_eq!(links[0], vec![1]);
         assert_eq!(links[1], vec![0]);

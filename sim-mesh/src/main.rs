@@ -72,16 +72,12 @@ fn main() -> anyhow::Result<()> {
                 sc.seed = seed;
             }
             if let Some(d) = duration_s {
-                anyhow::ensure!(
-                    d.is_finite() && d > 0.0,
-                    "--duration-s must be positive, got {d}"
-                );
+                anyhow::ensure!(d.is_finite() && d > 0.0, "--duration-s must be positive, got {d}");
                 sc.duration_s = d;
             }
             let result = match &trace {
                 Some(path) => {
-                    let file = File::create(path)
-                        .with_context(|| format!("cannot create {}", path.display()))?;
+                    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
                     let mut writer = TraceWriter::new(BufWriter::new(file))?;
                     let r = run(&sc, &mut writer as &mut dyn TickObserver);
                     writer.finish()?;
@@ -93,12 +89,16 @@ fn main() -> anyhow::Result<()> {
             print!("{result}");
             if let Some(path) = &report {
                 let json = serde_json::to_string_pretty(&result)?;
-                std::fs::write(path, json + "\n")
-                    .with_context(|| format!("cannot write {}", path.display()))?;
+                std::fs::write(path, json + "\n").with_context(|| format!("cannot write {}", path.display()))?;
             }
             Ok(())
         }
-        Cmd::Bench { robots, ticks, repeats, json } => {
+        Cmd::Bench {
+            robots,
+            ticks,
+            repeats,
+            json,
+        } => {
             anyhow::ensure!(ticks > 0 && repeats > 0, "--ticks and --repeats must be positive");
             let mut rows = Vec::with_capacity(robots.len());
             for n in robots {

@@ -88,11 +88,7 @@ impl ConvergenceTracker {
 
     /// Feeds the sample at `t_s`.
     pub fn observe(&mut self, t_s: f64, converged: bool) {
-        self.since_s = if converged {
-            self.since_s.or(Some(t_s))
-        } else {
-            None
-        };
+        self.since_s = if converged { self.since_s.or(Some(t_s)) } else { None };
     }
 
     /// Converged since this time, if converged now.
@@ -104,9 +100,7 @@ impl ConvergenceTracker {
 impl Report {
     /// The objective of the last formation (what the final metrics refer to).
     fn final_objective(&self) -> Objective {
-        self.formations
-            .last()
-            .map_or(Objective::Formation, |f| f.objective)
+        self.formations.last().map_or(Objective::Formation, |f| f.objective)
     }
 }
 
@@ -116,28 +110,16 @@ fn opt(v: Option<f64>, unit: &str) -> String {
 
 impl fmt::Display for Report {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        writeln!(
-            f,
-            "scenario                {} (seed {})",
-            self.scenario, self.seed
-        )?;
+        writeln!(f, "scenario                {} (seed {})", self.scenario, self.seed)?;
         writeln!(f, "robots                  {}", self.robots)?;
         writeln!(
             f,
             "simulated               {:.1} s, {} ticks of {} s",
             self.duration_s, self.ticks, self.control_period_s
         )?;
-        writeln!(
-            f,
-            "converged at            {}",
-            opt(self.converged_at_s, "s")
-        )?;
+        writeln!(f, "converged at            {}", opt(self.converged_at_s, "s"))?;
         if self.final_objective() == Objective::Formation {
-            writeln!(
-                f,
-                "final formation error   {}",
-                opt(self.final_formation_error_m, "m")
-            )?;
+            writeln!(f, "final formation error   {}", opt(self.final_formation_error_m, "m"))?;
         }
         writeln!(
             f,
@@ -145,11 +127,7 @@ impl fmt::Display for Report {
             self.final_heading_spread_rad,
             self.final_heading_spread_rad.to_degrees()
         )?;
-        writeln!(
-            f,
-            "min separation          {}",
-            opt(self.min_separation_m, "m")
-        )?;
+        writeln!(f, "min separation          {}", opt(self.min_separation_m, "m"))?;
         writeln!(f, "collisions              {}", self.collisions)?;
         writeln!(
             f,

@@ -88,9 +88,7 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
     let gains = scenario.gains;
     let contact_m = 2.0 * gains.body_radius_m;
     let loss_probability = match scenario.graph {
-        Graph::Radio {
-            loss_probability, ..
-        } => loss_probability,
+        Graph::Radio { loss_probability, .. } => loss_probability,
         _ => 0.0,
     };
     let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed);
@@ -144,9 +142,7 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
 
     for k in 0..=ticks {
         let t_s = k as f64 * period_s;
-        while next_formation < scenario.formations.len()
-            && scenario.formations[next_formation].at_s <= t_s + 1e-9
-        {
+        while next_formation < scenario.formations.len() && scenario.formations[next_formation].at_s <= t_s + 1e-9 {
             if let Some(done) = segments.last_mut() {
                 done.converged_at_s = segment.since_s();
             }
@@ -155,11 +151,7 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
             let formation = Formation {
                 rev,
                 objective: change.objective,
-                offsets_m: ids
-                    .iter()
-                    .copied()
-                    .zip(change.offsets_m.iter().copied())
-                    .collect(),
+                offsets_m: ids.iter().copied().zip(change.offsets_m.iter().copied()).collect(),
             };
             for c in &mut controllers {
                 c.apply_formation(formation.clone());
@@ -194,8 +186,7 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 m.position_m.y += noise.sample(&mut rng);
             }
             if let Some(noise) = heading_noise {
-                m.heading_rad =
-                    mesh_node::control::angle::wrap(m.heading_rad + noise.sample(&mut rng));
+                m.heading_rad = mesh_node::control::angle::wrap(m.heading_rad + noise.sample(&mut rng));
             }
         }
         let published: Vec<PeerState> = measured

@@ -329,9 +329,7 @@ impl ScenarioFile {
         if integration_step_s > control_period_s {
             return Err(invalid(
                 "integration_step_s",
-                format!(
-                    "must not exceed control_period_s ({control_period_s}), got {integration_step_s}"
-                ),
+                format!("must not exceed control_period_s ({control_period_s}), got {integration_step_s}"),
             ));
         }
         self.gains
@@ -347,13 +345,9 @@ impl ScenarioFile {
         let mut index: BTreeMap<RobotId, usize> = BTreeMap::new();
         let mut robots = Vec::with_capacity(self.robots.len());
         for (i, r) in self.robots.iter().enumerate() {
-            let id = RobotId::new(&r.id)
-                .map_err(|e| invalid(format!("robots[{i}].id"), e.to_string()))?;
+            let id = RobotId::new(&r.id).map_err(|e| invalid(format!("robots[{i}].id"), e.to_string()))?;
             if index.insert(id, i).is_some() {
-                return Err(invalid(
-                    format!("robots[{i}].id"),
-                    format!("duplicate id {:?}", r.id),
-                ));
+                return Err(invalid(format!("robots[{i}].id"), format!("duplicate id {:?}", r.id)));
             }
             let x = finite(&format!("robots[{i}].x_m"), r.x_m)?;
             let y = finite(&format!("robots[{i}].y_m"), r.y_m)?;
@@ -371,12 +365,7 @@ impl ScenarioFile {
                     RobotId::new(name)
                         .ok()
                         .and_then(|id| index.get(&id).copied())
-                        .ok_or_else(|| {
-                            invalid(
-                                format!("{field}[{k}][{side}]"),
-                                format!("no robot has id {name:?}"),
-                            )
-                        })
+                        .ok_or_else(|| invalid(format!("{field}[{k}][{side}]"), format!("no robot has id {name:?}")))
                 };
                 let (i, j) = (find(a, 0)?, find(b, 1)?);
                 if i == j {
@@ -407,10 +396,7 @@ impl ScenarioFile {
             } => {
                 let switch_period_s = positive("graph.switch_period_s", *switch_period_s)?;
                 if graphs.is_empty() {
-                    return Err(invalid(
-                        "graph.graphs",
-                        "a sequence needs at least one graph",
-                    ));
+                    return Err(invalid("graph.graphs", "a sequence needs at least one graph"));
                 }
                 let graphs = graphs
                     .iter()
@@ -452,10 +438,7 @@ impl ScenarioFile {
         };
 
         if self.formations.is_empty() {
-            return Err(invalid(
-                "formations",
-                "a scenario needs at least one formation",
-            ));
+            return Err(invalid("formations", "a scenario needs at least one formation"));
         }
         let mut formations = Vec::with_capacity(self.formations.len());
         for (k, f) in self.formations.iter().enumerate() {
@@ -484,10 +467,7 @@ impl ScenarioFile {
                 offsets_m[i] = Vector2::new(finite(&field, *x)?, finite(&field, *y)?);
             }
             if f.objective == Objective::Formation {
-                if let Some(missing) = robots
-                    .iter()
-                    .find(|r| !f.offsets_m.contains_key(r.id.as_str()))
-                {
+                if let Some(missing) = robots.iter().find(|r| !f.offsets_m.contains_key(r.id.as_str())) {
                     return Err(invalid(
                         format!("formations[{k}].offsets_m"),
                         format!("robot {:?} has no offset", missing.id.as_str()),
@@ -525,24 +505,13 @@ impl ScenarioFile {
             graph,
             formations,
             obstacles,
-            position_stddev_m: non_negative(
-                "noise.position_stddev_m",
-                self.noise.position_stddev_m,
-            )?,
-            heading_stddev_rad: non_negative(
-                "noise.heading_stddev_rad",
-                self.noise.heading_stddev_rad,
-            )?,
+            position_stddev_m: non_negative("noise.position_stddev_m", self.noise.position_stddev_m)?,
+            heading_stddev_rad: non_negative("noise.heading_stddev_rad", self.noise.heading_stddev_rad)?,
         })
     }
 }
 
-fn check_connected(
-    field: &str,
-    n: usize,
-    edges: &Edges,
-    robots: &[Robot],
-) -> Result<(), ScenarioError> {
+fn check_connected(field: &str, n: usize, edges: &Edges, robots: &[Robot]) -> Result<(), ScenarioError> {
     let mut adj = vec![Vec::new(); n];
     for &(a, b) in edges {
         adj[a].push(b);
@@ -640,7 +609,9 @@ mod tests {
 
     #[test]
     fn negative_radius_is_named() {
-        let e = error_of(&format!("{GOOD}\n[[obstacles]]\nx_m = 0.0\ny_m = 3.0\nradius_m = 1.0\n[[obstacles]]\nx_m = 0.0\ny_m = 3.0\nradius_m = -0.5\n"));
+        let e = error_of(&format!(
+            "{GOOD}\n[[obstacles]]\nx_m = 0.0\ny_m = 3.0\nradius_m = 1.0\n[[obstacles]]\nx_m = 0.0\ny_m = 3.0\nradius_m = -0.5\n"
+        ));
         assert_eq!(e, "obstacles[1].radius_m: must be positive, got -0.5");
         let e = error_of(&GOOD.replace("[graph]", "[gains]\nsensing_radius_m = -2.0\n[graph]"));
         assert!(e.starts_with("gains.sensing_radius_m:"), "{e}");
@@ -648,15 +619,19 @@ mod tests {
 
     #[test]
     fn a_disconnected_fixed_graph_is_refused_unless_allowed() {
-        let three = GOOD.replace(
-            "[[formations]]",
-            "[[robots]]\nid = \"c\"\nx_m = 3.0\ny_m = 0.0\n[[formations]]",
-        )
-        .replace("b = [1.0, 0.0] }", "b = [1.0, 0.0], c = [2.0, 0.0] }");
+        let three = GOOD
+            .replace(
+                "[[formations]]",
+                "[[robots]]\nid = \"c\"\nx_m = 3.0\ny_m = 0.0\n[[formations]]",
+            )
+            .replace("b = [1.0, 0.0] }", "b = [1.0, 0.0], c = [2.0, 0.0] }");
         let e = error_of(&three);
         assert!(e.starts_with("graph.edges: the graph is not connected"), "{e}");
         assert!(e.contains("\"c\""), "names the unreachable robot: {e}");
-        let allowed = three.replace("edges = [[\"a\", \"b\"]]", "edges = [[\"a\", \"b\"]]\nrequire_connected = false");
+        let allowed = three.replace(
+            "edges = [[\"a\", \"b\"]]",
+            "edges = [[\"a\", \"b\"]]\nrequire_connected = false",
+        );
         Scenario::parse(&allowed, "t").unwrap();
     }
 

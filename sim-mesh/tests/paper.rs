@@ -2,11 +2,13 @@
 
 use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
 use sim_mesh::run::{ObserverError, TickObserver, TickView};
-use sim_mesh::{run, NoObserver, Report, Scenario};
+use sim_mesh::{NoObserver, Report, Scenario, run};
 use std::path::PathBuf;
 
 fn scenario(name: &str) -> Scenario {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios").join(format!("{name}.toml"));
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(format!("{name}.toml"));
     Scenario::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
@@ -25,7 +27,10 @@ fn assert_converged_without_collisions(r: &Report) {
 fn fig4_converges_after_avoiding() {
     let r = run(&scenario("paper-fig4"), &mut NoObserver).unwrap();
     assert_converged_without_collisions(&r);
-    assert!(r.avoidance_time_fraction > 0.0, "paths cross, so avoidance must trigger:\n{r}");
+    assert!(
+        r.avoidance_time_fraction > 0.0,
+        "paths cross, so avoidance must trigger:\n{r}"
+    );
     assert_eq!(r.robots, 7);
 }
 
@@ -35,7 +40,10 @@ fn fig7_converges_to_the_pentagon_then_again_to_the_line() {
     assert_converged_without_collisions(&r);
     assert_eq!(r.formations.len(), 2, "{r}");
     let (pentagon, line) = (&r.formations[0], &r.formations[1]);
-    assert!(pentagon.converged_at_s.is_some_and(|t| t < line.from_s), "pentagon before the switch:\n{r}");
+    assert!(
+        pentagon.converged_at_s.is_some_and(|t| t < line.from_s),
+        "pentagon before the switch:\n{r}"
+    );
     assert!((line.from_s - 15.0).abs() < 1e-9);
     assert!(line.converged_at_s.is_some(), "re-converges to the line:\n{r}");
 }
@@ -52,10 +60,17 @@ fn heading_only_agrees_from_headings_all_round_the_circle() {
     let sc = scenario("heading-only");
     let r = run(&sc, &mut NoObserver).unwrap();
     assert_converged_without_collisions(&r);
-    assert!(r.final_formation_error_m.is_none(), "no formation under the heading objective");
+    assert!(
+        r.final_formation_error_m.is_none(),
+        "no formation under the heading objective"
+    );
     for (start, end) in sc.robots.iter().zip(&r.final_poses) {
         let moved = ((start.start_m.x - end.x_m).powi(2) + (start.start_m.y - end.y_m).powi(2)).sqrt();
-        assert!(moved < 1e-9, "heading-only consensus turns in place, {} moved {moved} m", end.id);
+        assert!(
+            moved < 1e-9,
+            "heading-only consensus turns in place, {} moved {moved} m",
+            end.id
+        );
     }
 }
 
@@ -105,15 +120,26 @@ fn headings_straddling_pi_meet_near_pi_the_short_way() {
         objective = "heading"
     "#;
     let sc = Scenario::parse(text, "straddle").unwrap();
-    let mut watch = HeadingWatch { min_abs_heading_rad: f64::INFINITY };
+    let mut watch = HeadingWatch {
+        min_abs_heading_rad: f64::INFINITY,
+    };
     let r = run(&sc, &mut watch).unwrap();
     assert!(r.converged_at_s.is_some(), "{r}");
     for p in &r.final_poses {
         let off_pi = std::f64::consts::PI - p.theta_rad.abs();
-        assert!(off_pi < 10f64.to_radians(), "{} ends at {} deg, not near 180", p.id, p.theta_rad.to_degrees());
+        assert!(
+            off_pi < 10f64.to_radians(),
+            "{} ends at {} deg, not near 180",
+            p.id,
+            p.theta_rad.to_degrees()
+        );
     }
     // Turning the long way round would sweep through 0; the short way stays beyond 160 deg.
-    assert!(watch.min_abs_heading_rad > 160f64.to_radians(), "a robot swung to {} deg", watch.min_abs_heading_rad.to_degrees());
+    assert!(
+        watch.min_abs_heading_rad > 160f64.to_radians(),
+        "a robot swung to {} deg",
+        watch.min_abs_heading_rad.to_degrees()
+    );
 }
 
 #[test]
@@ -133,7 +159,10 @@ fn same_scenario_and_seed_give_identical_reports() {
 #[test]
 fn radio_range_graph_with_loss_converges() {
     let mut sc = scenario("paper-fig12");
-    sc.graph = sim_mesh::scenario::Graph::Radio { range_m: 5.0, loss_probability: 0.3 };
+    sc.graph = sim_mesh::scenario::Graph::Radio {
+        range_m: 5.0,
+        loss_probability: 0.3,
+    };
     let r = run(&sc, &mut NoObserver).unwrap();
     assert_converged_without_collisions(&r);
 }

@@ -1,7 +1,7 @@
 //! `sim-mesh run` as a user runs it: the table, the JSON report, the CSV trace, and
 //! the errors for bad files.
 
-use mesh_tests::{run, scenario, Scratch};
+use mesh_tests::{Scratch, run, scenario};
 
 fn text(bytes: &[u8]) -> String {
     String::from_utf8_lossy(bytes).into_owned()
@@ -14,11 +14,21 @@ fn run_writes_report_and_trace() {
     let fig12 = scenario("paper-fig12.toml");
     let out = run(
         "sim-mesh",
-        &["run", fig12.to_str().unwrap(), "--report", report.to_str().unwrap(), "--trace", trace.to_str().unwrap()],
+        &[
+            "run",
+            fig12.to_str().unwrap(),
+            "--report",
+            report.to_str().unwrap(),
+            "--trace",
+            trace.to_str().unwrap(),
+        ],
     );
     assert!(out.status.success(), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
-    assert!(stdout.contains("converged at") && stdout.contains("collisions"), "{stdout}");
+    assert!(
+        stdout.contains("converged at") && stdout.contains("collisions"),
+        "{stdout}"
+    );
 
     let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     for key in [
@@ -63,7 +73,19 @@ fn the_same_seed_gives_a_byte_identical_report() {
     let mut reports = Vec::new();
     for (k, seed) in ["3", "3", "4"].iter().enumerate() {
         let path = dir.path(&format!("r{k}.json"));
-        let out = run("sim-mesh", &["run", fig7.to_str().unwrap(), "--seed", seed, "--duration-s", "5", "--report", path.to_str().unwrap()]);
+        let out = run(
+            "sim-mesh",
+            &[
+                "run",
+                fig7.to_str().unwrap(),
+                "--seed",
+                seed,
+                "--duration-s",
+                "5",
+                "--report",
+                path.to_str().unwrap(),
+            ],
+        );
         assert!(out.status.success(), "{}", text(&out.stderr));
         reports.push(std::fs::read(&path).unwrap());
     }
@@ -86,8 +108,14 @@ fn bad_files_fail_with_the_field_named() {
     let good = std::fs::read_to_string(scenario("paper-fig12.toml")).unwrap();
     let cases = [
         (good.replace("seed = 12", "seed = 12\nspeed_limit = 3"), "speed_limit"),
-        (format!("{good}\n[[obstacles]]\nx_m = 0.0\ny_m = 0.0\nradius_m = -1.0\n"), "obstacles[0].radius_m"),
-        (good.replacen("id = \"r2\"", "id = \"r1\"", 1), "robots[1].id: duplicate id"),
+        (
+            format!("{good}\n[[obstacles]]\nx_m = 0.0\ny_m = 0.0\nradius_m = -1.0\n"),
+            "obstacles[0].radius_m",
+        ),
+        (
+            good.replacen("id = \"r2\"", "id = \"r1\"", 1),
+            "robots[1].id: duplicate id",
+        ),
     ];
     for (k, (body, expected)) in cases.iter().enumerate() {
         let path = dir.path(&format!("bad{k}.toml"));
@@ -95,7 +123,10 @@ fn bad_files_fail_with_the_field_named() {
         let out = run("sim-mesh", &["run", path.to_str().unwrap()]);
         assert!(!out.status.success(), "accepted case {k}");
         let stderr = text(&out.stderr);
-        assert!(stderr.contains(expected), "case {k}: expected {expected:?} in\n{stderr}");
+        assert!(
+            stderr.contains(expected),
+            "case {k}: expected {expected:?} in\n{stderr}"
+        );
         assert!(!stderr.contains("panicked"), "{stderr}");
     }
     let missing = run("sim-mesh", &["run", dir.path("nope.toml").to_str().unwrap()]);

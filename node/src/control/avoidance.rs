@@ -46,9 +46,9 @@
 //! (boxed in by a second obstacle) would never leave avoidance.
 //!
 //! **Decision (side):** of the two perpendiculars, the one on the attractive side is
-//! taken unless the [`super::safety`] layer would block travel along it (another
-//! obstacle at the clearance that way) while the other side is free; in a crowd the
-//! paper's rule otherwise boxes a robot in.
+//! taken unless travel along it is blocked (the [`super::safety`] layer allows no
+//! speed at all that way: another obstacle at or inside the clearance) while the other
+//! side is not; in a crowd the paper's rule otherwise boxes a robot in.
 //!
 //! **Decision (frames):** `q_ic = (p_i + p_io⊥, atan2(p_io⊥))` is a real-world pose,
 //! so the error in avoidance mode is taken against the robot's real pose `q_i`, not the
@@ -78,11 +78,14 @@ fn from_obstacle(me: &Pose, o: &Obstacle) -> (Vector2<f64>, f64) {
     let from_centre = me.position_m - o.centre_m;
     let centre_distance = from_centre.norm();
     let distance = (centre_distance - o.radius_m).max(0.0);
-    if centre_distance > 1e-9 && distance > 1e-9 {
-        (from_centre * (distance / centre_distance), distance)
-    } else {
-        // On the boundary (or the centre): treat the obstacle as dead ahead.
+    if centre_distance <= 1e-9 {
+        // At the very centre there is no direction: treat the obstacle as dead ahead.
         (-me.heading_unit() * 1e-9, 0.0)
+    } else if distance <= 1e-9 {
+        // On (or inside) the boundary: keep the direction from the centre.
+        (from_centre * (1e-9 / centre_distance), 0.0)
+    } else {
+        (from_centre * (distance / centre_distance), distance)
     }
 }
 
@@ -109,8 +112,7 @@ pub fn threat(
     let passes_within_r = distance * relative_rad.sin() <= gains.avoidance_radius_m;
     let toward = -p_io / p_io.norm();
     let closing_mps = (me.heading_unit() * travel_speed_mps - o.velocity_mps).dot(&toward);
-    (ahead && passes_within_r && (latched || closing_mps > gains.kappa_mps))
-        .then_some((p_io, distance))
+    (ahead && passes_within_r && (latched || closing_mps > gains.kappa_mps)).then_some((p_io, distance))
 }
 
 /// The avoidance goal when `γ = 1`, else `None`.
@@ -134,13 +136,11 @@ pub fn avoidance_goal(
         .min(attractive_m.norm() + gains.avoidance_radius_m);
     let mut nearest: Option<(f64, Vector2<f64>, Vector2<f64>)> = None;
     for o in obstacles {
-        let Some((p_io, distance)) = threat(me, reach_m, travel_speed_mps, latched, o, gains)
-        else {
+        let Some((p_io, distance)) = threat(me, reach_m, travel_speed_mps, latched, o, gains) else {
             continue;
         };
-        let closer = nearest.is_none_or(|(d, _, c)| {
-            distance < d || (distance == d && (o.centre_m.x, o.centre_m.y) < (c.x, c.y))
-        });
+        let closer = nearest
+            .is_none_or(|(d, _, c)| distance < d || (distance == d && (o.centre_m.x, o.centre_m.y) < (c.x, c.y)));
         if closer {
             nearest = Some((distance, p_io, o.centre_m));
         }
@@ -189,12 +189,7 @@ mod tests {
     /// The slot is 3 m ahead, past every obstacle of these tests.
     const FAR_GOAL: Vector2<f64> = Vector2::new(3.0, 0.0);
 
-    fn goal(
-        attractive: Vector2<f64>,
-        speed: f64,
-        latched: bool,
-        obstacles: &[Obstacle],
-    ) -> Option<AvoidanceGoal> {
+    fn goal(attractive: Vector2<f64>, speed: f64, latched: bool, obstacles: &[Obstacle]) -> Option<AvoidanceGoal> {
         avoidance_goal(
             &Pose::new(0.0, 0.0, 0.0),
             attractive,
@@ -210,10 +205,7 @@ mod tests {
     fn obstacle_dead_ahead_triggers_and_goal_is_on_the_attractive_side() {
         let obstacles = [still_robot(1.0, 0.0)];
         let left = goal(Vector2::new(3.0, 0.2), 0.3, false, &obstacles).unwrap();
-        assert!(
-            left.position_m.y > 0.0,
-            "p_ia points left, so the detour goes left"
-        );
+        assert!(left.position_m.y > 0.0, "p_ia points left, so the detour goes left");
         assert!(left.position_m.x.abs() < 1e-12, "perpendicular to p_io");
         assert!((left.position_m.norm() - 0.75).abs() < 1e-12);
         let right = goal(Vector2::new(3.0, -0.2), 0.3, false, &obstacles).unwrap();
@@ -227,10 +219,7 @@ mod tests {
             "behind"
         );
         // Ahead-left, but the straight path passes 0.6 m > r from it.
-        assert!(
-            goal(FAR_GOAL, 0.3, false, &[still_robot(1.0, 0.6)]).is_none(),
-            "beside"
-        );
+        assert!(goal(FAR_GOAL, 0.3, false, &[still_robot(1.0, 0.6)]).is_none(), "beside");
         assert!(
             goal(FAR_GOAL, 0.3, false, &[still_robot(2.5, 0.0)]).is_none(),
             "beyond R"
@@ -252,10 +241,7 @@ mod tests {
 
     #[test]
     fn only_a_closing_obstacle_triggers() {
-        let ahead_same_speed = [Obstacle::robot(
-            Vector2::new(1.0, 0.0),
-            Vector2::new(0.3, 0.0),
-        )];
+        let ahead_same_speed = [Obstacle::robot(Vector2::new(1.0, 0.0), Vector2::new(0.3, 0.0))];
         assert!(
             goal(FAR_GOAL, 0.3, false, &ahead_same_speed).is_none(),
             "driving in file"
@@ -264,14 +250,8 @@ mod tests {
             goal(FAR_GOAL, 0.0, false, &[still_robot(1.0, 0.0)]).is_none(),
             "both still"
         );
-        let oncoming = [Obstacle::robot(
-            Vector2::new(1.0, 0.0),
-            Vector2::new(-0.3, 0.0),
-        )];
-        assert!(
-            goal(FAR_GOAL, 0.0, false, &oncoming).is_some(),
-            "it comes at us"
-        );
+        let oncoming = [Obstacle::robot(Vector2::new(1.0, 0.0), Vector2::new(-0.3, 0.0))];
+        assert!(goal(FAR_GOAL, 0.0, false, &oncoming).is_some(), "it comes at us");
     }
 
     #[test]
@@ -299,6 +279,14 @@ mod tests {
             right.position_m.y < 0.0,
             "left is blocked at the clearance, so go right"
         );
+    }
+
+    #[test]
+    fn a_circle_behind_stays_behind_even_at_its_boundary() {
+        let touching_behind = Obstacle::circle(Vector2::new(-1.0, 0.0), 1.0);
+        assert!(goal(FAR_GOAL, 0.3, false, &[touching_behind]).is_none());
+        let inside_behind = Obstacle::circle(Vector2::new(-0.5, 0.0), 1.0);
+        assert!(goal(FAR_GOAL, 0.3, false, &[inside_behind]).is_none());
     }
 
     #[test]

@@ -37,10 +37,7 @@ pub fn virtual_position(position_m: Vector2<f64>, offset_m: Vector2<f64>) -> Vec
 }
 
 /// The circle-safe mean heading of the neighbours, seen from `own_heading_rad`.
-pub fn reference_heading(
-    own_heading_rad: f64,
-    neighbour_headings_rad: impl Iterator<Item = f64>,
-) -> Option<f64> {
+pub fn reference_heading(own_heading_rad: f64, neighbour_headings_rad: impl Iterator<Item = f64>) -> Option<f64> {
     let (mut sum, mut n) = (0.0, 0usize);
     for h in neighbour_headings_rad {
         sum += wrap(h - own_heading_rad);
@@ -57,10 +54,7 @@ pub fn reference(me: &Pose, neighbours: &[Neighbour]) -> Option<Reference> {
     let sum = neighbours.iter().fold(Vector2::zeros(), |acc, n| {
         acc + virtual_position(n.pose.position_m, n.offset_m)
     });
-    let heading_rad = reference_heading(
-        me.heading_rad,
-        neighbours.iter().map(|n| n.pose.heading_rad),
-    )?;
+    let heading_rad = reference_heading(me.heading_rad, neighbours.iter().map(|n| n.pose.heading_rad))?;
     Some(Reference {
         virtual_position_m: sum / neighbours.len() as f64,
         heading_rad,
@@ -103,11 +97,7 @@ mod tests {
             [-170f64.to_radians(), -175f64.to_radians()].into_iter(),
         )
         .unwrap();
-        assert!(
-            (h - (-172.5f64).to_radians()).abs() < 1e-9,
-            "got {}",
-            h.to_degrees()
-        );
+        assert!((h - (-172.5f64).to_radians()).abs() < 1e-9, "got {}", h.to_degrees());
     }
 
     /// Single-integrator consensus `ṗ_i* = p_id − p_i*` on a fixed irregular graph.
@@ -155,10 +145,7 @@ mod tests {
                 .iter()
                 .enumerate()
                 .map(|(i, &pi)| {
-                    let ns: Vec<Neighbour> = adj[i]
-                        .iter()
-                        .map(|&j| at(p[j].x, p[j].y, (0.0, 0.0)))
-                        .collect();
+                    let ns: Vec<Neighbour> = adj[i].iter().map(|&j| at(p[j].x, p[j].y, (0.0, 0.0))).collect();
                     let r = reference(&Pose::new(pi.x, pi.y, 0.0), &ns).unwrap();
                     pi + dt * (r.virtual_position_m - pi)
                 })
@@ -166,10 +153,7 @@ mod tests {
             p = next;
         }
         for x in &p {
-            assert!(
-                (x - weighted).norm() < 1e-6,
-                "{x} vs degree-weighted {weighted}"
-            );
+            assert!((x - weighted).norm() < 1e-6, "{x} vs degree-weighted {weighted}");
         }
     }
 }

@@ -62,11 +62,7 @@ mod tests {
         let mut ff = FeedForward::default();
         let peak = g.peak_feed_forward_mps();
         assert_eq!(ff.speed_mps(false, 0.0, &g), peak);
-        assert_eq!(
-            ff.speed_mps(true, 1.0, &g),
-            peak,
-            "the bump starts at its peak"
-        );
+        assert_eq!(ff.speed_mps(true, 1.0, &g), peak, "the bump starts at its peak");
         let mut last = peak;
         let mut t = 1.0;
         while t < 1.0 + g.bump_duration_s {
@@ -76,11 +72,7 @@ mod tests {
             t += 0.05;
         }
         assert_eq!(ff.speed_mps(true, 1.0 + g.bump_duration_s, &g), 0.0);
-        assert_eq!(
-            ff.speed_mps(false, 9.0, &g),
-            peak,
-            "unsettled again: back to the peak"
-        );
+        assert_eq!(ff.speed_mps(false, 9.0, &g), peak, "unsettled again: back to the peak");
         assert_eq!(ff.speed_mps(true, 10.0, &g), peak, "a new bump starts");
         assert_eq!(ff.bump_started_s(), Some(10.0));
     }

@@ -38,21 +38,22 @@ pub struct LawInput<'a> {
 /// - Heading objective (Remark 3.3): `v = 0`, `w = k_θ wrap(θ_id − θ_i)`.
 /// - Formation objective: regulate (30) to `q_id`, or to `q_ic` when `γ = 1`.
 /// - No neighbours: hold (`v = w = 0`), unless an obstacle demands avoidance.
-/// - Non-finite pose or time: hold. The caller keeps non-finite neighbour data out.
+/// - Non-finite pose, offset or time, or a control period that is not positive: hold.
+///   The caller keeps non-finite neighbour and obstacle data out.
 ///
 /// The linear speed then passes the [`super::safety`] layer.
 pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Command {
     let me = &input.pose;
-    if !(me.is_finite() && input.t_s.is_finite() && input.period_s.is_finite()) {
+    let offset_finite = input.offset_m.x.is_finite() && input.offset_m.y.is_finite();
+    let period_ok = input.period_s.is_finite() && input.period_s > 0.0;
+    if !(me.is_finite() && offset_finite && input.t_s.is_finite() && period_ok) {
         return Command::still(Mode::Hold);
     }
     match input.objective {
         Objective::Heading => {
             state.avoiding = false;
-            let Some(target) = reference_heading(
-                me.heading_rad,
-                input.neighbours.iter().map(|n| n.pose.heading_rad),
-            ) else {
+            let Some(target) = reference_heading(me.heading_rad, input.neighbours.iter().map(|n| n.pose.heading_rad))
+            else {
                 return Command::still(Mode::Hold);
             };
             Command {
@@ -72,15 +73,12 @@ fn formation(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Comma
         ..*me
     };
     let target = reference(me, input.neighbours);
-    let attractive_m = target.map_or(Vector2::zeros(), |r| {
-        r.virtual_position_m - virtual_me.position_m
-    });
+    let attractive_m = target.map_or(Vector2::zeros(), |r| r.virtual_position_m - virtual_me.position_m);
     let speeds_agree = input
         .neighbours
         .iter()
         .all(|n| (n.commanded_speed_mps - input.commanded_speed_mps).abs() < gains.kappa_mps);
-    let settled =
-        target.is_some() && speeds_agree && attractive_m.norm() < gains.formed_tolerance_m;
+    let settled = target.is_some() && speeds_agree && attractive_m.norm() < gains.formed_tolerance_m;
     let v_d = state.feed_forward.speed_mps(settled, input.t_s, gains);
 
     let formation_command = target.map(|r| {
@@ -103,22 +101,14 @@ fn formation(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Comma
     state.avoiding = goal.is_some();
     let ((v, w_radps), mode) = match (goal, formation_command) {
         (Some(goal), _) => (
-            regulate(
-                &pose_error(me, goal.position_m, goal.heading_rad),
-                v_d,
-                gains,
-            ),
+            regulate(&pose_error(me, goal.position_m, goal.heading_rad), v_d, gains),
             Mode::Avoid,
         ),
         (None, Some(command)) => (command, Mode::Formation),
         (None, None) => return Command::still(Mode::Hold),
     };
     let v_mps = limit_speed(me, v, w_radps, input.obstacles, gains, input.period_s);
-    Command {
-        v_mps,
-        w_radps,
-        mode,
-    }
+    Command { v_mps, w_radps, mode }
 }
 
 #[cfg(test)]
@@ -155,11 +145,7 @@ mod tests {
         let g = Gains::default();
         let mut ff = LawState::default();
         for objective in [Objective::Formation, Objective::Heading] {
-            let c = command(
-                &input(Pose::new(0.0, 0.0, 0.0), &[], &[], objective),
-                &mut ff,
-                &g,
-            );
+            let c = command(&input(Pose::new(0.0, 0.0, 0.0), &[], &[], objective), &mut ff, &g);
             assert_eq!(c, Command::still(Mode::Hold));
         }
     }
@@ -170,12 +156,7 @@ mod tests {
         let mut ff = LawState::default();
         let ns = [neighbour(1.0, 0.0, -170f64.to_radians())];
         let c = command(
-            &input(
-                Pose::new(0.0, 0.0, 170f64.to_radians()),
-                &ns,
-                &[],
-                Objective::Heading,
-            ),
+            &input(Pose::new(0.0, 0.0, 170f64.to_radians()), &ns, &[], Objective::Heading),
             &mut ff,
             &g,
         );
@@ -186,6 +167,18 @@ mod tests {
         );
         assert!((c.w_radps - g.k_theta * 20f64.to_radians()).abs() < 1e-9);
         assert_eq!(c.mode, Mode::Heading);
+    }
+
+    #[test]
+    fn bad_own_numbers_hold() {
+        let g = Gains::default();
+        let ns = [neighbour(3.0, 0.0, 0.0)];
+        let mut i = input(Pose::new(0.0, 0.0, 0.0), &ns, &[], Objective::Formation);
+        i.offset_m.x = f64::NAN;
+        assert_eq!(command(&i, &mut LawState::default(), &g), Command::still(Mode::Hold));
+        let mut i = input(Pose::new(0.0, 0.0, 0.0), &ns, &[], Objective::Formation);
+        i.period_s = -0.1;
+        assert_eq!(command(&i, &mut LawState::default(), &g), Command::still(Mode::Hold));
     }
 
     #[test]
@@ -209,12 +202,7 @@ mod tests {
         let ns = [neighbour(3.0, 0.1, 0.0)];
         let obstacles = [Obstacle::robot(Vector2::new(1.0, 0.0), Vector2::zeros())];
         let c = command(
-            &input(
-                Pose::new(0.0, 0.0, 0.0),
-                &ns,
-                &obstacles,
-                Objective::Formation,
-            ),
+            &input(Pose::new(0.0, 0.0, 0.0), &ns, &obstacles, Objective::Formation),
             &mut ff,
             &g,
         );

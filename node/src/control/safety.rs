@@ -29,15 +29,8 @@ pub const TANGENT_DEADBAND_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
 
 /// Limits `v_mps` for the obstacles around `me`; returns the limited speed (same sign,
 /// never larger in magnitude).
-pub fn limit_speed(
-    me: &Pose,
-    v_mps: f64,
-    w_radps: f64,
-    obstacles: &[Obstacle],
-    gains: &Gains,
-    period_s: f64,
-) -> f64 {
-    if v_mps == 0.0 {
+pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], gains: &Gains, period_s: f64) -> f64 {
+    if v_mps == 0.0 || !v_mps.is_finite() {
         return 0.0;
     }
     let travel = me.heading_unit() * v_mps.signum();
@@ -48,10 +41,7 @@ pub fn limit_speed(
         let centre_distance = to_obstacle.norm();
         let (clearance, share) = match o.kind {
             ObstacleKind::Robot => (2.0 * gains.body_radius_m + gains.safety_margin_m, 0.5),
-            ObstacleKind::Static => (
-                gains.body_radius_m + o.radius_m + gains.safety_margin_m,
-                1.0,
-            ),
+            ObstacleKind::Static => (gains.body_radius_m + o.radius_m + gains.safety_margin_m, 1.0),
         };
         let gap = (centre_distance - clearance) * share;
         if !gap.is_finite() {
@@ -69,20 +59,15 @@ pub fn limit_speed(
         } else {
             angle_now.abs()
         };
-        let worst_cos = (worst_angle + TANGENT_DEADBAND_RAD)
-            .min(std::f64::consts::PI)
-            .cos();
-        if worst_cos <= 0.0 {
+        if worst_angle >= std::f64::consts::FRAC_PI_2 - TANGENT_DEADBAND_RAD {
             continue;
         }
         let closing_max = if gap <= 0.0 {
             0.0
         } else {
-            (2.0 * gains.max_decel_mps2 * gap)
-                .sqrt()
-                .min(gap / period_s)
+            (2.0 * gains.max_decel_mps2 * gap).sqrt().min(gap / period_s)
         };
-        speed = speed.min(closing_max / worst_cos);
+        speed = speed.min(closing_max / worst_angle.cos());
     }
     speed * v_mps.signum()
 }
@@ -108,6 +93,28 @@ mod tests {
             -0.3,
             "backing away is free"
         );
+    }
+
+    #[test]
+    fn the_limit_bounds_the_closing_speed_at_any_angle() {
+        let g = Gains::default();
+        let me = Pose::new(0.0, 0.0, 0.0);
+        for deg in [0.0f64, 30.0, 60.0, 80.0] {
+            let a = deg.to_radians();
+            let d = 0.4;
+            let o = [Obstacle::robot(
+                Vector2::new(d * a.cos(), d * a.sin()),
+                Vector2::zeros(),
+            )];
+            let v = limit_speed(&me, 0.5, 0.0, &o, &g, 0.1);
+            let share = (d - 0.39) / 2.0;
+            let bound = (2.0 * g.max_decel_mps2 * share).sqrt().min(share / 0.1);
+            assert!(
+                v * a.cos() <= bound + 1e-12,
+                "{deg} deg: closing {} over {bound}",
+                v * a.cos()
+            );
+        }
     }
 
     #[test]
@@ -139,10 +146,7 @@ mod tests {
             0.3,
             "turning away from it: free"
         );
-        let nearly_square = [Obstacle::robot(
-            Vector2::new(0.38 * 0.06, 0.38),
-            Vector2::zeros(),
-        )];
+        let nearly_square = [Obstacle::robot(Vector2::new(0.38 * 0.06, 0.38), Vector2::zeros())];
         assert_eq!(
             limit_speed(&me, 0.3, 0.0, &nearly_square, &g, 0.1),
             0.3,

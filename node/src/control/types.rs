@@ -28,9 +28,7 @@ impl Pose {
 
     /// True when every number is finite.
     pub fn is_finite(&self) -> bool {
-        self.position_m.x.is_finite()
-            && self.position_m.y.is_finite()
-            && self.heading_rad.is_finite()
+        self.position_m.x.is_finite() && self.position_m.y.is_finite() && self.heading_rad.is_finite()
     }
 }
 

@@ -58,8 +58,7 @@ impl WheelSpeeds {
 
 /// `command` as the drive can realise it: saturated with the curvature kept.
 pub fn saturate(command: Command, drive: &DriveLimits) -> Command {
-    let (v_mps, w_radps) =
-        WheelSpeeds::saturated(command.v_mps, command.w_radps, drive).to_unicycle(drive);
+    let (v_mps, w_radps) = WheelSpeeds::saturated(command.v_mps, command.w_radps, drive).to_unicycle(drive);
     Command {
         v_mps,
         w_radps,

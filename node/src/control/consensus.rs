@@ -17,6 +17,11 @@
 //! `Σ deg_i p_i*` and so converges to the degree-weighted average of the initial virtual
 //! positions, `Σ deg_i p_i*(0) / Σ deg_i`; the plain average of (21) holds only for
 //! regular graphs.
+//!
+//! **Limit (twisted states):** on a graph with cycles, headings that wind once around
+//! the circle can settle with each robot a little ahead of the previous one around the
+//! cycle: every robot's wrapped differences then average to zero, a stable equilibrium
+//! of consensus on the circle. Trees cannot hold such a state.
 
 use super::angle::wrap;
 use super::types::{Neighbour, Pose};

@@ -12,9 +12,12 @@
 pub mod control;
 pub mod controller;
 pub mod id;
+pub mod inbox;
+pub mod keys;
 pub mod metrics;
 pub mod neighbours;
 pub mod spatial;
+pub mod wire;
 
 pub use control::{Command, Gains, Mode, Objective, Pose};
 pub use controller::Controller;

@@ -1,0 +1,156 @@
+//! The receiving side of the wire: decode, check the sequence number, and count every
+//! rejection per sender and reason (the counters `mesh-node` logs and `list` shows).
+
+use crate::controller::Formation;
+use crate::id::RobotId;
+use crate::wire::{self, PoseInMsg, Reject, RejectReason, StateMsg, StopMsg};
+use std::collections::BTreeMap;
+
+/// At most this many distinct senders get their own counters; the rest share one.
+pub const MAX_TRACKED_SENDERS: usize = 1024;
+/// The sender name counters use once [`MAX_TRACKED_SENDERS`] is reached.
+pub const OTHER_SENDERS: &str = "(other)";
+/// Rejections from one sender are logged at most this often, s.
+pub const LOG_INTERVAL_S: f64 = 1.0;
+
+/// Rejection counts of one sender, by [`RejectReason::index`].
+pub type Counts = [u64; RejectReason::ALL.len()];
+
+/// Decoder state for one node.
+#[derive(Debug, Default, Clone)]
+pub struct Inbox {
+    last_seq: BTreeMap<RobotId, u64>,
+    rejects: BTreeMap<String, Counts>,
+    last_logged_s: BTreeMap<String, f64>,
+}
+
+/// What to do with a rejection after it was counted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rejected {
+    /// Who sent it (the key's id segment, or [`OTHER_SENDERS`]).
+    pub sender: String,
+    /// Why.
+    pub reject: Reject,
+    /// True when this sender's rejections were not logged within the last second.
+    pub log_now: bool,
+}
+
+impl Inbox {
+    /// A fresh inbox.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn count(&mut self, sender: &str, reject: Reject, now_s: f64) -> Rejected {
+        let name = if self.rejects.contains_key(sender) || self.rejects.len() < MAX_TRACKED_SENDERS {
+            sender.chars().take(64).collect::<String>()
+        } else {
+            OTHER_SENDERS.to_owned()
+        };
+        self.rejects.entry(name.clone()).or_insert([0; RejectReason::ALL.len()])[reject.reason.index()] += 1;
+        let last = self.last_logged_s.get(&name).copied();
+        let log_now = last.is_none_or(|t| now_s - t >= LOG_INTERVAL_S || now_s < t);
+        if log_now {
+            self.last_logged_s.insert(name.clone(), now_s);
+        }
+        Rejected { sender: name, reject, log_now }
+    }
+
+    /// Decodes a state published on the key whose id segment is `key_id`, at `now_s`.
+    pub fn state(&mut self, key_id: &str, bytes: &[u8], now_s: f64) -> Result<StateMsg, Rejected> {
+        let m = wire::decode_state(bytes, key_id).map_err(|r| self.count(key_id, r, now_s))?;
+        if let Some(&last) = self.last_seq.get(&m.id)
+            && m.seq <= last
+        {
+            let reject = Reject { reason: RejectReason::Replay, detail: format!("seq {} after {last}", m.seq) };
+            return Err(self.count(key_id, reject, now_s));
+        }
+        self.last_seq.insert(m.id, m.seq);
+        Ok(m)
+    }
+
+    /// Forgets a sender's last sequence number (its session ended; a new one starts
+    /// counting again).
+    pub fn forget(&mut self, id: &RobotId) {
+        self.last_seq.remove(id);
+    }
+
+    /// Decodes a formation from `sender` (for the counters).
+    pub fn formation(&mut self, sender: &str, bytes: &[u8], now_s: f64) -> Result<Formation, Rejected> {
+        wire::decode_formation(bytes).map_err(|r| self.count(sender, r, now_s))
+    }
+
+    /// Decodes a stop message from `sender`.
+    pub fn stop(&mut self, sender: &str, bytes: &[u8], now_s: f64) -> Result<StopMsg, Rejected> {
+        wire::decode_stop(bytes).map_err(|r| self.count(sender, r, now_s))
+    }
+
+    /// Decodes an external pose from `sender`.
+    pub fn pose_in(&mut self, sender: &str, bytes: &[u8], now_s: f64) -> Result<PoseInMsg, Rejected> {
+        wire::decode_pose_in(bytes).map_err(|r| self.count(sender, r, now_s))
+    }
+
+    /// Rejection counts per sender.
+    pub fn rejects(&self) -> &BTreeMap<String, Counts> {
+        &self.rejects
+    }
+
+    /// Rejections counted for `reason`, over all senders.
+    pub fn total(&self, reason: RejectReason) -> u64 {
+        self.rejects.values().map(|c| c[reason.index()]).sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::{Mode, Pose};
+    use crate::wire::encode_state;
+
+    fn state(seq: u64) -> Vec<u8> {
+        encode_state(&StateMsg {
+            id: RobotId::new("r1").unwrap(),
+            seq,
+            t_s: 0.0,
+            pose: Pose::new(0.0, 0.0, 0.0),
+            cmd_v_mps: 0.0,
+            cmd_w_radps: 0.0,
+            mode: Mode::Hold,
+            rev: 0,
+        })
+    }
+
+    #[test]
+    fn replays_are_rejected_until_the_sender_is_forgotten() {
+        let mut inbox = Inbox::new();
+        assert!(inbox.state("r1", &state(5), 0.0).is_ok());
+        let r = inbox.state("r1", &state(5), 0.1).unwrap_err();
+        assert_eq!(r.reject.reason, RejectReason::Replay);
+        assert!(inbox.state("r1", &state(4), 0.2).is_err());
+        assert!(inbox.state("r1", &state(6), 0.3).is_ok());
+        inbox.forget(&RobotId::new("r1").unwrap());
+        assert!(inbox.state("r1", &state(0), 0.4).is_ok(), "a new session counts from 0 again");
+        assert_eq!(inbox.total(RejectReason::Replay), 2);
+        assert_eq!(inbox.rejects()["r1"][RejectReason::Replay.index()], 2);
+    }
+
+    #[test]
+    fn logging_is_rate_limited_per_sender() {
+        let mut inbox = Inbox::new();
+        let first = inbox.state("x", b"garbage", 10.0).unwrap_err();
+        let second = inbox.state("x", b"garbage", 10.5).unwrap_err();
+        let third = inbox.state("x", b"garbage", 11.0).unwrap_err();
+        assert!(first.log_now && !second.log_now && third.log_now);
+        assert_eq!(inbox.total(RejectReason::Undecodable), 3);
+    }
+
+    #[test]
+    fn senders_beyond_the_cap_share_one_counter() {
+        let mut inbox = Inbox::new();
+        for k in 0..MAX_TRACKED_SENDERS + 10 {
+            let _ = inbox.state(&format!("s{k}"), b"x", 0.0);
+        }
+        assert_eq!(inbox.rejects().len(), MAX_TRACKED_SENDERS + 1);
+        assert_eq!(inbox.rejects()[OTHER_SENDERS][RejectReason::Undecodable.index()], 10);
+    }
+}

@@ -1,0 +1,491 @@
+//! The wire format: CBOR maps with text keys (RFC 8949), as `docs/wire.md` specifies.
+//!
+//! Encoding goes through the serde types below with `cbor4ii`. Decoding first reads a
+//! generic CBOR value and checks it field by field, so every rejection has a precise
+//! reason ([`RejectReason`]): too large, undecodable, unknown version, missing field,
+//! wrong type, id not matching the key, non-finite number, coordinate out of range.
+//! (Replays are judged by the receiver, which knows the last sequence number.) Nothing
+//! here panics on any input. Integers are accepted where a number is expected, so a
+//! client that writes `0` for `0.0` (Python's `cbor2` does) is understood.
+
+use crate::control::{Mode, Objective, Pose};
+use crate::controller::Formation;
+use crate::id::RobotId;
+use cbor4ii::core::dec::{Decode, Read};
+use cbor4ii::core::utils::SliceReader;
+use cbor4ii::core::Value;
+use nalgebra::Vector2;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// The schema version this node writes and accepts.
+pub const SCHEMA_VERSION: u64 = 1;
+/// Largest payload accepted, bytes.
+pub const MAX_PAYLOAD_BYTES: usize = 4096;
+/// Largest coordinate accepted, m (either sign).
+pub const MAX_COORDINATE_M: f64 = 1e6;
+
+/// Why a message was rejected; each is counted per sender.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum RejectReason {
+    /// Larger than [`MAX_PAYLOAD_BYTES`].
+    Oversized,
+    /// Not one well-formed CBOR value.
+    Undecodable,
+    /// `v` is not [`SCHEMA_VERSION`].
+    UnknownVersion,
+    /// A required field is absent.
+    MissingField,
+    /// A field has the wrong type or shape.
+    WrongType,
+    /// `id` differs from the id in the key expression (or the key's id is invalid).
+    IdMismatch,
+    /// A number is NaN or infinite.
+    NonFinite,
+    /// A coordinate is beyond [`MAX_COORDINATE_M`].
+    OutOfRange,
+    /// `seq` is not above the last one from that sender (replay or reorder).
+    Replay,
+}
+
+impl RejectReason {
+    /// Every reason, in a fixed order (for counters and reports).
+    pub const ALL: [RejectReason; 9] = [
+        RejectReason::Oversized,
+        RejectReason::Undecodable,
+        RejectReason::UnknownVersion,
+        RejectReason::MissingField,
+        RejectReason::WrongType,
+        RejectReason::IdMismatch,
+        RejectReason::NonFinite,
+        RejectReason::OutOfRange,
+        RejectReason::Replay,
+    ];
+
+    /// A stable snake_case name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RejectReason::Oversized => "oversized",
+            RejectReason::Undecodable => "undecodable",
+            RejectReason::UnknownVersion => "unknown_version",
+            RejectReason::MissingField => "missing_field",
+            RejectReason::WrongType => "wrong_type",
+            RejectReason::IdMismatch => "id_mismatch",
+            RejectReason::NonFinite => "non_finite",
+            RejectReason::OutOfRange => "out_of_range",
+            RejectReason::Replay => "replay",
+        }
+    }
+
+    /// Position in [`RejectReason::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// A rejection: the reason and a human-readable detail.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}: {detail}", reason.as_str())]
+pub struct Reject {
+    /// Why.
+    pub reason: RejectReason,
+    /// What exactly (field name, value).
+    pub detail: String,
+}
+
+fn reject(reason: RejectReason, detail: impl Into<String>) -> Reject {
+    Reject { reason, detail: detail.into() }
+}
+
+/// A robot's state, as published on `mesh/<fleet>/state/<id>`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateMsg {
+    /// Sender id (must match the key).
+    pub id: RobotId,
+    /// Strictly increasing per sender session.
+    pub seq: u64,
+    /// Sender's clock, s.
+    pub t_s: f64,
+    /// Pose, world frame.
+    pub pose: Pose,
+    /// Last commanded linear speed, m/s.
+    pub cmd_v_mps: f64,
+    /// Last commanded angular speed, rad/s.
+    pub cmd_w_radps: f64,
+    /// Mode.
+    pub mode: Mode,
+    /// Formation revision held.
+    pub rev: u64,
+}
+
+/// Stop all robots, or resume, as published on `mesh/<fleet>/stop`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StopMsg {
+    /// True: stop; false: resume.
+    pub stop: bool,
+    /// Why (free text, for logs).
+    pub reason: String,
+}
+
+/// An external pose for one robot, as published on `mesh/<fleet>/pose_in/<id>`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PoseInMsg {
+    /// The source's clock, s.
+    pub t_s: f64,
+    /// Pose, world frame.
+    pub pose: Pose,
+}
+
+#[derive(Serialize)]
+struct StateWire<'a> {
+    v: u64,
+    id: &'a str,
+    seq: u64,
+    t: f64,
+    pose: [f64; 3],
+    cmd: [f64; 2],
+    mode: &'static str,
+    rev: u64,
+}
+
+#[derive(Serialize)]
+struct FormationWire<'a> {
+    v: u64,
+    rev: u64,
+    mode: &'static str,
+    offsets: BTreeMap<&'a str, [f64; 2]>,
+}
+
+#[derive(Serialize)]
+struct StopWire<'a> {
+    v: u64,
+    stop: bool,
+    reason: &'a str,
+}
+
+#[derive(Serialize)]
+struct PoseInWire {
+    v: u64,
+    t: f64,
+    pose: [f64; 3],
+}
+
+fn to_cbor<T: Serialize>(value: &T) -> Vec<u8> {
+    // Serialising these plain structs into a Vec cannot fail short of running out of
+    // memory, which aborts anyway.
+    cbor4ii::serde::to_vec(Vec::new(), value).unwrap_or_default()
+}
+
+/// Encodes a state message.
+pub fn encode_state(m: &StateMsg) -> Vec<u8> {
+    to_cbor(&StateWire {
+        v: SCHEMA_VERSION,
+        id: m.id.as_str(),
+        seq: m.seq,
+        t: m.t_s,
+        pose: [m.pose.position_m.x, m.pose.position_m.y, m.pose.heading_rad],
+        cmd: [m.cmd_v_mps, m.cmd_w_radps],
+        mode: m.mode.as_str(),
+        rev: m.rev,
+    })
+}
+
+fn objective_name(o: Objective) -> &'static str {
+    match o {
+        Objective::Formation => "formation",
+        Objective::Heading => "heading",
+    }
+}
+
+/// Encodes a formation message.
+pub fn encode_formation(f: &Formation) -> Vec<u8> {
+    to_cbor(&FormationWire {
+        v: SCHEMA_VERSION,
+        rev: f.rev,
+        mode: objective_name(f.objective),
+        offsets: f.offsets_m.iter().map(|(id, o)| (id.as_str(), [o.x, o.y])).collect(),
+    })
+}
+
+/// Encodes a stop (or resume) message.
+pub fn encode_stop(m: &StopMsg) -> Vec<u8> {
+    to_cbor(&StopWire { v: SCHEMA_VERSION, stop: m.stop, reason: &m.reason })
+}
+
+/// Encodes an external pose.
+pub fn encode_pose_in(m: &PoseInMsg) -> Vec<u8> {
+    to_cbor(&PoseInWire {
+        v: SCHEMA_VERSION,
+        t: m.t_s,
+        pose: [m.pose.position_m.x, m.pose.position_m.y, m.pose.heading_rad],
+    })
+}
+
+/// The fields of a decoded CBOR map with text keys.
+struct Fields(Vec<(Value, Value)>);
+
+fn open(bytes: &[u8]) -> Result<Fields, Reject> {
+    if bytes.len() > MAX_PAYLOAD_BYTES {
+        return Err(reject(RejectReason::Oversized, format!("{} bytes > {MAX_PAYLOAD_BYTES}", bytes.len())));
+    }
+    let mut reader = SliceReader::new(bytes);
+    let value = Value::decode(&mut reader).map_err(|e| reject(RejectReason::Undecodable, format!("{e:?}")))?;
+    let rest = reader.fill(1).map(|r| !r.as_ref().is_empty()).unwrap_or(false);
+    if rest {
+        return Err(reject(RejectReason::Undecodable, "trailing bytes after the CBOR value"));
+    }
+    let Value::Map(entries) = value else {
+        return Err(reject(RejectReason::WrongType, "the payload is not a CBOR map"));
+    };
+    let fields = Fields(entries);
+    let v = fields.u64("v")?;
+    if v != SCHEMA_VERSION {
+        return Err(reject(RejectReason::UnknownVersion, format!("v = {v}, this node knows {SCHEMA_VERSION}")));
+    }
+    Ok(fields)
+}
+
+impl Fields {
+    fn get(&self, name: &str) -> Result<&Value, Reject> {
+        self.0
+            .iter()
+            .find_map(|(k, v)| matches!(k, Value::Text(t) if t == name).then_some(v))
+            .ok_or_else(|| reject(RejectReason::MissingField, format!("no field {name:?}")))
+    }
+
+    fn u64(&self, name: &str) -> Result<u64, Reject> {
+        match self.get(name)? {
+            Value::Integer(i) => u64::try_from(*i)
+                .map_err(|_| reject(RejectReason::WrongType, format!("{name:?} = {i} is not an unsigned 64-bit integer"))),
+            _ => Err(reject(RejectReason::WrongType, format!("{name:?} is not an integer"))),
+        }
+    }
+
+    fn bool(&self, name: &str) -> Result<bool, Reject> {
+        match self.get(name)? {
+            Value::Bool(b) => Ok(*b),
+            _ => Err(reject(RejectReason::WrongType, format!("{name:?} is not a boolean"))),
+        }
+    }
+
+    fn text(&self, name: &str) -> Result<&str, Reject> {
+        match self.get(name)? {
+            Value::Text(t) => Ok(t),
+            _ => Err(reject(RejectReason::WrongType, format!("{name:?} is not text"))),
+        }
+    }
+
+    fn number(&self, name: &str) -> Result<f64, Reject> {
+        number(self.get(name)?, name)
+    }
+
+    fn numbers<const N: usize>(&self, name: &str) -> Result<[f64; N], Reject> {
+        numbers(self.get(name)?, name)
+    }
+}
+
+fn number(v: &Value, name: &str) -> Result<f64, Reject> {
+    let x = match v {
+        Value::Float(f) => *f,
+        Value::Integer(i) => *i as f64,
+        _ => return Err(reject(RejectReason::WrongType, format!("{name:?} is not a number"))),
+    };
+    if x.is_finite() { Ok(x) } else { Err(reject(RejectReason::NonFinite, format!("{name:?} = {x}"))) }
+}
+
+fn numbers<const N: usize>(v: &Value, name: &str) -> Result<[f64; N], Reject> {
+    let Value::Array(items) = v else {
+        return Err(reject(RejectReason::WrongType, format!("{name:?} is not an array")));
+    };
+    if items.len() != N {
+        return Err(reject(RejectReason::WrongType, format!("{name:?} has {} items, not {N}", items.len())));
+    }
+    let mut out = [0.0; N];
+    for (slot, item) in out.iter_mut().zip(items) {
+        *slot = number(item, name)?;
+    }
+    Ok(out)
+}
+
+fn coordinate(x: f64, name: &str) -> Result<f64, Reject> {
+    if x.abs() <= MAX_COORDINATE_M {
+        Ok(x)
+    } else {
+        Err(reject(RejectReason::OutOfRange, format!("{name:?} coordinate {x} beyond {MAX_COORDINATE_M} m")))
+    }
+}
+
+fn pose(fields: &Fields) -> Result<Pose, Reject> {
+    let [x, y, theta] = fields.numbers::<3>("pose")?;
+    Ok(Pose::new(coordinate(x, "pose")?, coordinate(y, "pose")?, theta))
+}
+
+fn mode(name: &str) -> Result<Mode, Reject> {
+    Ok(match name {
+        "formation" => Mode::Formation,
+        "heading" => Mode::Heading,
+        "avoid" => Mode::Avoid,
+        "hold" => Mode::Hold,
+        "stopped" => Mode::Stopped,
+        other => return Err(reject(RejectReason::WrongType, format!("mode {other:?} is not a known mode"))),
+    })
+}
+
+/// Decodes and validates a state message published on the key of robot `key_id`.
+pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
+    let f = open(bytes)?;
+    let id_text = f.text("id")?;
+    if id_text != key_id {
+        return Err(reject(RejectReason::IdMismatch, format!("id {id_text:?} published on the key of {key_id:?}")));
+    }
+    let id = RobotId::new(id_text).map_err(|e| reject(RejectReason::IdMismatch, e.to_string()))?;
+    let [cmd_v_mps, cmd_w_radps] = f.numbers::<2>("cmd")?;
+    Ok(StateMsg {
+        id,
+        seq: f.u64("seq")?,
+        t_s: f.number("t")?,
+        pose: pose(&f)?,
+        cmd_v_mps,
+        cmd_w_radps,
+        mode: mode(f.text("mode")?)?,
+        rev: f.u64("rev")?,
+    })
+}
+
+/// Decodes and validates a formation message.
+pub fn decode_formation(bytes: &[u8]) -> Result<Formation, Reject> {
+    let f = open(bytes)?;
+    let objective = match f.text("mode")? {
+        "formation" => Objective::Formation,
+        "heading" => Objective::Heading,
+        other => return Err(reject(RejectReason::WrongType, format!("formation mode {other:?} is not known"))),
+    };
+    let Value::Map(entries) = f.get("offsets")? else {
+        return Err(reject(RejectReason::WrongType, "\"offsets\" is not a map"));
+    };
+    let mut offsets_m = BTreeMap::new();
+    for (k, v) in entries {
+        let Value::Text(name) = k else {
+            return Err(reject(RejectReason::WrongType, "an offsets key is not text"));
+        };
+        let id = RobotId::new(name).map_err(|e| reject(RejectReason::WrongType, format!("offsets key: {e}")))?;
+        let [x, y] = numbers::<2>(v, "offsets")?;
+        offsets_m.insert(id, Vector2::new(coordinate(x, "offsets")?, coordinate(y, "offsets")?));
+    }
+    Ok(Formation { rev: f.u64("rev")?, objective, offsets_m })
+}
+
+/// Decodes and validates a stop message.
+pub fn decode_stop(bytes: &[u8]) -> Result<StopMsg, Reject> {
+    let f = open(bytes)?;
+    let reason = match f.get("reason") {
+        Ok(Value::Text(t)) => t.clone(),
+        Ok(_) => return Err(reject(RejectReason::WrongType, "\"reason\" is not text")),
+        Err(_) => String::new(),
+    };
+    Ok(StopMsg { stop: f.bool("stop")?, reason })
+}
+
+/// Decodes and validates an external pose.
+pub fn decode_pose_in(bytes: &[u8]) -> Result<PoseInMsg, Reject> {
+    let f = open(bytes)?;
+    Ok(PoseInMsg { t_s: f.number("t")?, pose: pose(&f)? })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state() -> StateMsg {
+        StateMsg {
+            id: RobotId::new("r3").unwrap(),
+            seq: 1234,
+            t_s: 12.345,
+            pose: Pose::new(1.5, -2.0, 0.25),
+            cmd_v_mps: 0.3,
+            cmd_w_radps: -0.1,
+            mode: Mode::Avoid,
+            rev: 7,
+        }
+    }
+
+    fn map(entries: Vec<(&str, Value)>) -> Vec<u8> {
+        let value = Value::Map(entries.into_iter().map(|(k, v)| (Value::Text(k.into()), v)).collect());
+        to_cbor(&value)
+    }
+
+    fn state_value(skip: &str, replace: Option<(&str, Value)>) -> Vec<u8> {
+        let mut entries = vec![
+            ("v", Value::Integer(1)),
+            ("id", Value::Text("r3".into())),
+            ("seq", Value::Integer(5)),
+            ("t", Value::Float(1.0)),
+            ("pose", Value::Array(vec![Value::Float(1.0), Value::Integer(2), Value::Float(0.5)])),
+            ("cmd", Value::Array(vec![Value::Float(0.1), Value::Float(0.0)])),
+            ("mode", Value::Text("formation".into())),
+            ("rev", Value::Integer(2)),
+        ];
+        entries.retain(|(k, _)| *k != skip);
+        if let Some((name, v)) = replace {
+            for e in &mut entries {
+                if e.0 == name {
+                    e.1 = v.clone();
+                }
+            }
+        }
+        map(entries)
+    }
+
+    #[test]
+    fn state_round_trips() {
+        let m = state();
+        assert_eq!(decode_state(&encode_state(&m), "r3").unwrap(), m);
+    }
+
+    #[test]
+    fn formation_and_stop_and_pose_in_round_trip() {
+        let f = Formation {
+            rev: 8,
+            objective: Objective::Formation,
+            offsets_m: [(RobotId::new("r1").unwrap(), Vector2::new(1.0, -0.5))].into_iter().collect(),
+        };
+        assert_eq!(decode_formation(&encode_formation(&f)).unwrap(), f);
+        let s = StopMsg { stop: true, reason: "operator".into() };
+        assert_eq!(decode_stop(&encode_stop(&s)).unwrap(), s);
+        let p = PoseInMsg { t_s: 3.0, pose: Pose::new(1.0, 2.0, -1.0) };
+        assert_eq!(decode_pose_in(&encode_pose_in(&p)).unwrap(), p);
+    }
+
+    #[test]
+    fn integers_are_numbers() {
+        let m = decode_state(&state_value("", None), "r3").unwrap();
+        assert_eq!(m.pose.position_m.y, 2.0);
+    }
+
+    fn reason(bytes: &[u8]) -> RejectReason {
+        decode_state(bytes, "r3").unwrap_err().reason
+    }
+
+    #[test]
+    fn every_bad_input_has_its_reason() {
+        assert_eq!(reason(&[0xff, 0x00, 0x13]), RejectReason::Undecodable);
+        assert_eq!(reason(&[]), RejectReason::Undecodable);
+        assert_eq!(reason(&vec![0u8; MAX_PAYLOAD_BYTES + 1]), RejectReason::Oversized);
+        assert_eq!(reason(&state_value("", Some(("v", Value::Integer(2))))), RejectReason::UnknownVersion);
+        assert_eq!(reason(&state_value("seq", None)), RejectReason::MissingField);
+        assert_eq!(reason(&state_value("", Some(("seq", Value::Text("x".into()))))), RejectReason::WrongType);
+        assert_eq!(reason(&state_value("", Some(("seq", Value::Integer(-1))))), RejectReason::WrongType);
+        assert_eq!(reason(&state_value("", Some(("id", Value::Text("r4".into()))))), RejectReason::IdMismatch);
+        let nan_pose = Value::Array(vec![Value::Float(f64::NAN), Value::Float(0.0), Value::Float(0.0)]);
+        assert_eq!(reason(&state_value("", Some(("pose", nan_pose)))), RejectReason::NonFinite);
+        let far = Value::Array(vec![Value::Float(2e6), Value::Float(0.0), Value::Float(0.0)]);
+        assert_eq!(reason(&state_value("", Some(("pose", far)))), RejectReason::OutOfRange);
+        let short = Value::Array(vec![Value::Float(0.0)]);
+        assert_eq!(reason(&state_value("", Some(("cmd", short)))), RejectReason::WrongType);
+        assert_eq!(reason(&state_value("", Some(("mode", Value::Text("dance".into()))))), RejectReason::WrongType);
+        assert_eq!(reason(&to_cbor(&Value::Array(vec![]))), RejectReason::WrongType);
+        let mut trailing = encode_state(&state());
+        trailing.push(0);
+        assert_eq!(reason(&trailing), RejectReason::Undecodable);
+    }
+}

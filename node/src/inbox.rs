@@ -117,6 +117,8 @@ mod tests {
             cmd_w_radps: 0.0,
             mode: Mode::Hold,
             rev: 0,
+            neighbours: None,
+            rejected: None,
         })
     }
 

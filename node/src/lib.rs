@@ -9,13 +9,18 @@
 //! It must not know about the simulator, the viewer or any particular robot base: those
 //! feed it poses and neighbour states and take its commands.
 
+pub mod base;
+pub mod clock;
+pub mod config;
 pub mod control;
 pub mod controller;
 pub mod id;
 pub mod inbox;
 pub mod keys;
+pub mod mesh;
 pub mod metrics;
 pub mod neighbours;
+pub mod runtime;
 pub mod spatial;
 pub mod wire;
 

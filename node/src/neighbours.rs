@@ -26,6 +26,31 @@ pub struct PeerState {
     pub formation_rev: u64,
 }
 
+/// Where a peer stands with this robot now.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Standing {
+    /// A neighbour.
+    Neighbour,
+    /// Not reachable: its liveliness token is gone (or the graph has no edge to it).
+    TokenGone,
+    /// Reachable, but its last state is older than the neighbour timeout.
+    Stale,
+    /// Reachable and fresh, but beyond the range.
+    OutOfRange,
+}
+
+impl Standing {
+    /// A short name for logs and events.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Standing::Neighbour => "neighbour",
+            Standing::TokenGone => "token gone",
+            Standing::Stale => "stale",
+            Standing::OutOfRange => "out of range",
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Entry {
     id: RobotId,
@@ -122,6 +147,24 @@ impl NeighbourTable {
         })
     }
 
+    /// Where `id` stands at `now_s` for a robot at `own_position_m`; a peer the table
+    /// does not hold counts as [`Standing::TokenGone`].
+    pub fn standing(&self, id: &RobotId, now_s: f64, own_position_m: Vector2<f64>) -> Standing {
+        let Ok(at) = self.entries.binary_search_by(|e| e.id.cmp(id)) else {
+            return Standing::TokenGone;
+        };
+        let e = &self.entries[at];
+        match e.state {
+            _ if !e.reachable => Standing::TokenGone,
+            None => Standing::Stale,
+            Some(_) if !self.fresh(e, now_s) => Standing::Stale,
+            Some(s) if self.max_range_m.is_some_and(|r| (s.pose.position_m - own_position_m).norm() > r) => {
+                Standing::OutOfRange
+            }
+            Some(_) => Standing::Neighbour,
+        }
+    }
+
     /// Every peer with a fresh state at `now_s`, in id order.
     pub fn heard(&self, now_s: f64) -> impl Iterator<Item = (RobotId, &PeerState)> {
         self.entries
@@ -181,9 +224,14 @@ mod tests {
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "stale");
         t.record(id("b"), state(9.0), 0.5);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "out of range");
+        assert_eq!(t.standing(&id("b"), 0.5, Vector2::zeros()), Standing::OutOfRange);
         t.record(id("b"), state(1.0), 0.6);
+        assert_eq!(t.standing(&id("b"), 0.6, Vector2::zeros()), Standing::Neighbour);
+        assert_eq!(t.standing(&id("b"), 1.0, Vector2::zeros()), Standing::Stale);
         t.set_reachable(id("b"), false);
         assert_eq!(t.neighbours(0.6, Vector2::zeros()).count(), 0, "token gone");
+        assert_eq!(t.standing(&id("b"), 0.6, Vector2::zeros()), Standing::TokenGone);
+        assert_eq!(t.standing(&id("zz"), 0.6, Vector2::zeros()), Standing::TokenGone);
     }
 
     #[test]

@@ -116,6 +116,10 @@ pub struct StateMsg {
     pub mode: Mode,
     /// Formation revision held.
     pub rev: u64,
+    /// How many neighbours the robot used on this tick (optional on the wire).
+    pub neighbours: Option<u32>,
+    /// How many messages the robot has rejected so far (optional on the wire).
+    pub rejected: Option<u64>,
 }
 
 /// Stop all robots, or resume, as published on `mesh/<fleet>/stop`.
@@ -146,6 +150,10 @@ struct StateWire<'a> {
     cmd: [f64; 2],
     mode: &'static str,
     rev: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    neighbours: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rejected: Option<u64>,
 }
 
 #[derive(Serialize)]
@@ -187,6 +195,8 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         cmd: [m.cmd_v_mps, m.cmd_w_radps],
         mode: m.mode.as_str(),
         rev: m.rev,
+        neighbours: m.neighbours,
+        rejected: m.rejected,
     })
 }
 
@@ -258,6 +268,13 @@ impl Fields {
             Value::Integer(i) => u64::try_from(*i)
                 .map_err(|_| reject(RejectReason::WrongType, format!("{name:?} = {i} is not an unsigned 64-bit integer"))),
             _ => Err(reject(RejectReason::WrongType, format!("{name:?} is not an integer"))),
+        }
+    }
+
+    fn optional_u64(&self, name: &str) -> Result<Option<u64>, Reject> {
+        match self.get(name) {
+            Ok(_) => self.u64(name).map(Some),
+            Err(_) => Ok(None),
         }
     }
 
@@ -349,6 +366,8 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         cmd_w_radps,
         mode: mode(f.text("mode")?)?,
         rev: f.u64("rev")?,
+        neighbours: f.optional_u64("neighbours")?.map(|n| n.min(u64::from(u32::MAX)) as u32),
+        rejected: f.optional_u64("rejected")?,
     })
 }
 
@@ -406,6 +425,8 @@ mod tests {
             cmd_w_radps: -0.1,
             mode: Mode::Avoid,
             rev: 7,
+            neighbours: Some(3),
+            rejected: Some(0),
         }
     }
 

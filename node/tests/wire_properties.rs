@@ -29,6 +29,8 @@ proptest! {
             cmd_w_radps: 0.2,
             mode: Mode::Formation,
             rev: 1,
+            neighbours: None,
+            rejected: None,
         };
         let mut bytes = encode_state(&m);
         for (at, value) in flips {
@@ -53,7 +55,7 @@ proptest! {
         mode in mode(),
         rev in any::<u64>(),
     ) {
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev };
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

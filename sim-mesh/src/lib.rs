@@ -15,7 +15,6 @@ pub mod report;
 pub mod run;
 pub mod scenario;
 pub mod trace;
-pub mod world;
 
 pub use report::Report;
 pub use run::{NoObserver, TickObserver, TickView, run};

@@ -18,7 +18,7 @@
 use crate::graph::GraphSource;
 use crate::report::{ConvergenceTracker, FinalPose, FormationReport, Report};
 use crate::scenario::{Graph, Scenario};
-use crate::world::integrate;
+use mesh_node::base::integrate_unicycle as integrate;
 use mesh_node::control::{Command, Mode, Objective, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation};
 use mesh_node::metrics::{formation_error_m, heading_spread_rad, min_separation_m};

@@ -1,0 +1,188 @@
+//! `robot.toml`: the configuration of one `mesh-node`, every field optional with a
+//! documented default, unknown fields refused, values validated on load with an error
+//! naming the field. The zenoh side can point at a zenoh JSON5 file, which is passed
+//! through as it is.
+
+use crate::control::{DriveLimits, Gains};
+use crate::controller::ControllerConfig;
+use crate::mesh::MeshSettings;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// The file as written.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobotConfig {
+    /// Fleet name; `--fleet` replaces it.
+    pub fleet: Option<String>,
+    /// Robot id; `--id` replaces it.
+    pub id: Option<String>,
+    /// Control period, s. Default 0.1.
+    pub control_period_s: Option<f64>,
+    /// A neighbour's state older than this is stale, s. Default 3 control periods.
+    pub neighbour_timeout_s: Option<f64>,
+    /// Peers farther than this are not neighbours, m. Default: no limit.
+    pub max_range_m: Option<f64>,
+    /// An external pose (`pose_in`) older than this is not used, s. Default 0.5.
+    pub external_pose_timeout_s: Option<f64>,
+    /// The law's gains and radii.
+    pub gains: Gains,
+    /// Wheel base and wheel limit.
+    pub drive: DriveLimits,
+    /// The zenoh session.
+    pub mesh: MeshConfig,
+    /// Start pose of the simulated base (`--base sim`).
+    pub sim: SimConfig,
+}
+
+/// `[mesh]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MeshConfig {
+    /// A zenoh JSON5 file used as it is (the keys below except listen/connect are then
+    /// ignored). Relative to the config file.
+    pub zenoh_config: Option<PathBuf>,
+    /// Endpoints to listen on. Default: zenoh's (any interface, a free port).
+    pub listen: Vec<String>,
+    /// Endpoints to connect to. Default: none.
+    pub connect: Vec<String>,
+    /// Multicast scouting. Default true.
+    pub multicast_scouting: bool,
+    /// Gossip autoconnect. Default true.
+    pub gossip_autoconnect: bool,
+    /// Link lease, ms. Default 1000.
+    pub lease_ms: u64,
+}
+
+impl Default for MeshConfig {
+    fn default() -> Self {
+        let r = MeshSettings::robot();
+        Self {
+            zenoh_config: None,
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: r.multicast_scouting,
+            gossip_autoconnect: r.gossip_autoconnect,
+            lease_ms: r.lease_ms,
+        }
+    }
+}
+
+/// `[sim]`: where the simulated base starts.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Start x, m. Default 0.
+    pub x_m: f64,
+    /// Start y, m. Default 0.
+    pub y_m: f64,
+    /// Start heading, degrees. Default 0.
+    pub heading_deg: f64,
+}
+
+/// A configuration error naming the field.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not TOML, an unknown field or a wrong type.
+    #[error("{0}")]
+    Parse(#[from] toml::de::Error),
+    /// A value out of range.
+    #[error("{field}: {reason}")]
+    Invalid {
+        /// The field's path.
+        field: String,
+        /// What is wrong.
+        reason: String,
+    },
+}
+
+fn invalid(field: &str, reason: impl Into<String>) -> ConfigError {
+    ConfigError::Invalid { field: field.to_owned(), reason: reason.into() }
+}
+
+fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
+    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(invalid(field, format!("must be positive, got {v}"))) }
+}
+
+impl RobotConfig {
+    /// Reads a file; a relative `mesh.zenoh_config` is taken relative to it.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
+        let mut c: Self = toml::from_str(&text)?;
+        if let (Some(file), Some(dir)) = (&c.mesh.zenoh_config, path.parent())
+            && file.is_relative()
+        {
+            c.mesh.zenoh_config = Some(dir.join(file));
+        }
+        Ok(c)
+    }
+
+    /// The controller configuration, validated.
+    pub fn controller(&self) -> Result<ControllerConfig, ConfigError> {
+        self.gains.validate().map_err(|e| invalid(&format!("gains.{}", e.field), e.reason))?;
+        self.drive.validate().map_err(|e| invalid(&format!("drive.{}", e.field), e.reason))?;
+        let period_s = positive("control_period_s", self.control_period_s.unwrap_or(0.1))?;
+        let neighbour_timeout_s = positive("neighbour_timeout_s", self.neighbour_timeout_s.unwrap_or(3.0 * period_s))?;
+        let max_range_m = self.max_range_m.map(|r| positive("max_range_m", r)).transpose()?;
+        Ok(ControllerConfig { gains: self.gains, drive: self.drive, period_s, neighbour_timeout_s, max_range_m })
+    }
+
+    /// The external pose timeout, validated.
+    pub fn external_pose_timeout_s(&self) -> Result<f64, ConfigError> {
+        positive("external_pose_timeout_s", self.external_pose_timeout_s.unwrap_or(0.5))
+    }
+
+    /// The mesh settings, with endpoints given on the command line added.
+    pub fn mesh_settings(&self, listen: &[String], connect: &[String]) -> Result<MeshSettings, ConfigError> {
+        if self.mesh.lease_ms == 0 {
+            return Err(invalid("mesh.lease_ms", "must be positive, got 0"));
+        }
+        let settings = MeshSettings {
+            zenoh_config_file: self.mesh.zenoh_config.clone(),
+            listen: self.mesh.listen.iter().chain(listen).cloned().collect(),
+            connect: self.mesh.connect.iter().chain(connect).cloned().collect(),
+            multicast_scouting: self.mesh.multicast_scouting,
+            gossip_autoconnect: self.mesh.gossip_autoconnect,
+            lease_ms: self.mesh.lease_ms,
+        };
+        settings.zenoh_config().map_err(|e| invalid("mesh", e.to_string()))?;
+        Ok(settings)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_file_gives_documented_defaults() {
+        let c: RobotConfig = toml::from_str("").unwrap();
+        let ctl = c.controller().unwrap();
+        assert_eq!(ctl.period_s, 0.1);
+        assert!((ctl.neighbour_timeout_s - 0.3).abs() < 1e-12);
+        assert_eq!(ctl.max_range_m, None);
+        let m = c.mesh_settings(&[], &[]).unwrap();
+        assert_eq!(m, MeshSettings::robot());
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        let e = toml::from_str::<RobotConfig>("speed = 1").unwrap_err().to_string();
+        assert!(e.contains("speed"), "{e}");
+        let c: RobotConfig = toml::from_str("control_period_s = -1").unwrap();
+        assert!(c.controller().unwrap_err().to_string().starts_with("control_period_s:"));
+        let c: RobotConfig = toml::from_str("[gains]\nk_x = 0").unwrap();
+        assert!(c.controller().unwrap_err().to_string().starts_with("gains.k_x:"));
+        let c: RobotConfig = toml::from_str("[mesh]\nlisten = [\"bogus\"]").unwrap();
+        assert!(c.mesh_settings(&[], &[]).unwrap_err().to_string().starts_with("mesh:"));
+    }
+}

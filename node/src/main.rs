@@ -1,0 +1,339 @@
+//! `mesh-node`: one robot on the mesh, and the operator commands that need no server.
+
+use anyhow::{bail, Context};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use mesh_node::base::SimBase;
+use mesh_node::clock::MonotonicClock;
+use mesh_node::config::RobotConfig;
+use mesh_node::control::{Objective, Pose};
+use mesh_node::controller::Formation;
+use mesh_node::keys::Fleet;
+use mesh_node::mesh::{self, MeshSettings};
+use mesh_node::runtime::{Node, NodeOptions};
+use mesh_node::wire::{self, StopMsg};
+use mesh_node::RobotId;
+use nalgebra::Vector2;
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// A robot of a peer-to-peer formation mesh (Jin & Gans 2017 over zenoh).
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Args, Clone)]
+struct MeshArgs {
+    /// Fleet name ([A-Za-z0-9_-]{1,32}); all keys live under mesh/<fleet>/.
+    #[arg(long)]
+    fleet: Option<String>,
+    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Endpoint to connect to (repeatable).
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Turn multicast scouting off (then only --connect and gossip find peers).
+    #[arg(long)]
+    no_multicast: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum BaseKind {
+    /// A simulated unicycle in this process.
+    Sim,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run one robot until Ctrl-C or SIGTERM.
+    Run {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        /// Robot id ([A-Za-z0-9_-]{1,32}).
+        #[arg(long)]
+        id: Option<String>,
+        /// robot.toml (see docs/mesh-node.md); defaults apply without it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The robot base.
+        #[arg(long, value_enum, default_value = "sim")]
+        base: BaseKind,
+        /// Start x of the simulated base, m (replaces [sim] x_m).
+        #[arg(long, allow_hyphen_values = true)]
+        x_m: Option<f64>,
+        /// Start y of the simulated base, m (replaces [sim] y_m).
+        #[arg(long, allow_hyphen_values = true)]
+        y_m: Option<f64>,
+        /// Start heading of the simulated base, degrees (replaces [sim] heading_deg).
+        #[arg(long, allow_hyphen_values = true)]
+        heading_deg: Option<f64>,
+    },
+    /// Command a formation to the fleet (FILE.toml: rev, objective, [offsets_m]).
+    Formation {
+        /// The formation file.
+        file: PathBuf,
+        #[command(flatten)]
+        mesh: MeshArgs,
+        /// Keep publishing for this long, s, so robots that connect meanwhile get it.
+        #[arg(long, default_value_t = 2.0)]
+        for_s: f64,
+    },
+    /// Stop every robot of the fleet (they hold until resume).
+    Stop {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        /// Why, for the robots' logs.
+        #[arg(long, default_value = "operator")]
+        reason: String,
+        /// Keep publishing for this long, s.
+        #[arg(long, default_value_t = 2.0)]
+        for_s: f64,
+    },
+    /// Resume every robot of the fleet.
+    Resume {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        /// Keep publishing for this long, s.
+        #[arg(long, default_value_t = 2.0)]
+        for_s: f64,
+    },
+    /// List the live robots of the fleet: mode, neighbours, formation, rejections.
+    List {
+        #[command(flatten)]
+        mesh: MeshArgs,
+        /// Listen for this long before printing, s.
+        #[arg(long, default_value_t = 2.0)]
+        wait_s: f64,
+    },
+}
+
+/// A formation file.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FormationFile {
+    /// Revision; default: milliseconds since the UNIX epoch, so a later command wins.
+    rev: Option<u64>,
+    /// "formation" (default) or "heading".
+    #[serde(default)]
+    objective: Objective,
+    /// Offsets, [x, y] m, world frame.
+    #[serde(default)]
+    offsets_m: BTreeMap<String, [f64; 2]>,
+}
+
+fn fleet(mesh: &MeshArgs, from_config: Option<&str>) -> anyhow::Result<Fleet> {
+    let name = mesh.fleet.as_deref().or(from_config).context("--fleet is required (or `fleet` in the config)")?;
+    Fleet::new(name).with_context(|| format!("--fleet {name:?}"))
+}
+
+fn operator_settings(mesh: &MeshArgs) -> MeshSettings {
+    MeshSettings {
+        listen: mesh.listen.clone(),
+        connect: mesh.connect.clone(),
+        multicast_scouting: !mesh.no_multicast,
+        ..MeshSettings::robot()
+    }
+}
+
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+async fn run_robot(
+    mesh: MeshArgs,
+    id: Option<String>,
+    config: Option<PathBuf>,
+    start: (Option<f64>, Option<f64>, Option<f64>),
+) -> anyhow::Result<()> {
+    let cfg = match &config {
+        Some(path) => RobotConfig::load(path)?,
+        None => RobotConfig::default(),
+    };
+    let fleet = fleet(&mesh, cfg.fleet.as_deref())?;
+    let id_text = id.as_deref().or(cfg.id.as_deref()).context("--id is required (or `id` in the config)")?;
+    let id = RobotId::new(id_text).with_context(|| format!("--id {id_text:?}"))?;
+    let mut settings = cfg.mesh_settings(&mesh.listen, &mesh.connect)?;
+    if mesh.no_multicast {
+        settings.multicast_scouting = false;
+    }
+    let options = NodeOptions {
+        controller: cfg.controller()?,
+        external_pose_timeout_s: cfg.external_pose_timeout_s()?,
+        ..NodeOptions::new(fleet, id)
+    };
+    let x = start.0.unwrap_or(cfg.sim.x_m);
+    let y = start.1.unwrap_or(cfg.sim.y_m);
+    let heading = start.2.unwrap_or(cfg.sim.heading_deg);
+    if !(x.is_finite() && y.is_finite() && heading.is_finite()) {
+        bail!("the start pose must be finite, got ({x}, {y}, {heading} deg)");
+    }
+    let clock = MonotonicClock::new();
+    let base = SimBase::new(clock.clone(), Pose::new(x, y, heading.to_radians()));
+    let node = Node::start(options, &settings, base, clock).await?;
+    tracing::info!(robot = %id, fleet = %fleet, "running");
+    node.run_until(shutdown_signal()).await?;
+    tracing::info!(robot = %id, "stopped and left the mesh");
+    Ok(())
+}
+
+async fn publish_for(mesh: &MeshArgs, key: String, bytes: Vec<u8>, for_s: f64) -> anyhow::Result<()> {
+    anyhow::ensure!(for_s.is_finite() && for_s >= 0.0, "--for-s must be >= 0, got {for_s}");
+    let session = mesh::open(&operator_settings(mesh)).await?;
+    let deadline = Instant::now() + Duration::from_secs_f64(for_s);
+    loop {
+        session.put(&key, bytes.clone()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        if Instant::now() >= deadline {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    Ok(())
+}
+
+fn load_formation(file: &PathBuf) -> anyhow::Result<Formation> {
+    let text = std::fs::read_to_string(file).with_context(|| format!("cannot read {}", file.display()))?;
+    let f: FormationFile = toml::from_str(&text).with_context(|| format!("{}", file.display()))?;
+    let rev = match f.rev {
+        Some(rev) => rev,
+        None => std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_millis() as u64,
+    };
+    let mut offsets_m = BTreeMap::new();
+    for (name, [x, y]) in f.offsets_m {
+        let id = RobotId::new(&name).with_context(|| format!("offsets_m.{name}"))?;
+        if !(x.is_finite() && y.is_finite()) {
+            bail!("offsets_m.{name}: offsets must be finite");
+        }
+        offsets_m.insert(id, Vector2::new(x, y));
+    }
+    if f.objective == Objective::Formation && offsets_m.is_empty() {
+        bail!("offsets_m: the formation objective needs an offset for every robot");
+    }
+    Ok(Formation { rev, objective: f.objective, offsets_m })
+}
+
+#[derive(Default)]
+struct Seen {
+    alive: bool,
+    state: Option<wire::StateMsg>,
+}
+
+async fn list(mesh: &MeshArgs, wait_s: f64) -> anyhow::Result<()> {
+    anyhow::ensure!(wait_s.is_finite() && wait_s > 0.0, "--wait-s must be positive, got {wait_s}");
+    let fleet = fleet(mesh, None)?;
+    let session = mesh::open(&operator_settings(mesh)).await?;
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
+    let tx2 = tx.clone();
+    let f = fleet;
+    let _states = session
+        .declare_subscriber(fleet.state_all())
+        .callback(move |s| {
+            if let Some(id) = f.id_in("state", s.key_expr().as_str()) {
+                let _ = tx.send((id.to_owned(), Some(s.payload().to_bytes().into_owned())));
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let _alive = session
+        .liveliness()
+        .declare_subscriber(fleet.alive_all())
+        .history(true)
+        .callback(move |s| {
+            if let Some(id) = f.id_in("alive", s.key_expr().as_str())
+                && s.kind() == zenoh::sample::SampleKind::Put
+            {
+                let _ = tx2.send((id.to_owned(), None));
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    tokio::time::sleep(Duration::from_secs_f64(wait_s)).await;
+    let mut seen: BTreeMap<String, Seen> = BTreeMap::new();
+    let mut inbox = mesh_node::inbox::Inbox::new();
+    while let Ok((id, bytes)) = rx.try_recv() {
+        let entry = seen.entry(id.clone()).or_default();
+        match bytes {
+            None => entry.alive = true,
+            Some(b) => {
+                if let Ok(m) = inbox.state(&id, &b, 0.0) {
+                    entry.state = Some(m);
+                }
+            }
+        }
+    }
+    session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
+    println!("{:<12} {:<6} {:<10} {:>10} {:>6} {:>9}  pose (x m, y m, heading deg)", "robot", "alive", "mode", "neighbours", "rev", "rejected");
+    for (id, s) in &seen {
+        match &s.state {
+            Some(m) => println!(
+                "{:<12} {:<6} {:<10} {:>10} {:>6} {:>9}  ({:.2}, {:.2}, {:.1})",
+                id,
+                if s.alive { "yes" } else { "no" },
+                m.mode.as_str(),
+                m.neighbours.map_or("-".to_owned(), |n| n.to_string()),
+                m.rev,
+                m.rejected.map_or("-".to_owned(), |n| n.to_string()),
+                m.pose.position_m.x,
+                m.pose.position_m.y,
+                m.pose.heading_rad.to_degrees()
+            ),
+            None => println!("{:<12} {:<6} (no state heard)", id, if s.alive { "yes" } else { "no" }),
+        }
+    }
+    let bad = inbox.rejects().values().flat_map(|c| c.iter()).sum::<u64>();
+    if bad > 0 {
+        println!("({bad} state messages could not be decoded)");
+    }
+    Ok(())
+}
+
+#[tokio::main]
+async fn main() -> anyhow::Result<()> {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    match Cli::parse().command {
+        Cmd::Run { mesh, id, config, base: BaseKind::Sim, x_m, y_m, heading_deg } => {
+            run_robot(mesh, id, config, (x_m, y_m, heading_deg)).await
+        }
+        Cmd::Formation { file, mesh, for_s } => {
+            let fleet = fleet(&mesh, None)?;
+            let f = load_formation(&file)?;
+            println!("formation rev {} to fleet {fleet}", f.rev);
+            publish_for(&mesh, fleet.formation(), wire::encode_formation(&f), for_s).await
+        }
+        Cmd::Stop { mesh, reason, for_s } => {
+            let fleet = fleet(&mesh, None)?;
+            publish_for(&mesh, fleet.stop(), wire::encode_stop(&StopMsg { stop: true, reason }), for_s).await
+        }
+        Cmd::Resume { mesh, for_s } => {
+            let fleet = fleet(&mesh, None)?;
+            let msg = StopMsg { stop: false, reason: "operator".into() };
+            publish_for(&mesh, fleet.stop(), wire::encode_stop(&msg), for_s).await
+        }
+        Cmd::List { mesh, wait_s } => list(&mesh, wait_s).await,
+    }
+}

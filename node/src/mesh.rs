@@ -1,0 +1,368 @@
+//! The zenoh side of a node: one peer-mode session, the robot's liveliness token, its
+//! state publisher, and subscribers for everything else of its fleet. Incoming samples
+//! are turned into [`Incoming`] events on a bounded channel; the node runtime decodes
+//! them (so nothing here interprets payloads), and a full channel drops and counts.
+//!
+//! Zenoh peers in 1.10 do not relay for each other: a robot hears exactly the peers it
+//! has a direct session with, which is what "reachable" means here.
+
+use crate::keys::Fleet;
+use crate::RobotId;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+use tokio::sync::mpsc;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::query::{ConsolidationMode, QueryTarget};
+use zenoh::sample::{Locality, SampleKind};
+use zenoh::Wait;
+
+/// How many incoming events may wait for the node before new ones are dropped.
+pub const INCOMING_CAPACITY: usize = 4096;
+
+/// Errors of the zenoh layer.
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    /// A zenoh configuration value or file was refused.
+    #[error("zenoh configuration: {0}")]
+    Config(String),
+    /// Zenoh failed to open the session or declare an entity.
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+}
+
+fn zerr(e: zenoh::Error) -> MeshError {
+    MeshError::Zenoh(e.to_string())
+}
+
+/// How the session finds and keeps its peers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MeshSettings {
+    /// A zenoh JSON5 configuration file, used as it is (the fields below except
+    /// `listen` and `connect` are then ignored).
+    pub zenoh_config_file: Option<PathBuf>,
+    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// Multicast scouting (zero configuration on a shared network segment).
+    pub multicast_scouting: bool,
+    /// Gossip scouting with autoconnect to the peers it tells of.
+    pub gossip_autoconnect: bool,
+    /// Link lease, ms: a peer that says nothing for this long is gone.
+    pub lease_ms: u64,
+}
+
+impl MeshSettings {
+    /// A robot's defaults: multicast scouting and gossip on, a 1 s lease, no explicit
+    /// endpoints.
+    pub fn robot() -> Self {
+        Self {
+            zenoh_config_file: None,
+            listen: Vec::new(),
+            connect: Vec::new(),
+            multicast_scouting: true,
+            gossip_autoconnect: true,
+            lease_ms: 1000,
+        }
+    }
+
+    /// Explicit endpoints only (multicast off, gossip autoconnect off): the session
+    /// forms exactly the links it is told to.
+    pub fn explicit(listen: Vec<String>, connect: Vec<String>) -> Self {
+        Self { listen, connect, multicast_scouting: false, gossip_autoconnect: false, ..Self::robot() }
+    }
+
+    /// The zenoh configuration these settings describe.
+    pub fn zenoh_config(&self) -> Result<zenoh::Config, MeshError> {
+        let set = |c: &mut zenoh::Config, key: &str, value: String| {
+            c.insert_json5(key, &value).map_err(|e| MeshError::Config(format!("{key} = {value}: {e}")))
+        };
+        let mut c = match &self.zenoh_config_file {
+            Some(path) => zenoh::Config::from_file(path)
+                .map_err(|e| MeshError::Config(format!("{}: {e}", path.display())))?,
+            None => {
+                let mut c = zenoh::Config::default();
+                set(&mut c, "mode", "\"peer\"".into())?;
+                set(&mut c, "scouting/multicast/enabled", self.multicast_scouting.to_string())?;
+                let autoconnect = if self.gossip_autoconnect { "[\"router\", \"peer\"]" } else { "[]" };
+                set(&mut c, "scouting/gossip/autoconnect", autoconnect.into())?;
+                set(&mut c, "transport/link/tx/lease", self.lease_ms.to_string())?;
+                set(&mut c, "transport/link/tx/keep_alive", "4".into())?;
+                c
+            }
+        };
+        let list = |v: &[String]| format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(", "));
+        if !self.listen.is_empty() {
+            set(&mut c, "listen/endpoints", list(&self.listen))?;
+        }
+        if !self.connect.is_empty() {
+            set(&mut c, "connect/endpoints", list(&self.connect))?;
+        }
+        Ok(c)
+    }
+}
+
+/// Opens a zenoh session with `settings`.
+pub async fn open(settings: &MeshSettings) -> Result<zenoh::Session, MeshError> {
+    zenoh::open(settings.zenoh_config()?).await.map_err(zerr)
+}
+
+/// Something a node heard, not yet decoded.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Incoming {
+    /// A state sample on `mesh/<fleet>/state/<key_id>`.
+    State {
+        /// The key's last segment.
+        key_id: String,
+        /// Payload.
+        bytes: Vec<u8>,
+    },
+    /// A liveliness token appeared or went.
+    Alive {
+        /// The key's last segment.
+        key_id: String,
+        /// True when it appeared.
+        present: bool,
+    },
+    /// A formation sample.
+    Formation {
+        /// Payload.
+        bytes: Vec<u8>,
+    },
+    /// A stop or resume sample.
+    Stop {
+        /// Payload.
+        bytes: Vec<u8>,
+    },
+    /// An external pose for this robot.
+    PoseIn {
+        /// Payload.
+        bytes: Vec<u8>,
+    },
+}
+
+/// A robot's presence on the mesh: keep it alive as long as the robot is.
+pub struct MeshLink {
+    session: zenoh::Session,
+    fleet: Fleet,
+    id: RobotId,
+    state: zenoh::pubsub::Publisher<'static>,
+    formation_reply: Arc<Mutex<Option<Vec<u8>>>>,
+    dropped: Arc<AtomicU64>,
+    events: mpsc::Sender<Incoming>,
+    _token: zenoh::liveliness::LivelinessToken,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    _queryable: zenoh::query::Queryable<()>,
+}
+
+impl MeshLink {
+    /// Joins `fleet` as robot `id` on `session`: declares the token, the state
+    /// publisher, the subscribers and the formation queryable. Events arrive on the
+    /// returned receiver.
+    pub async fn join(
+        session: zenoh::Session,
+        fleet: Fleet,
+        id: RobotId,
+    ) -> Result<(Self, mpsc::Receiver<Incoming>), MeshError> {
+        let (tx, rx) = mpsc::channel(INCOMING_CAPACITY);
+        let dropped = Arc::new(AtomicU64::new(0));
+        let sender = |tx: &mpsc::Sender<Incoming>| {
+            let tx = tx.clone();
+            let dropped = dropped.clone();
+            move |event: Incoming| {
+                if tx.try_send(event).is_err() {
+                    dropped.fetch_add(1, Ordering::Relaxed);
+                }
+            }
+        };
+        let mut subscribers = Vec::new();
+
+        let send = sender(&tx);
+        let f = fleet;
+        subscribers.push(
+            session
+                .declare_subscriber(fleet.state_all())
+                .allowed_origin(Locality::Remote)
+                .callback(move |sample| {
+                    if let Some(key_id) = f.id_in("state", sample.key_expr().as_str()) {
+                        send(Incoming::State { key_id: key_id.to_owned(), bytes: sample.payload().to_bytes().into_owned() });
+                    }
+                })
+                .await
+                .map_err(zerr)?,
+        );
+        let send = sender(&tx);
+        subscribers.push(
+            session
+                .declare_subscriber(fleet.formation())
+                .callback(move |sample| send(Incoming::Formation { bytes: sample.payload().to_bytes().into_owned() }))
+                .await
+                .map_err(zerr)?,
+        );
+        let send = sender(&tx);
+        subscribers.push(
+            session
+                .declare_subscriber(fleet.stop())
+                .callback(move |sample| send(Incoming::Stop { bytes: sample.payload().to_bytes().into_owned() }))
+                .await
+                .map_err(zerr)?,
+        );
+        let send = sender(&tx);
+        subscribers.push(
+            session
+                .declare_subscriber(fleet.pose_in(&id))
+                .callback(move |sample| send(Incoming::PoseIn { bytes: sample.payload().to_bytes().into_owned() }))
+                .await
+                .map_err(zerr)?,
+        );
+        let send = sender(&tx);
+        let f = fleet;
+        subscribers.push(
+            session
+                .liveliness()
+                .declare_subscriber(fleet.alive_all())
+                .history(true)
+                .callback(move |sample| {
+                    if let Some(key_id) = f.id_in("alive", sample.key_expr().as_str()) {
+                        let present = sample.kind() == SampleKind::Put;
+                        send(Incoming::Alive { key_id: key_id.to_owned(), present });
+                    }
+                })
+                .await
+                .map_err(zerr)?,
+        );
+
+        let formation_reply: Arc<Mutex<Option<Vec<u8>>>> = Arc::new(Mutex::new(None));
+        let held = formation_reply.clone();
+        let formation_key = fleet.formation();
+        let queryable = session
+            .declare_queryable(fleet.formation())
+            .allowed_origin(Locality::Remote)
+            .callback(move |query| {
+                let bytes = held.lock().unwrap_or_else(|p| p.into_inner()).clone();
+                if let Some(bytes) = bytes
+                    && let Err(e) = query.reply(formation_key.clone(), bytes).wait()
+                {
+                    tracing::debug!("formation reply failed: {e}");
+                }
+            })
+            .await
+            .map_err(zerr)?;
+
+        let state = session
+            .declare_publisher(fleet.state(&id))
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::RealTime)
+            .express(true)
+            .await
+            .map_err(zerr)?;
+        let token = session.liveliness().declare_token(fleet.alive(&id)).await.map_err(zerr)?;
+        Ok((
+            Self {
+                session,
+                fleet,
+                id,
+                state,
+                formation_reply,
+                dropped,
+                events: tx,
+                _token: token,
+                _subscribers: subscribers,
+                _queryable: queryable,
+            },
+            rx,
+        ))
+    }
+
+    /// Publishes this robot's encoded state (dropped, never queued, under congestion).
+    pub async fn publish_state(&self, bytes: Vec<u8>) -> Result<(), MeshError> {
+        self.state.put(bytes).await.map_err(zerr)
+    }
+
+    /// Sets what this robot answers to formation queries.
+    pub fn set_formation_reply(&self, bytes: Vec<u8>) {
+        *self.formation_reply.lock().unwrap_or_else(|p| p.into_inner()) = Some(bytes);
+    }
+
+    /// Asks every reachable peer, in the background, for the formation it holds; the
+    /// replies arrive as [`Incoming::Formation`] events within `timeout`.
+    pub fn spawn_formation_query(&self, timeout: Duration) {
+        let (session, fleet, events) = (self.session.clone(), self.fleet, self.events.clone());
+        tokio::spawn(async move {
+            match query_formation(&session, &fleet, timeout).await {
+                Ok(replies) => {
+                    for bytes in replies {
+                        let _ = events.try_send(Incoming::Formation { bytes });
+                    }
+                }
+                Err(e) => tracing::debug!("formation query failed: {e}"),
+            }
+        });
+    }
+
+    /// Events dropped because the node fell behind.
+    pub fn dropped_events(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// This robot's id.
+    pub fn id(&self) -> RobotId {
+        self.id
+    }
+
+    /// The session (for operator tools sharing it).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+
+    /// Leaves the mesh with a goodbye to the peers.
+    pub async fn close(self) -> Result<(), MeshError> {
+        self.session.close().await.map_err(zerr)
+    }
+}
+
+/// Asks every reachable peer of `fleet` for its formation; the payloads of the replies
+/// within `timeout`.
+pub async fn query_formation(
+    session: &zenoh::Session,
+    fleet: &Fleet,
+    timeout: Duration,
+) -> Result<Vec<Vec<u8>>, MeshError> {
+    let replies = session
+        .get(fleet.formation())
+        .target(QueryTarget::All)
+        .consolidation(ConsolidationMode::None)
+        .timeout(timeout)
+        .await
+        .map_err(zerr)?;
+    let mut out = Vec::new();
+    while let Ok(reply) = replies.recv_async().await {
+        if let Ok(sample) = reply.result() {
+            out.push(sample.payload().to_bytes().into_owned());
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_make_valid_zenoh_configs() {
+        MeshSettings::robot().zenoh_config().unwrap();
+        let c = MeshSettings::explicit(vec!["tcp/127.0.0.1:0".into()], vec!["tcp/127.0.0.1:7447".into()])
+            .zenoh_config()
+            .unwrap();
+        let json = format!("{c}");
+        assert!(json.contains("127.0.0.1:7447"), "{json}");
+    }
+
+    #[test]
+    fn a_bad_endpoint_is_a_config_error() {
+        let e = MeshSettings::explicit(vec!["nonsense".into()], vec![]).zenoh_config();
+        assert!(matches!(e, Err(MeshError::Config(_))), "{e:?}");
+    }
+}

@@ -3,8 +3,8 @@
 //! [`Base`], so the same node code runs on either.
 
 use crate::clock::Clock;
-use crate::control::angle::wrap;
 use crate::control::Pose;
+use crate::control::angle::wrap;
 use std::sync::{Arc, Mutex};
 
 /// A drivable robot base.
@@ -52,7 +52,15 @@ impl<C: Clock> SimBase<C> {
     /// A unicycle standing at `start` now.
     pub fn new(clock: C, start: Pose) -> Self {
         let at_s = clock.now_s();
-        Self { clock, body: Arc::new(Mutex::new(Body { pose: start, v_mps: 0.0, w_radps: 0.0, at_s })) }
+        Self {
+            clock,
+            body: Arc::new(Mutex::new(Body {
+                pose: start,
+                v_mps: 0.0,
+                w_radps: 0.0,
+                at_s,
+            })),
+        }
     }
 
     fn advance(&self) -> Body {

@@ -1,8 +1,8 @@
 //! Time, injected. Only [`MonotonicClock`] reads the system clock; tests and the
 //! lockstep simulator drive a [`ManualClock`] by hand.
 
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 /// A source of the current time in seconds since some fixed start.

@@ -105,18 +105,27 @@ pub enum ConfigError {
 }
 
 fn invalid(field: &str, reason: impl Into<String>) -> ConfigError {
-    ConfigError::Invalid { field: field.to_owned(), reason: reason.into() }
+    ConfigError::Invalid {
+        field: field.to_owned(),
+        reason: reason.into(),
+    }
 }
 
 fn positive(field: &str, v: f64) -> Result<f64, ConfigError> {
-    if v.is_finite() && v > 0.0 { Ok(v) } else { Err(invalid(field, format!("must be positive, got {v}"))) }
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(invalid(field, format!("must be positive, got {v}")))
+    }
 }
 
 impl RobotConfig {
     /// Reads a file; a relative `mesh.zenoh_config` is taken relative to it.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ConfigError::Read { path: path.display().to_string(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
         let mut c: Self = toml::from_str(&text)?;
         if let (Some(file), Some(dir)) = (&c.mesh.zenoh_config, path.parent())
             && file.is_relative()
@@ -128,12 +137,25 @@ impl RobotConfig {
 
     /// The controller configuration, validated.
     pub fn controller(&self) -> Result<ControllerConfig, ConfigError> {
-        self.gains.validate().map_err(|e| invalid(&format!("gains.{}", e.field), e.reason))?;
-        self.drive.validate().map_err(|e| invalid(&format!("drive.{}", e.field), e.reason))?;
+        self.gains
+            .validate()
+            .map_err(|e| invalid(&format!("gains.{}", e.field), e.reason))?;
+        self.drive
+            .validate()
+            .map_err(|e| invalid(&format!("drive.{}", e.field), e.reason))?;
         let period_s = positive("control_period_s", self.control_period_s.unwrap_or(0.1))?;
-        let neighbour_timeout_s = positive("neighbour_timeout_s", self.neighbour_timeout_s.unwrap_or(3.0 * period_s))?;
+        let neighbour_timeout_s = positive(
+            "neighbour_timeout_s",
+            self.neighbour_timeout_s.unwrap_or(3.0 * period_s),
+        )?;
         let max_range_m = self.max_range_m.map(|r| positive("max_range_m", r)).transpose()?;
-        Ok(ControllerConfig { gains: self.gains, drive: self.drive, period_s, neighbour_timeout_s, max_range_m })
+        Ok(ControllerConfig {
+            gains: self.gains,
+            drive: self.drive,
+            period_s,
+            neighbour_timeout_s,
+            max_range_m,
+        })
     }
 
     /// The external pose timeout, validated.

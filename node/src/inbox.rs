@@ -53,7 +53,11 @@ impl Inbox {
         if log_now {
             self.last_logged_s.insert(name.clone(), now_s);
         }
-        Rejected { sender: name, reject, log_now }
+        Rejected {
+            sender: name,
+            reject,
+            log_now,
+        }
     }
 
     /// Decodes a state published on the key whose id segment is `key_id`, at `now_s`.
@@ -62,7 +66,10 @@ impl Inbox {
         if let Some(&last) = self.last_seq.get(&m.id)
             && m.seq <= last
         {
-            let reject = Reject { reason: RejectReason::Replay, detail: format!("seq {} after {last}", m.seq) };
+            let reject = Reject {
+                reason: RejectReason::Replay,
+                detail: format!("seq {} after {last}", m.seq),
+            };
             return Err(self.count(key_id, reject, now_s));
         }
         self.last_seq.insert(m.id, m.seq);
@@ -131,7 +138,10 @@ mod tests {
         assert!(inbox.state("r1", &state(4), 0.2).is_err());
         assert!(inbox.state("r1", &state(6), 0.3).is_ok());
         inbox.forget(&RobotId::new("r1").unwrap());
-        assert!(inbox.state("r1", &state(0), 0.4).is_ok(), "a new session counts from 0 again");
+        assert!(
+            inbox.state("r1", &state(0), 0.4).is_ok(),
+            "a new session counts from 0 again"
+        );
         assert_eq!(inbox.total(RejectReason::Replay), 2);
         assert_eq!(inbox.rejects()["r1"][RejectReason::Replay.index()], 2);
     }

@@ -59,7 +59,10 @@ impl Fleet {
     /// The last segment of a key under this fleet's `kind/` (e.g. the `<id>` of
     /// `mesh/<fleet>/state/<id>` for kind `state`), if the key has that shape.
     pub fn id_in<'k>(&self, kind: &str, key: &'k str) -> Option<&'k str> {
-        let rest = key.strip_prefix("mesh/")?.strip_prefix(self.as_str())?.strip_prefix('/')?;
+        let rest = key
+            .strip_prefix("mesh/")?
+            .strip_prefix(self.as_str())?
+            .strip_prefix('/')?;
         let id = rest.strip_prefix(kind)?.strip_prefix('/')?;
         (!id.is_empty() && !id.contains('/')).then_some(id)
     }

@@ -1,7 +1,8 @@
 //! `mesh-node`: one robot on the mesh, and the operator commands that need no server.
 
-use anyhow::{bail, Context};
+use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
+use mesh_node::RobotId;
 use mesh_node::base::SimBase;
 use mesh_node::clock::MonotonicClock;
 use mesh_node::config::RobotConfig;
@@ -11,7 +12,6 @@ use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::runtime::{Node, NodeOptions};
 use mesh_node::wire::{self, StopMsg};
-use mesh_node::RobotId;
 use nalgebra::Vector2;
 use serde::Deserialize;
 use std::collections::BTreeMap;
@@ -127,7 +127,11 @@ struct FormationFile {
 }
 
 fn fleet(mesh: &MeshArgs, from_config: Option<&str>) -> anyhow::Result<Fleet> {
-    let name = mesh.fleet.as_deref().or(from_config).context("--fleet is required (or `fleet` in the config)")?;
+    let name = mesh
+        .fleet
+        .as_deref()
+        .or(from_config)
+        .context("--fleet is required (or `fleet` in the config)")?;
     Fleet::new(name).with_context(|| format!("--fleet {name:?}"))
 }
 
@@ -143,7 +147,7 @@ fn operator_settings(mesh: &MeshArgs) -> MeshSettings {
 async fn shutdown_signal() {
     #[cfg(unix)]
     {
-        use tokio::signal::unix::{signal, SignalKind};
+        use tokio::signal::unix::{SignalKind, signal};
         match signal(SignalKind::terminate()) {
             Ok(mut term) => {
                 tokio::select! {
@@ -173,7 +177,10 @@ async fn run_robot(
         None => RobotConfig::default(),
     };
     let fleet = fleet(&mesh, cfg.fleet.as_deref())?;
-    let id_text = id.as_deref().or(cfg.id.as_deref()).context("--id is required (or `id` in the config)")?;
+    let id_text = id
+        .as_deref()
+        .or(cfg.id.as_deref())
+        .context("--id is required (or `id` in the config)")?;
     let id = RobotId::new(id_text).with_context(|| format!("--id {id_text:?}"))?;
     let mut settings = cfg.mesh_settings(&mesh.listen, &mesh.connect)?;
     if mesh.no_multicast {
@@ -204,7 +211,10 @@ async fn publish_for(mesh: &MeshArgs, key: String, bytes: Vec<u8>, for_s: f64) -
     let session = mesh::open(&operator_settings(mesh)).await?;
     let deadline = Instant::now() + Duration::from_secs_f64(for_s);
     loop {
-        session.put(&key, bytes.clone()).await.map_err(|e| anyhow::anyhow!("{e}"))?;
+        session
+            .put(&key, bytes.clone())
+            .await
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
         if Instant::now() >= deadline {
             break;
         }
@@ -219,7 +229,9 @@ fn load_formation(file: &PathBuf) -> anyhow::Result<Formation> {
     let f: FormationFile = toml::from_str(&text).with_context(|| format!("{}", file.display()))?;
     let rev = match f.rev {
         Some(rev) => rev,
-        None => std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH)?.as_millis() as u64,
+        None => std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)?
+            .as_millis() as u64,
     };
     let mut offsets_m = BTreeMap::new();
     for (name, [x, y]) in f.offsets_m {
@@ -232,7 +244,11 @@ fn load_formation(file: &PathBuf) -> anyhow::Result<Formation> {
     if f.objective == Objective::Formation && offsets_m.is_empty() {
         bail!("offsets_m: the formation objective needs an offset for every robot");
     }
-    Ok(Formation { rev, objective: f.objective, offsets_m })
+    Ok(Formation {
+        rev,
+        objective: f.objective,
+        offsets_m,
+    })
 }
 
 #[derive(Default)]
@@ -242,7 +258,10 @@ struct Seen {
 }
 
 async fn list(mesh: &MeshArgs, wait_s: f64) -> anyhow::Result<()> {
-    anyhow::ensure!(wait_s.is_finite() && wait_s > 0.0, "--wait-s must be positive, got {wait_s}");
+    anyhow::ensure!(
+        wait_s.is_finite() && wait_s > 0.0,
+        "--wait-s must be positive, got {wait_s}"
+    );
     let fleet = fleet(mesh, None)?;
     let session = mesh::open(&operator_settings(mesh)).await?;
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
@@ -285,7 +304,10 @@ async fn list(mesh: &MeshArgs, wait_s: f64) -> anyhow::Result<()> {
         }
     }
     session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
-    println!("{:<12} {:<6} {:<10} {:>10} {:>6} {:>9}  pose (x m, y m, heading deg)", "robot", "alive", "mode", "neighbours", "rev", "rejected");
+    println!(
+        "{:<12} {:<6} {:<10} {:>10} {:>6} {:>9}  pose (x m, y m, heading deg)",
+        "robot", "alive", "mode", "neighbours", "rev", "rejected"
+    );
     for (id, s) in &seen {
         match &s.state {
             Some(m) => println!(
@@ -314,11 +336,20 @@ async fn list(mesh: &MeshArgs, wait_s: f64) -> anyhow::Result<()> {
 async fn main() -> anyhow::Result<()> {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
     match Cli::parse().command {
-        Cmd::Run { mesh, id, config, base: BaseKind::Sim, x_m, y_m, heading_deg } => {
-            run_robot(mesh, id, config, (x_m, y_m, heading_deg)).await
-        }
+        Cmd::Run {
+            mesh,
+            id,
+            config,
+            base: BaseKind::Sim,
+            x_m,
+            y_m,
+            heading_deg,
+        } => run_robot(mesh, id, config, (x_m, y_m, heading_deg)).await,
         Cmd::Formation { file, mesh, for_s } => {
             let fleet = fleet(&mesh, None)?;
             let f = load_formation(&file)?;
@@ -327,11 +358,20 @@ async fn main() -> anyhow::Result<()> {
         }
         Cmd::Stop { mesh, reason, for_s } => {
             let fleet = fleet(&mesh, None)?;
-            publish_for(&mesh, fleet.stop(), wire::encode_stop(&StopMsg { stop: true, reason }), for_s).await
+            publish_for(
+                &mesh,
+                fleet.stop(),
+                wire::encode_stop(&StopMsg { stop: true, reason }),
+                for_s,
+            )
+            .await
         }
         Cmd::Resume { mesh, for_s } => {
             let fleet = fleet(&mesh, None)?;
-            let msg = StopMsg { stop: false, reason: "operator".into() };
+            let msg = StopMsg {
+                stop: false,
+                reason: "operator".into(),
+            };
             publish_for(&mesh, fleet.stop(), wire::encode_stop(&msg), for_s).await
         }
         Cmd::List { mesh, wait_s } => list(&mesh, wait_s).await,

@@ -6,17 +6,17 @@
 //! Zenoh peers in 1.10 do not relay for each other: a robot hears exactly the peers it
 //! has a direct session with, which is what "reachable" means here.
 
-use crate::keys::Fleet;
 use crate::RobotId;
+use crate::keys::Fleet;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::mpsc;
+use zenoh::Wait;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::sample::{Locality, SampleKind};
-use zenoh::Wait;
 
 /// How many incoming events may wait for the node before new ones are dropped.
 pub const INCOMING_CAPACITY: usize = 4096;
@@ -71,29 +71,50 @@ impl MeshSettings {
     /// Explicit endpoints only (multicast off, gossip autoconnect off): the session
     /// forms exactly the links it is told to.
     pub fn explicit(listen: Vec<String>, connect: Vec<String>) -> Self {
-        Self { listen, connect, multicast_scouting: false, gossip_autoconnect: false, ..Self::robot() }
+        Self {
+            listen,
+            connect,
+            multicast_scouting: false,
+            gossip_autoconnect: false,
+            ..Self::robot()
+        }
     }
 
     /// The zenoh configuration these settings describe.
     pub fn zenoh_config(&self) -> Result<zenoh::Config, MeshError> {
         let set = |c: &mut zenoh::Config, key: &str, value: String| {
-            c.insert_json5(key, &value).map_err(|e| MeshError::Config(format!("{key} = {value}: {e}")))
+            c.insert_json5(key, &value)
+                .map_err(|e| MeshError::Config(format!("{key} = {value}: {e}")))
         };
         let mut c = match &self.zenoh_config_file {
-            Some(path) => zenoh::Config::from_file(path)
-                .map_err(|e| MeshError::Config(format!("{}: {e}", path.display())))?,
+            Some(path) => {
+                zenoh::Config::from_file(path).map_err(|e| MeshError::Config(format!("{}: {e}", path.display())))?
+            }
             None => {
                 let mut c = zenoh::Config::default();
                 set(&mut c, "mode", "\"peer\"".into())?;
-                set(&mut c, "scouting/multicast/enabled", self.multicast_scouting.to_string())?;
-                let autoconnect = if self.gossip_autoconnect { "[\"router\", \"peer\"]" } else { "[]" };
+                set(
+                    &mut c,
+                    "scouting/multicast/enabled",
+                    self.multicast_scouting.to_string(),
+                )?;
+                let autoconnect = if self.gossip_autoconnect {
+                    "[\"router\", \"peer\"]"
+                } else {
+                    "[]"
+                };
                 set(&mut c, "scouting/gossip/autoconnect", autoconnect.into())?;
                 set(&mut c, "transport/link/tx/lease", self.lease_ms.to_string())?;
                 set(&mut c, "transport/link/tx/keep_alive", "4".into())?;
                 c
             }
         };
-        let list = |v: &[String]| format!("[{}]", v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(", "));
+        let list = |v: &[String]| {
+            format!(
+                "[{}]",
+                v.iter().map(|e| format!("{e:?}")).collect::<Vec<_>>().join(", ")
+            )
+        };
         if !self.listen.is_empty() {
             set(&mut c, "listen/endpoints", list(&self.listen))?;
         }
@@ -187,7 +208,10 @@ impl MeshLink {
                 .allowed_origin(Locality::Remote)
                 .callback(move |sample| {
                     if let Some(key_id) = f.id_in("state", sample.key_expr().as_str()) {
-                        send(Incoming::State { key_id: key_id.to_owned(), bytes: sample.payload().to_bytes().into_owned() });
+                        send(Incoming::State {
+                            key_id: key_id.to_owned(),
+                            bytes: sample.payload().to_bytes().into_owned(),
+                        });
                     }
                 })
                 .await
@@ -197,7 +221,11 @@ impl MeshLink {
         subscribers.push(
             session
                 .declare_subscriber(fleet.formation())
-                .callback(move |sample| send(Incoming::Formation { bytes: sample.payload().to_bytes().into_owned() }))
+                .callback(move |sample| {
+                    send(Incoming::Formation {
+                        bytes: sample.payload().to_bytes().into_owned(),
+                    })
+                })
                 .await
                 .map_err(zerr)?,
         );
@@ -205,7 +233,11 @@ impl MeshLink {
         subscribers.push(
             session
                 .declare_subscriber(fleet.stop())
-                .callback(move |sample| send(Incoming::Stop { bytes: sample.payload().to_bytes().into_owned() }))
+                .callback(move |sample| {
+                    send(Incoming::Stop {
+                        bytes: sample.payload().to_bytes().into_owned(),
+                    })
+                })
                 .await
                 .map_err(zerr)?,
         );
@@ -213,7 +245,11 @@ impl MeshLink {
         subscribers.push(
             session
                 .declare_subscriber(fleet.pose_in(&id))
-                .callback(move |sample| send(Incoming::PoseIn { bytes: sample.payload().to_bytes().into_owned() }))
+                .callback(move |sample| {
+                    send(Incoming::PoseIn {
+                        bytes: sample.payload().to_bytes().into_owned(),
+                    })
+                })
                 .await
                 .map_err(zerr)?,
         );
@@ -227,7 +263,10 @@ impl MeshLink {
                 .callback(move |sample| {
                     if let Some(key_id) = f.id_in("alive", sample.key_expr().as_str()) {
                         let present = sample.kind() == SampleKind::Put;
-                        send(Incoming::Alive { key_id: key_id.to_owned(), present });
+                        send(Incoming::Alive {
+                            key_id: key_id.to_owned(),
+                            present,
+                        });
                     }
                 })
                 .await
@@ -258,7 +297,11 @@ impl MeshLink {
             .express(true)
             .await
             .map_err(zerr)?;
-        let token = session.liveliness().declare_token(fleet.alive(&id)).await.map_err(zerr)?;
+        let token = session
+            .liveliness()
+            .declare_token(fleet.alive(&id))
+            .await
+            .map_err(zerr)?;
         Ok((
             Self {
                 session,

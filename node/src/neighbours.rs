@@ -158,7 +158,11 @@ impl NeighbourTable {
             _ if !e.reachable => Standing::TokenGone,
             None => Standing::Stale,
             Some(_) if !self.fresh(e, now_s) => Standing::Stale,
-            Some(s) if self.max_range_m.is_some_and(|r| (s.pose.position_m - own_position_m).norm() > r) => {
+            Some(s)
+                if self
+                    .max_range_m
+                    .is_some_and(|r| (s.pose.position_m - own_position_m).norm() > r) =>
+            {
                 Standing::OutOfRange
             }
             Some(_) => Standing::Neighbour,

@@ -6,6 +6,7 @@
 //! next tick), external poses. Bad messages are rejected by the [`Inbox`], counted and
 //! logged at most once a second per sender; they never reach the controller.
 
+use crate::RobotId;
 use crate::base::Base;
 use crate::clock::Clock;
 use crate::control::{Mode, Pose};
@@ -15,7 +16,6 @@ use crate::keys::Fleet;
 use crate::mesh::{Incoming, MeshError, MeshLink, MeshSettings};
 use crate::neighbours::{PeerState, Standing};
 use crate::wire::{self, StateMsg};
-use crate::RobotId;
 use std::collections::VecDeque;
 use std::future::Future;
 use std::time::Duration;
@@ -89,6 +89,33 @@ pub enum NodeEvent {
     },
 }
 
+/// What a running node last reported of itself, for tests, simulators and viewers in
+/// the same process (updated on every tick).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct NodeStatus {
+    /// Time of the last tick, s.
+    pub at_s: f64,
+    /// Pose used on the last tick.
+    pub pose: Option<Pose>,
+    /// Last command: linear m/s, angular rad/s.
+    pub command: (f64, f64),
+    /// Mode of the last command.
+    pub mode: Option<Mode>,
+    /// Neighbours used on the last tick, in id order.
+    pub neighbours: Vec<RobotId>,
+    /// Every peer heard with a fresh state, in id order.
+    pub heard: Vec<RobotId>,
+    /// Formation revision held.
+    pub formation_rev: u64,
+    /// Rejections by reason, over all senders (indexed by `RejectReason::index`).
+    pub rejected: crate::inbox::Counts,
+    /// Ticks run.
+    pub ticks: u64,
+}
+
+/// A shared view of a node's [`NodeStatus`].
+pub type StatusHandle = std::sync::Arc<std::sync::Mutex<NodeStatus>>;
+
 /// Decides whether a received state gets through (the simulator's radio: range and
 /// loss at the receiving node's boundary).
 pub type StateFilter = Box<dyn FnMut(&StateMsg) -> bool + Send>;
@@ -109,6 +136,7 @@ pub struct Node<B: Base, C: Clock> {
     events: VecDeque<(f64, NodeEvent)>,
     filter: Option<StateFilter>,
     filtered: u64,
+    status: StatusHandle,
 }
 
 impl<B: Base, C: Clock> Node<B, C> {
@@ -132,6 +160,7 @@ impl<B: Base, C: Clock> Node<B, C> {
             events: VecDeque::new(),
             filter: None,
             filtered: 0,
+            status: StatusHandle::default(),
             options,
         })
     }
@@ -159,6 +188,11 @@ impl<B: Base, C: Clock> Node<B, C> {
     /// The neighbours used on the last tick, in id order.
     pub fn neighbours(&self) -> &[RobotId] {
         &self.neighbours
+    }
+
+    /// A handle on the status this node updates every tick.
+    pub fn status_handle(&self) -> StatusHandle {
+        self.status.clone()
     }
 
     /// States dropped by the state filter.
@@ -200,7 +234,13 @@ impl<B: Base, C: Clock> Node<B, C> {
                 "message rejected"
             );
         }
-        self.event(at_s, NodeEvent::Rejected { sender: r.sender, reason: r.reject.reason.as_str() });
+        self.event(
+            at_s,
+            NodeEvent::Rejected {
+                sender: r.sender,
+                reason: r.reject.reason.as_str(),
+            },
+        );
     }
 
     fn apply_formation(&mut self, f: crate::controller::Formation, at_s: f64) {
@@ -289,7 +329,28 @@ impl<B: Base, C: Clock> Node<B, C> {
         self.track_neighbours(now_s, pose);
 
         self.seq += 1;
-        let rejected: u64 = self.inbox.rejects().values().flat_map(|c| c.iter()).sum();
+        let mut by_reason: crate::inbox::Counts = Default::default();
+        for counts in self.inbox.rejects().values() {
+            for (total, n) in by_reason.iter_mut().zip(counts) {
+                *total += n;
+            }
+        }
+        let rejected: u64 = by_reason.iter().sum();
+        {
+            let heard = self.controller.table().heard(now_s).map(|(id, _)| id).collect();
+            let mut st = self.status.lock().unwrap_or_else(|p| p.into_inner());
+            *st = NodeStatus {
+                at_s: now_s,
+                pose: Some(pose),
+                command: (cmd.v_mps, cmd.w_radps),
+                mode: Some(cmd.mode),
+                neighbours: self.neighbours.clone(),
+                heard,
+                formation_rev: self.controller.formation().rev,
+                rejected: by_reason,
+                ticks: st.ticks + 1,
+            };
+        }
         let state = StateMsg {
             id: self.options.id,
             seq: self.seq,
@@ -306,9 +367,23 @@ impl<B: Base, C: Clock> Node<B, C> {
     }
 
     fn track_neighbours(&mut self, now_s: f64, pose: Pose) {
-        let now: Vec<RobotId> = self.controller.table().neighbours(now_s, pose.position_m).map(|(id, _)| id).collect();
-        let gained: Vec<RobotId> = now.iter().filter(|id| self.neighbours.binary_search(id).is_err()).copied().collect();
-        let lost: Vec<RobotId> = self.neighbours.iter().filter(|id| now.binary_search(id).is_err()).copied().collect();
+        let now: Vec<RobotId> = self
+            .controller
+            .table()
+            .neighbours(now_s, pose.position_m)
+            .map(|(id, _)| id)
+            .collect();
+        let gained: Vec<RobotId> = now
+            .iter()
+            .filter(|id| self.neighbours.binary_search(id).is_err())
+            .copied()
+            .collect();
+        let lost: Vec<RobotId> = self
+            .neighbours
+            .iter()
+            .filter(|id| now.binary_search(id).is_err())
+            .copied()
+            .collect();
         for peer in gained {
             self.event(now_s, NodeEvent::NeighbourGained { peer });
         }

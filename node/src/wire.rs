@@ -11,9 +11,9 @@
 use crate::control::{Mode, Objective, Pose};
 use crate::controller::Formation;
 use crate::id::RobotId;
+use cbor4ii::core::Value;
 use cbor4ii::core::dec::{Decode, Read};
 use cbor4ii::core::utils::SliceReader;
-use cbor4ii::core::Value;
 use nalgebra::Vector2;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -94,7 +94,10 @@ pub struct Reject {
 }
 
 fn reject(reason: RejectReason, detail: impl Into<String>) -> Reject {
-    Reject { reason, detail: detail.into() }
+    Reject {
+        reason,
+        detail: detail.into(),
+    }
 }
 
 /// A robot's state, as published on `mesh/<fleet>/state/<id>`.
@@ -219,7 +222,11 @@ pub fn encode_formation(f: &Formation) -> Vec<u8> {
 
 /// Encodes a stop (or resume) message.
 pub fn encode_stop(m: &StopMsg) -> Vec<u8> {
-    to_cbor(&StopWire { v: SCHEMA_VERSION, stop: m.stop, reason: &m.reason })
+    to_cbor(&StopWire {
+        v: SCHEMA_VERSION,
+        stop: m.stop,
+        reason: &m.reason,
+    })
 }
 
 /// Encodes an external pose.
@@ -236,7 +243,10 @@ struct Fields(Vec<(Value, Value)>);
 
 fn open(bytes: &[u8]) -> Result<Fields, Reject> {
     if bytes.len() > MAX_PAYLOAD_BYTES {
-        return Err(reject(RejectReason::Oversized, format!("{} bytes > {MAX_PAYLOAD_BYTES}", bytes.len())));
+        return Err(reject(
+            RejectReason::Oversized,
+            format!("{} bytes > {MAX_PAYLOAD_BYTES}", bytes.len()),
+        ));
     }
     let mut reader = SliceReader::new(bytes);
     let value = Value::decode(&mut reader).map_err(|e| reject(RejectReason::Undecodable, format!("{e:?}")))?;
@@ -250,7 +260,10 @@ fn open(bytes: &[u8]) -> Result<Fields, Reject> {
     let fields = Fields(entries);
     let v = fields.u64("v")?;
     if v != SCHEMA_VERSION {
-        return Err(reject(RejectReason::UnknownVersion, format!("v = {v}, this node knows {SCHEMA_VERSION}")));
+        return Err(reject(
+            RejectReason::UnknownVersion,
+            format!("v = {v}, this node knows {SCHEMA_VERSION}"),
+        ));
     }
     Ok(fields)
 }
@@ -265,8 +278,12 @@ impl Fields {
 
     fn u64(&self, name: &str) -> Result<u64, Reject> {
         match self.get(name)? {
-            Value::Integer(i) => u64::try_from(*i)
-                .map_err(|_| reject(RejectReason::WrongType, format!("{name:?} = {i} is not an unsigned 64-bit integer"))),
+            Value::Integer(i) => u64::try_from(*i).map_err(|_| {
+                reject(
+                    RejectReason::WrongType,
+                    format!("{name:?} = {i} is not an unsigned 64-bit integer"),
+                )
+            }),
             _ => Err(reject(RejectReason::WrongType, format!("{name:?} is not an integer"))),
         }
     }
@@ -307,7 +324,11 @@ fn number(v: &Value, name: &str) -> Result<f64, Reject> {
         Value::Integer(i) => *i as f64,
         _ => return Err(reject(RejectReason::WrongType, format!("{name:?} is not a number"))),
     };
-    if x.is_finite() { Ok(x) } else { Err(reject(RejectReason::NonFinite, format!("{name:?} = {x}"))) }
+    if x.is_finite() {
+        Ok(x)
+    } else {
+        Err(reject(RejectReason::NonFinite, format!("{name:?} = {x}")))
+    }
 }
 
 fn numbers<const N: usize>(v: &Value, name: &str) -> Result<[f64; N], Reject> {
@@ -315,7 +336,10 @@ fn numbers<const N: usize>(v: &Value, name: &str) -> Result<[f64; N], Reject> {
         return Err(reject(RejectReason::WrongType, format!("{name:?} is not an array")));
     };
     if items.len() != N {
-        return Err(reject(RejectReason::WrongType, format!("{name:?} has {} items, not {N}", items.len())));
+        return Err(reject(
+            RejectReason::WrongType,
+            format!("{name:?} has {} items, not {N}", items.len()),
+        ));
     }
     let mut out = [0.0; N];
     for (slot, item) in out.iter_mut().zip(items) {
@@ -328,7 +352,10 @@ fn coordinate(x: f64, name: &str) -> Result<f64, Reject> {
     if x.abs() <= MAX_COORDINATE_M {
         Ok(x)
     } else {
-        Err(reject(RejectReason::OutOfRange, format!("{name:?} coordinate {x} beyond {MAX_COORDINATE_M} m")))
+        Err(reject(
+            RejectReason::OutOfRange,
+            format!("{name:?} coordinate {x} beyond {MAX_COORDINATE_M} m"),
+        ))
     }
 }
 
@@ -344,7 +371,12 @@ fn mode(name: &str) -> Result<Mode, Reject> {
         "avoid" => Mode::Avoid,
         "hold" => Mode::Hold,
         "stopped" => Mode::Stopped,
-        other => return Err(reject(RejectReason::WrongType, format!("mode {other:?} is not a known mode"))),
+        other => {
+            return Err(reject(
+                RejectReason::WrongType,
+                format!("mode {other:?} is not a known mode"),
+            ));
+        }
     })
 }
 
@@ -353,7 +385,10 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
     let f = open(bytes)?;
     let id_text = f.text("id")?;
     if id_text != key_id {
-        return Err(reject(RejectReason::IdMismatch, format!("id {id_text:?} published on the key of {key_id:?}")));
+        return Err(reject(
+            RejectReason::IdMismatch,
+            format!("id {id_text:?} published on the key of {key_id:?}"),
+        ));
     }
     let id = RobotId::new(id_text).map_err(|e| reject(RejectReason::IdMismatch, e.to_string()))?;
     let [cmd_v_mps, cmd_w_radps] = f.numbers::<2>("cmd")?;
@@ -377,7 +412,12 @@ pub fn decode_formation(bytes: &[u8]) -> Result<Formation, Reject> {
     let objective = match f.text("mode")? {
         "formation" => Objective::Formation,
         "heading" => Objective::Heading,
-        other => return Err(reject(RejectReason::WrongType, format!("formation mode {other:?} is not known"))),
+        other => {
+            return Err(reject(
+                RejectReason::WrongType,
+                format!("formation mode {other:?} is not known"),
+            ));
+        }
     };
     let Value::Map(entries) = f.get("offsets")? else {
         return Err(reject(RejectReason::WrongType, "\"offsets\" is not a map"));
@@ -391,7 +431,11 @@ pub fn decode_formation(bytes: &[u8]) -> Result<Formation, Reject> {
         let [x, y] = numbers::<2>(v, "offsets")?;
         offsets_m.insert(id, Vector2::new(coordinate(x, "offsets")?, coordinate(y, "offsets")?));
     }
-    Ok(Formation { rev: f.u64("rev")?, objective, offsets_m })
+    Ok(Formation {
+        rev: f.u64("rev")?,
+        objective,
+        offsets_m,
+    })
 }
 
 /// Decodes and validates a stop message.
@@ -402,13 +446,19 @@ pub fn decode_stop(bytes: &[u8]) -> Result<StopMsg, Reject> {
         Ok(_) => return Err(reject(RejectReason::WrongType, "\"reason\" is not text")),
         Err(_) => String::new(),
     };
-    Ok(StopMsg { stop: f.bool("stop")?, reason })
+    Ok(StopMsg {
+        stop: f.bool("stop")?,
+        reason,
+    })
 }
 
 /// Decodes and validates an external pose.
 pub fn decode_pose_in(bytes: &[u8]) -> Result<PoseInMsg, Reject> {
     let f = open(bytes)?;
-    Ok(PoseInMsg { t_s: f.number("t")?, pose: pose(&f)? })
+    Ok(PoseInMsg {
+        t_s: f.number("t")?,
+        pose: pose(&f)?,
+    })
 }
 
 #[cfg(test)]
@@ -441,7 +491,10 @@ mod tests {
             ("id", Value::Text("r3".into())),
             ("seq", Value::Integer(5)),
             ("t", Value::Float(1.0)),
-            ("pose", Value::Array(vec![Value::Float(1.0), Value::Integer(2), Value::Float(0.5)])),
+            (
+                "pose",
+                Value::Array(vec![Value::Float(1.0), Value::Integer(2), Value::Float(0.5)]),
+            ),
             ("cmd", Value::Array(vec![Value::Float(0.1), Value::Float(0.0)])),
             ("mode", Value::Text("formation".into())),
             ("rev", Value::Integer(2)),
@@ -468,12 +521,20 @@ mod tests {
         let f = Formation {
             rev: 8,
             objective: Objective::Formation,
-            offsets_m: [(RobotId::new("r1").unwrap(), Vector2::new(1.0, -0.5))].into_iter().collect(),
+            offsets_m: [(RobotId::new("r1").unwrap(), Vector2::new(1.0, -0.5))]
+                .into_iter()
+                .collect(),
         };
         assert_eq!(decode_formation(&encode_formation(&f)).unwrap(), f);
-        let s = StopMsg { stop: true, reason: "operator".into() };
+        let s = StopMsg {
+            stop: true,
+            reason: "operator".into(),
+        };
         assert_eq!(decode_stop(&encode_stop(&s)).unwrap(), s);
-        let p = PoseInMsg { t_s: 3.0, pose: Pose::new(1.0, 2.0, -1.0) };
+        let p = PoseInMsg {
+            t_s: 3.0,
+            pose: Pose::new(1.0, 2.0, -1.0),
+        };
         assert_eq!(decode_pose_in(&encode_pose_in(&p)).unwrap(), p);
     }
 
@@ -492,18 +553,36 @@ mod tests {
         assert_eq!(reason(&[0xff, 0x00, 0x13]), RejectReason::Undecodable);
         assert_eq!(reason(&[]), RejectReason::Undecodable);
         assert_eq!(reason(&vec![0u8; MAX_PAYLOAD_BYTES + 1]), RejectReason::Oversized);
-        assert_eq!(reason(&state_value("", Some(("v", Value::Integer(2))))), RejectReason::UnknownVersion);
+        assert_eq!(
+            reason(&state_value("", Some(("v", Value::Integer(2))))),
+            RejectReason::UnknownVersion
+        );
         assert_eq!(reason(&state_value("seq", None)), RejectReason::MissingField);
-        assert_eq!(reason(&state_value("", Some(("seq", Value::Text("x".into()))))), RejectReason::WrongType);
-        assert_eq!(reason(&state_value("", Some(("seq", Value::Integer(-1))))), RejectReason::WrongType);
-        assert_eq!(reason(&state_value("", Some(("id", Value::Text("r4".into()))))), RejectReason::IdMismatch);
+        assert_eq!(
+            reason(&state_value("", Some(("seq", Value::Text("x".into()))))),
+            RejectReason::WrongType
+        );
+        assert_eq!(
+            reason(&state_value("", Some(("seq", Value::Integer(-1))))),
+            RejectReason::WrongType
+        );
+        assert_eq!(
+            reason(&state_value("", Some(("id", Value::Text("r4".into()))))),
+            RejectReason::IdMismatch
+        );
         let nan_pose = Value::Array(vec![Value::Float(f64::NAN), Value::Float(0.0), Value::Float(0.0)]);
-        assert_eq!(reason(&state_value("", Some(("pose", nan_pose)))), RejectReason::NonFinite);
+        assert_eq!(
+            reason(&state_value("", Some(("pose", nan_pose)))),
+            RejectReason::NonFinite
+        );
         let far = Value::Array(vec![Value::Float(2e6), Value::Float(0.0), Value::Float(0.0)]);
         assert_eq!(reason(&state_value("", Some(("pose", far)))), RejectReason::OutOfRange);
         let short = Value::Array(vec![Value::Float(0.0)]);
         assert_eq!(reason(&state_value("", Some(("cmd", short)))), RejectReason::WrongType);
-        assert_eq!(reason(&state_value("", Some(("mode", Value::Text("dance".into()))))), RejectReason::WrongType);
+        assert_eq!(
+            reason(&state_value("", Some(("mode", Value::Text("dance".into()))))),
+            RejectReason::WrongType
+        );
         assert_eq!(reason(&to_cbor(&Value::Array(vec![]))), RejectReason::WrongType);
         let mut trailing = encode_state(&state());
         trailing.push(0);

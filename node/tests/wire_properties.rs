@@ -1,12 +1,18 @@
 //! The wire decoder never panics and round-trips what the encoder writes.
 
-use mesh_node::control::{Mode, Pose};
-use mesh_node::wire::{decode_formation, decode_pose_in, decode_state, decode_stop, encode_state, StateMsg};
 use mesh_node::RobotId;
+use mesh_node::control::{Mode, Pose};
+use mesh_node::wire::{StateMsg, decode_formation, decode_pose_in, decode_state, decode_stop, encode_state};
 use proptest::prelude::*;
 
 fn mode() -> impl Strategy<Value = Mode> {
-    prop_oneof![Just(Mode::Formation), Just(Mode::Heading), Just(Mode::Avoid), Just(Mode::Hold), Just(Mode::Stopped)]
+    prop_oneof![
+        Just(Mode::Formation),
+        Just(Mode::Heading),
+        Just(Mode::Avoid),
+        Just(Mode::Hold),
+        Just(Mode::Stopped)
+    ]
 }
 
 proptest! {

@@ -70,3 +70,161 @@ impl Drop for Scratch {
         let _ = std::fs::remove_dir_all(&self.0);
     }
 }
+
+/// A TCP port on 127.0.0.1 that was free a moment ago.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .unwrap_or_else(|e| panic!("no free port on 127.0.0.1: {e}"))
+}
+
+/// `tcp/127.0.0.1:<port>`.
+pub fn endpoint(port: u16) -> String {
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// A child process killed (SIGKILL, no goodbye) when dropped.
+pub struct Child {
+    child: std::process::Child,
+    /// Where its stderr goes.
+    pub log: PathBuf,
+}
+
+impl Child {
+    /// Starts a workspace binary with `args`, stderr to `log`, stdout discarded.
+    pub fn spawn(name: &str, args: &[String], log: PathBuf) -> Self {
+        let err = std::fs::File::create(&log).unwrap_or_else(|e| panic!("cannot create {}: {e}", log.display()));
+        let child = Command::new(binary(name))
+            .args(args)
+            .stdout(std::process::Stdio::null())
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
+        Self { child, log }
+    }
+
+    /// Kills it without warning and waits for it to be gone.
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// Sends SIGTERM (a polite stop) and waits up to `timeout` for it to exit; true if it did.
+    pub fn terminate(&mut self, timeout: std::time::Duration) -> bool {
+        let pid = self.child.id().to_string();
+        let _ = Command::new("kill").args(["-TERM", &pid]).status();
+        let deadline = std::time::Instant::now() + timeout;
+        while std::time::Instant::now() < deadline {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return true;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        false
+    }
+}
+
+impl Drop for Child {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Polls `condition` every 20 ms until it holds or `timeout` passes; true if it held.
+pub async fn wait_for(timeout: std::time::Duration, mut condition: impl FnMut() -> bool) -> bool {
+    let deadline = tokio::time::Instant::now() + timeout;
+    loop {
+        if condition() {
+            return true;
+        }
+        if tokio::time::Instant::now() >= deadline {
+            return false;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+}
+
+/// A passive test session that watches a fleet: the latest state of every robot and
+/// which liveliness tokens are present. It declares no token and never publishes, so
+/// no robot counts it as a neighbour.
+pub struct Watcher {
+    /// The session (tests may also publish with it, as an operator or a rogue).
+    pub session: zenoh::Session,
+    /// Latest decoded state per robot id.
+    pub states: std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<String, mesh_node::wire::StateMsg>>>,
+    /// Ids whose liveliness token is present.
+    pub alive: std::sync::Arc<std::sync::Mutex<std::collections::BTreeSet<String>>>,
+    _subscribers: (zenoh::pubsub::Subscriber<()>, zenoh::pubsub::Subscriber<()>),
+}
+
+impl Watcher {
+    /// Connects to `connect` (loopback endpoints; multicast and gossip autoconnect off).
+    pub async fn new(fleet: mesh_node::keys::Fleet, connect: Vec<String>) -> Self {
+        let settings = mesh_node::mesh::MeshSettings::explicit(vec![endpoint(free_port())], connect);
+        let session = mesh_node::mesh::open(&settings)
+            .await
+            .unwrap_or_else(|e| panic!("watcher session: {e}"));
+        let states: std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<String, mesh_node::wire::StateMsg>>> =
+            Default::default();
+        let alive: std::sync::Arc<std::sync::Mutex<std::collections::BTreeSet<String>>> = Default::default();
+        let (s, f) = (states.clone(), fleet);
+        let sub_states = session
+            .declare_subscriber(fleet.state_all())
+            .callback(move |sample| {
+                if let Some(id) = f.id_in("state", sample.key_expr().as_str())
+                    && let Ok(m) = mesh_node::wire::decode_state(&sample.payload().to_bytes(), id)
+                    && let Ok(mut map) = s.lock()
+                {
+                    map.insert(id.to_owned(), m);
+                }
+            })
+            .await
+            .unwrap_or_else(|e| panic!("{e}"));
+        let a = alive.clone();
+        let sub_alive = session
+            .liveliness()
+            .declare_subscriber(fleet.alive_all())
+            .history(true)
+            .callback(move |sample| {
+                if let Some(id) = f.id_in("alive", sample.key_expr().as_str())
+                    && let Ok(mut set) = a.lock()
+                {
+                    if sample.kind() == zenoh::sample::SampleKind::Put {
+                        set.insert(id.to_owned());
+                    } else {
+                        set.remove(id);
+                    }
+                }
+            })
+            .await
+            .unwrap_or_else(|e| panic!("{e}"));
+        Self {
+            session,
+            states,
+            alive,
+            _subscribers: (sub_states, sub_alive),
+        }
+    }
+
+    /// A copy of the latest states.
+    pub fn snapshot(&self) -> std::collections::BTreeMap<String, mesh_node::wire::StateMsg> {
+        self.states.lock().map(|m| m.clone()).unwrap_or_default()
+    }
+}
+
+/// Formation error (m) and heading spread (rad) of `states` against `offsets`, with the
+/// fleet metrics of `mesh_node::metrics`; `None` unless every robot of `offsets` has a state.
+pub fn fleet_metrics(
+    states: &std::collections::BTreeMap<String, mesh_node::wire::StateMsg>,
+    offsets: &[(String, nalgebra::Vector2<f64>)],
+) -> Option<(f64, f64)> {
+    let mut poses = Vec::new();
+    let mut offs = Vec::new();
+    for (id, o) in offsets {
+        poses.push(states.get(id)?.pose);
+        offs.push(*o);
+    }
+    let e = mesh_node::metrics::formation_error_m(&poses, &offs)?;
+    Some((e, mesh_node::metrics::heading_spread_rad(&poses)))
+}

@@ -1,0 +1,336 @@
+//! Nodes in this process, each with its own real zenoh session on loopback: a rogue
+//! session's bad messages are rejected and counted by reason, stop halts within two
+//! control periods, and two fleets on one network do not see each other.
+
+use mesh_node::RobotId;
+use mesh_node::base::SimBase;
+use mesh_node::clock::MonotonicClock;
+use mesh_node::control::{Objective, Pose};
+use mesh_node::controller::Formation;
+use mesh_node::keys::Fleet;
+use mesh_node::mesh::MeshSettings;
+use mesh_node::metrics::{formation_error_m, heading_spread_rad};
+use mesh_node::runtime::{Node, NodeOptions, NodeStatus, StatusHandle};
+use mesh_node::wire::{self, RejectReason, StateMsg, StopMsg};
+use mesh_tests::{Watcher, endpoint, free_port, wait_for};
+use nalgebra::Vector2;
+use std::time::Duration;
+use tokio::sync::oneshot;
+
+struct Running {
+    id: RobotId,
+    port: u16,
+    status: StatusHandle,
+    base: SimBase<MonotonicClock>,
+    stop: Option<oneshot::Sender<()>>,
+    task: Option<tokio::task::JoinHandle<()>>,
+}
+
+impl Running {
+    fn status(&self) -> NodeStatus {
+        self.status.lock().map(|s| s.clone()).unwrap_or_default()
+    }
+
+    async fn shut_down(&mut self) {
+        if let Some(tx) = self.stop.take() {
+            let _ = tx.send(());
+        }
+        if let Some(task) = self.task.take() {
+            let _ = tokio::time::timeout(Duration::from_secs(5), task).await;
+        }
+    }
+}
+
+async fn start(fleet: &str, id: &str, start: Pose, connect: Vec<String>) -> Running {
+    let port = free_port();
+    let settings = MeshSettings::explicit(vec![endpoint(port)], connect);
+    let clock = MonotonicClock::new();
+    let base = SimBase::new(clock.clone(), start);
+    let id = RobotId::new(id).unwrap();
+    let options = NodeOptions::new(Fleet::new(fleet).unwrap(), id);
+    let node = Node::start(options, &settings, base.clone(), clock).await.unwrap();
+    let status = node.status_handle();
+    let (tx, rx) = oneshot::channel();
+    let task = tokio::spawn(async move {
+        node.run_until(async {
+            let _ = rx.await;
+        })
+        .await
+        .unwrap();
+    });
+    Running {
+        id,
+        port,
+        status,
+        base,
+        stop: Some(tx),
+        task: Some(task),
+    }
+}
+
+/// `ids` at `starts`, each connected to every one started before it (a full mesh).
+async fn start_fleet(fleet: &str, ids: &[&str], starts: &[Pose]) -> Vec<Running> {
+    let mut nodes: Vec<Running> = Vec::new();
+    for (id, pose) in ids.iter().zip(starts) {
+        let connect = nodes.iter().map(|n| endpoint(n.port)).collect();
+        nodes.push(start(fleet, id, *pose, connect).await);
+    }
+    nodes
+}
+
+fn triangle() -> Formation {
+    Formation {
+        rev: 3,
+        objective: Objective::Formation,
+        offsets_m: [("r0", (0.0, 0.0)), ("r1", (1.0, 0.0)), ("r2", (0.5, 0.9))]
+            .into_iter()
+            .map(|(id, (x, y))| (RobotId::new(id).unwrap(), Vector2::new(x, y)))
+            .collect(),
+    }
+}
+
+fn starts() -> Vec<Pose> {
+    vec![
+        Pose::new(-1.0, -0.5, 0.3),
+        Pose::new(2.0, 0.5, 2.0),
+        Pose::new(0.0, 2.0, -1.0),
+    ]
+}
+
+async fn command(watcher: &Watcher, key: String, bytes: Vec<u8>, until: impl Fn() -> bool) -> bool {
+    // Repeat the put until it has taken effect (a new session's links take a moment).
+    for _ in 0..50 {
+        watcher.session.put(&key, bytes.clone()).await.unwrap();
+        if wait_for(Duration::from_millis(100), &until).await {
+            return true;
+        }
+    }
+    false
+}
+
+fn converged(nodes: &[Running], f: &Formation) -> bool {
+    let mut poses = Vec::new();
+    let mut offsets = Vec::new();
+    for n in nodes {
+        poses.push(n.base.true_pose());
+        offsets.push(f.offsets_m[&n.id]);
+    }
+    formation_error_m(&poses, &offsets).is_some_and(|e| e < 0.05) && heading_spread_rad(&poses) < 2f64.to_radians()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_rogue_session_changes_nothing_and_every_rejection_is_counted() {
+    let fleet = Fleet::new("rogue").unwrap();
+    let mut nodes = start_fleet("rogue", &["r0", "r1", "r2"], &starts()).await;
+    let rogue = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
+    let f = triangle();
+    assert!(
+        command(&rogue, fleet.formation(), wire::encode_formation(&f), || nodes
+            .iter()
+            .all(|n| n.status().formation_rev == 3))
+        .await
+    );
+    assert!(
+        wait_for(Duration::from_secs(10), || nodes.iter().all(|n| n
+            .status()
+            .neighbours
+            .len()
+            == 2))
+        .await
+    );
+
+    let ghost = RobotId::new("ghost").unwrap();
+    let real = RobotId::new("r0").unwrap();
+    let valid = |id: RobotId, seq: u64, x: f64| StateMsg {
+        id,
+        seq,
+        t_s: 0.0,
+        pose: Pose::new(x, 0.0, 0.0),
+        cmd_v_mps: 0.0,
+        cmd_w_radps: 0.0,
+        mode: mesh_node::control::Mode::Formation,
+        rev: 3,
+        neighbours: None,
+        rejected: None,
+    };
+    let nan = wire::encode_state(&valid(ghost, 1, f64::NAN));
+    let mismatch = wire::encode_state(&valid(real, 1_000_000, 0.5));
+    let replay = wire::encode_state(&valid(real, 1, 0.5));
+    let far = wire::encode_state(&valid(ghost, 2, 5e6));
+    let reasons = [
+        (
+            RejectReason::Undecodable,
+            fleet.state(&ghost),
+            b"\xff\xfe garbage".to_vec(),
+        ),
+        (RejectReason::NonFinite, fleet.state(&ghost), nan),
+        (RejectReason::IdMismatch, fleet.state(&ghost), mismatch),
+        (RejectReason::Replay, fleet.state(&real), replay),
+        (
+            RejectReason::Oversized,
+            fleet.state(&ghost),
+            vec![0xa0; wire::MAX_PAYLOAD_BYTES + 1],
+        ),
+        (RejectReason::OutOfRange, fleet.state(&ghost), far),
+    ];
+    for round in 0..20 {
+        for (_, key, bytes) in &reasons {
+            rogue.session.put(key, bytes.clone()).await.unwrap();
+        }
+        rogue
+            .session
+            .put(fleet.formation(), b"not a formation".to_vec())
+            .await
+            .unwrap();
+        rogue.session.put(fleet.stop(), vec![0x01]).await.unwrap();
+        if round % 5 == 4 {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+    }
+    let counted = wait_for(Duration::from_secs(10), || {
+        nodes.iter().all(|n| {
+            let st = n.status();
+            // r0 does not judge its own key's replays: it ignores its own state.
+            reasons
+                .iter()
+                .all(|(r, key, _)| st.rejected[r.index()] > 0 || (n.id == real && key == &fleet.state(&real)))
+        })
+    })
+    .await;
+    assert!(
+        counted,
+        "{:?}",
+        nodes.iter().map(|n| n.status().rejected).collect::<Vec<_>>()
+    );
+    for n in &nodes {
+        let st = n.status();
+        assert!(!st.heard.contains(&ghost), "{} heard the rogue", n.id);
+        assert_eq!(st.neighbours.len(), 2, "{}", n.id);
+        assert!(
+            st.mode != Some(mesh_node::control::Mode::Stopped),
+            "a bad stop message must not stop {}",
+            n.id
+        );
+        assert!(
+            st.rejected[RejectReason::Undecodable.index()] > 0
+                && st.rejected[RejectReason::WrongType.index()] + st.rejected[RejectReason::Undecodable.index()] > 0
+        );
+    }
+    assert!(
+        wait_for(Duration::from_secs(60), || converged(&nodes, &f)).await,
+        "the formation must still converge"
+    );
+    for n in &mut nodes {
+        n.shut_down().await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stop_halts_within_two_periods_and_resume_continues() {
+    let fleet = Fleet::new("halt").unwrap();
+    let mut nodes = start_fleet("halt", &["r0", "r1", "r2"], &starts()).await;
+    let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
+    let f = triangle();
+    assert!(
+        command(&operator, fleet.formation(), wire::encode_formation(&f), || nodes
+            .iter()
+            .all(|n| n.status().formation_rev == 3))
+        .await
+    );
+    let moving = |nodes: &[Running]| nodes.iter().all(|n| n.base.held_command() != (0.0, 0.0));
+    assert!(
+        wait_for(Duration::from_secs(10), || moving(&nodes)).await,
+        "robots must be driving before the stop"
+    );
+
+    let stop = wire::encode_stop(&StopMsg {
+        stop: true,
+        reason: "test".into(),
+    });
+    operator.session.put(fleet.stop(), stop).await.unwrap();
+    let two_periods = Duration::from_millis(200);
+    let halted = wait_for(two_periods, || {
+        nodes.iter().all(|n| n.base.held_command() == (0.0, 0.0))
+    })
+    .await;
+    assert!(
+        halted,
+        "{:?}",
+        nodes.iter().map(|n| n.base.held_command()).collect::<Vec<_>>()
+    );
+    // Held: several ticks later every robot is still stopped.
+    let ticks: Vec<u64> = nodes.iter().map(|n| n.status().ticks).collect();
+    assert!(
+        wait_for(Duration::from_secs(5), || nodes
+            .iter()
+            .zip(&ticks)
+            .all(|(n, t)| n.status().ticks >= t + 3))
+        .await
+    );
+    for n in &nodes {
+        assert_eq!(n.base.held_command(), (0.0, 0.0), "{} moved while stopped", n.id);
+        assert_eq!(n.status().mode, Some(mesh_node::control::Mode::Stopped));
+    }
+
+    let resume = wire::encode_stop(&StopMsg {
+        stop: false,
+        reason: "test".into(),
+    });
+    operator.session.put(fleet.stop(), resume).await.unwrap();
+    assert!(
+        wait_for(Duration::from_secs(2), || nodes
+            .iter()
+            .any(|n| n.base.held_command() != (0.0, 0.0)))
+        .await,
+        "resume must continue"
+    );
+    assert!(wait_for(Duration::from_secs(60), || converged(&nodes, &f)).await);
+    for n in &mut nodes {
+        n.shut_down().await;
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_fleets_on_one_network_do_not_see_each_other() {
+    let a0 = start("alpha", "a0", Pose::new(0.0, 0.0, 0.0), vec![]).await;
+    let a1 = start("alpha", "a1", Pose::new(1.0, 0.0, 0.0), vec![endpoint(a0.port)]).await;
+    let b0 = start(
+        "beta",
+        "b0",
+        Pose::new(0.0, 1.0, 0.0),
+        vec![endpoint(a0.port), endpoint(a1.port)],
+    )
+    .await;
+    let b1 = start(
+        "beta",
+        "b1",
+        Pose::new(1.0, 1.0, 0.0),
+        vec![endpoint(a0.port), endpoint(a1.port), endpoint(b0.port)],
+    )
+    .await;
+    let mut all = [a0, a1, b0, b1];
+    // Holding no formation, they still hear each other and count neighbours.
+    assert!(
+        wait_for(Duration::from_secs(10), || all
+            .iter()
+            .all(|n| n.status().heard.len() == 1))
+        .await
+    );
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(1);
+    while tokio::time::Instant::now() < deadline {
+        for n in &all {
+            let st = n.status();
+            let own = &n.id.as_str()[..1];
+            assert!(
+                st.heard.iter().all(|p| p.as_str().starts_with(own)),
+                "{} heard {:?}",
+                n.id,
+                st.heard
+            );
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    for n in &mut all {
+        n.shut_down().await;
+    }
+}

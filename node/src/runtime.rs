@@ -116,6 +116,10 @@ pub struct NodeStatus {
 /// A shared view of a node's [`NodeStatus`].
 pub type StatusHandle = std::sync::Arc<std::sync::Mutex<NodeStatus>>;
 
+/// A range sensor: the robots it sees around a pose (the simulator's stand-in for a
+/// lidar). Called once per tick, before the law.
+pub type RangeSensor = Box<dyn FnMut(&Pose) -> Vec<crate::control::Obstacle> + Send>;
+
 /// Decides whether a received state gets through (the simulator's radio: range and
 /// loss at the receiving node's boundary).
 pub type StateFilter = Box<dyn FnMut(&StateMsg) -> bool + Send>;
@@ -131,11 +135,11 @@ pub struct Node<B: Base, C: Clock> {
     rx: mpsc::Receiver<Incoming>,
     seq: u64,
     external_pose: Option<(Pose, f64)>,
-    last_pose: Option<Pose>,
     neighbours: Vec<RobotId>,
     events: VecDeque<(f64, NodeEvent)>,
     filter: Option<StateFilter>,
     filtered: u64,
+    sensor: Option<RangeSensor>,
     status: StatusHandle,
 }
 
@@ -155,11 +159,11 @@ impl<B: Base, C: Clock> Node<B, C> {
             rx,
             seq: 0,
             external_pose: None,
-            last_pose: None,
             neighbours: Vec::new(),
             events: VecDeque::new(),
             filter: None,
             filtered: 0,
+            sensor: None,
             status: StatusHandle::default(),
             options,
         })
@@ -168,6 +172,16 @@ impl<B: Base, C: Clock> Node<B, C> {
     /// Installs a filter on received states (the simulator's radio model).
     pub fn set_state_filter(&mut self, filter: StateFilter) {
         self.filter = Some(filter);
+    }
+
+    /// Installs a range sensor whose robots count as obstacles.
+    pub fn set_range_sensor(&mut self, sensor: RangeSensor) {
+        self.sensor = Some(sensor);
+    }
+
+    /// The static obstacles this robot knows of.
+    pub fn set_static_obstacles(&mut self, obstacles: Vec<crate::control::Obstacle>) {
+        self.controller.set_static_obstacles(obstacles);
     }
 
     /// The controller (formation held, neighbour table, last command).
@@ -323,7 +337,10 @@ impl<B: Base, C: Clock> Node<B, C> {
             self.base.command(0.0, 0.0);
             return Ok(());
         };
-        self.last_pose = Some(pose);
+        if let Some(sensor) = self.sensor.as_mut() {
+            let seen = sensor(&pose);
+            self.controller.set_sensed_robots(seen);
+        }
         let cmd = self.controller.step(now_s, pose);
         self.base.command(cmd.v_mps, cmd.w_radps);
         self.track_neighbours(now_s, pose);

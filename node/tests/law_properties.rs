@@ -1,5 +1,7 @@
 //! Properties of the pure law that must hold for any input.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
 use mesh_node::control::{
     Command, DriveLimits, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
     wheels::WheelSpeeds,

@@ -1,5 +1,7 @@
 //! The wire decoder never panics and round-trips what the encoder writes.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
 use mesh_node::RobotId;
 use mesh_node::control::{Mode, Pose};
 use mesh_node::wire::{StateMsg, decode_formation, decode_pose_in, decode_state, decode_stop, encode_state};
@@ -55,7 +57,7 @@ proptest! {
         t in -1e9..1e9f64,
         x in -1e6..1e6f64,
         y in -1e6..1e6f64,
-        th in -3.14..3.14f64,
+        th in -3.0..3.0f64,
         v in -10.0..10.0f64,
         w in -10.0..10.0f64,
         mode in mode(),

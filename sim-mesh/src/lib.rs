@@ -11,6 +11,8 @@
 
 pub mod bench;
 pub mod graph;
+pub mod mesh_run;
+pub mod metrics;
 pub mod report;
 pub mod run;
 pub mod scenario;

@@ -1,7 +1,7 @@
 //! `sim-mesh`: run a scenario of simulated robots and report.
 
 use anyhow::Context;
-use clap::{Parser, Subcommand};
+use clap::{Parser, Subcommand, ValueEnum};
 use sim_mesh::scenario::Scenario;
 use sim_mesh::trace::TraceWriter;
 use sim_mesh::{NoObserver, TickObserver, run};
@@ -15,6 +15,14 @@ use std::path::PathBuf;
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum MeshKind {
+    /// Every controller ticks on one simulated clock, no network (fast, deterministic).
+    Lockstep,
+    /// Every robot is a real node with its own zenoh session on loopback, in real time.
+    Zenoh,
 }
 
 #[derive(Subcommand)]
@@ -36,6 +44,13 @@ enum Cmd {
         /// Write one CSV row per robot per control tick here: t,id,x,y,theta,v,w,mode.
         #[arg(long, value_name = "FILE.csv")]
         trace: Option<PathBuf>,
+        /// How the robots talk.
+        #[arg(long, value_enum, default_value = "lockstep")]
+        mesh: MeshKind,
+        /// With --mesh zenoh: an endpoint (e.g. tcp/127.0.0.1:7447) where outside clients
+        /// can join the simulated mesh.
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Option<String>,
     },
     /// Measure lockstep throughput on generated fleets (radio range, about six
     /// neighbours each, avoidance on) and print a table; release builds only make sense.
@@ -63,6 +78,8 @@ fn main() -> anyhow::Result<()> {
             duration_s,
             report,
             trace,
+            mesh,
+            listen,
         } => {
             let mut sc = match &scenario {
                 Some(path) => Scenario::load(path)?,
@@ -75,15 +92,27 @@ fn main() -> anyhow::Result<()> {
                 anyhow::ensure!(d.is_finite() && d > 0.0, "--duration-s must be positive, got {d}");
                 sc.duration_s = d;
             }
+            anyhow::ensure!(
+                listen.is_none() || mesh == MeshKind::Zenoh,
+                "--listen needs --mesh zenoh"
+            );
+            let runtime = match mesh {
+                MeshKind::Zenoh => Some(tokio::runtime::Runtime::new()?),
+                MeshKind::Lockstep => None,
+            };
+            let go = |observer: &mut dyn TickObserver| match &runtime {
+                Some(rt) => rt.block_on(sim_mesh::mesh_run::run_on_mesh(&sc, listen.clone(), observer)),
+                None => run(&sc, observer),
+            };
             let result = match &trace {
                 Some(path) => {
                     let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
                     let mut writer = TraceWriter::new(BufWriter::new(file))?;
-                    let r = run(&sc, &mut writer as &mut dyn TickObserver);
+                    let r = go(&mut writer);
                     writer.finish()?;
                     r
                 }
-                None => run(&sc, &mut NoObserver),
+                None => go(&mut NoObserver),
             };
             let result = result.map_err(|e| anyhow::anyhow!(e))?;
             print!("{result}");

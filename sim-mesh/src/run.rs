@@ -16,12 +16,12 @@
 //!    steps of `dt`, checking separation and collisions at every step.
 
 use crate::graph::GraphSource;
-use crate::report::{ConvergenceTracker, FinalPose, FormationReport, Report};
+use crate::metrics::RunMetrics;
+use crate::report::Report;
 use crate::scenario::{Graph, Scenario};
 use mesh_node::base::integrate_unicycle as integrate;
 use mesh_node::control::{Command, Mode, Objective, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation};
-use mesh_node::metrics::{formation_error_m, heading_spread_rad, min_separation_m};
 use mesh_node::neighbours::PeerState;
 use mesh_node::spatial::Grid;
 use mesh_node::{Controller, Pose, RobotId};
@@ -29,7 +29,6 @@ use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use std::collections::BTreeSet;
 
 /// An observer's failure (e.g. the trace file could not be written); it ends the run.
 pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
@@ -127,25 +126,13 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
     let mut link_ids: Vec<RobotId> = Vec::new();
 
     let mut next_formation = 0usize;
-    let mut segments: Vec<FormationReport> = Vec::new();
-    let mut overall = ConvergenceTracker::default();
-    let mut segment = ConvergenceTracker::default();
-    let mut min_separation: Option<f64>;
-    let mut in_contact: BTreeSet<(usize, usize)> = BTreeSet::new();
-    let mut collisions = 0u64;
-    let mut avoid_ticks = 0u64;
-    let mut last_metrics = (None, 0.0);
-
+    let mut metrics = RunMetrics::new(contact_m);
     grid.rebuild(&positions, gains.sensing_radius_m);
-    let mut closest_now = min_separation_m(&positions, &grid);
-    min_separation = closest_now;
+    metrics.separation(&positions, &grid);
 
     for k in 0..=ticks {
         let t_s = k as f64 * period_s;
         while next_formation < scenario.formations.len() && scenario.formations[next_formation].at_s <= t_s + 1e-9 {
-            if let Some(done) = segments.last_mut() {
-                done.converged_at_s = segment.since_s();
-            }
             let change = &scenario.formations[next_formation];
             let rev = next_formation as u64 + 1;
             let formation = Formation {
@@ -156,25 +143,11 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
             for c in &mut controllers {
                 c.apply_formation(formation.clone());
             }
-            segments.push(FormationReport {
-                rev,
-                objective: change.objective,
-                from_s: t_s,
-                converged_at_s: None,
-            });
-            segment = ConvergenceTracker::default();
+            metrics.formation_started(rev, change.objective, t_s);
             next_formation += 1;
         }
         let current = &scenario.formations[next_formation - 1];
-        let formation_error = match current.objective {
-            Objective::Formation => formation_error_m(&poses, &current.offsets_m),
-            Objective::Heading => None,
-        };
-        let spread = heading_spread_rad(&poses);
-        let converged = ConvergenceTracker::is_converged(formation_error, spread);
-        overall.observe(t_s, converged);
-        segment.observe(t_s, converged);
-        last_metrics = (formation_error, spread);
+        let (formation_error, spread) = metrics.sample(t_s, &poses, current.objective, &current.offsets_m);
         if k == ticks {
             break;
         }
@@ -197,7 +170,7 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 commanded_speed_mps: cmd.v_mps,
                 commanded_turn_radps: cmd.w_radps,
                 mode: cmd.mode,
-                formation_rev: segments.len() as u64,
+                formation_rev: metrics.formation_count() as u64,
             })
             .collect();
         let links = graph.links_at(t_s, &positions);
@@ -222,10 +195,8 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
         }
         for (i, c) in controllers.iter_mut().enumerate() {
             commands[i] = c.step(t_s, measured[i]);
-            if commands[i].mode == Mode::Avoid {
-                avoid_ticks += 1;
-            }
         }
+        metrics.modes(&commands);
         observer.on_tick(&TickView {
             step: k,
             t_s,
@@ -233,12 +204,12 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
             poses: &poses,
             commands: &commands,
             links,
-            formation_rev: segments.len() as u64,
+            formation_rev: metrics.formation_count() as u64,
             objective: current.objective,
             offsets_m: &current.offsets_m,
             formation_error_m: formation_error,
             heading_spread_rad: spread,
-            min_separation_m: closest_now,
+            min_separation_m: metrics.closest_now_m(),
         })?;
 
         for _ in 0..substeps {
@@ -247,56 +218,8 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 *p = pose.position_m;
             }
             grid.rebuild(&positions, gains.sensing_radius_m);
-            closest_now = min_separation_m(&positions, &grid);
-            min_separation = min_of(min_separation, closest_now);
-            if closest_now.is_some_and(|d| d < contact_m) || !in_contact.is_empty() {
-                let mut now_touching = BTreeSet::new();
-                for (i, p) in positions.iter().enumerate() {
-                    grid.for_each_within(&positions, *p, contact_m, |j, d| {
-                        if j > i && d < contact_m {
-                            now_touching.insert((i, j));
-                        }
-                    });
-                }
-                collisions += now_touching.difference(&in_contact).count() as u64;
-                in_contact = now_touching;
-            }
+            metrics.separation(&positions, &grid);
         }
     }
-    if let Some(done) = segments.last_mut() {
-        done.converged_at_s = segment.since_s();
-    }
-
-    Ok(Report {
-        scenario: scenario.name.clone(),
-        seed: scenario.seed,
-        robots: n,
-        duration_s: ticks as f64 * period_s,
-        control_period_s: period_s,
-        ticks,
-        converged_at_s: overall.since_s(),
-        final_formation_error_m: last_metrics.0,
-        final_heading_spread_rad: last_metrics.1,
-        min_separation_m: min_separation,
-        collisions,
-        avoidance_time_fraction: avoid_ticks as f64 / (ticks as f64 * n as f64),
-        formations: segments,
-        final_poses: ids
-            .iter()
-            .zip(&poses)
-            .map(|(id, p)| FinalPose {
-                id: id.to_string(),
-                x_m: p.position_m.x,
-                y_m: p.position_m.y,
-                theta_rad: p.heading_rad,
-            })
-            .collect(),
-    })
-}
-
-fn min_of(a: Option<f64>, b: Option<f64>) -> Option<f64> {
-    match (a, b) {
-        (Some(a), Some(b)) => Some(a.min(b)),
-        (a, b) => a.or(b),
-    }
+    Ok(metrics.report(scenario, ticks, &ids, &poses))
 }

@@ -1,5 +1,7 @@
 //! The paper's scenarios, run in lockstep: each must converge and never collide.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
 use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
 use sim_mesh::run::{ObserverError, TickObserver, TickView};
 use sim_mesh::{NoObserver, Report, Scenario, run};

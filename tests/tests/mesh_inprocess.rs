@@ -2,6 +2,8 @@
 //! session's bad messages are rejected and counted by reason, stop halts within two
 //! control periods, and two fleets on one network do not see each other.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
 use mesh_node::RobotId;
 use mesh_node::base::SimBase;
 use mesh_node::clock::MonotonicClock;

@@ -3,6 +3,8 @@
 //! Every robot listens on its own 127.0.0.1 port; multicast is off; robots find the
 //! rest through gossip from one seed.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
 use mesh_node::keys::Fleet;
 use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
 use mesh_tests::{Child, Scratch, Watcher, endpoint, fleet_metrics, free_port, run, wait_for};

@@ -1,6 +1,8 @@
 //! `sim-mesh run` as a user runs it: the table, the JSON report, the CSV trace, and
 //! the errors for bad files.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
 use mesh_tests::{Scratch, run, scenario};
 
 fn text(bytes: &[u8]) -> String {

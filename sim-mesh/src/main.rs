@@ -52,12 +52,19 @@ enum Cmd {
         #[arg(long, value_name = "ENDPOINT")]
         listen: Option<String>,
     },
-    /// Measure lockstep throughput on generated fleets (radio range, about six
-    /// neighbours each, avoidance on) and print a table; release builds only make sense.
+    /// Measure and print a table (use a release build). Lockstep: throughput on
+    /// generated fleets (radio range, about six neighbours each, avoidance on). Zenoh:
+    /// discovery, state latency, CPU and memory per peer, time to notice a lost peer.
     Bench {
         /// Fleet sizes, comma-separated.
         #[arg(long, value_delimiter = ',', default_value = "10,100,1000")]
         robots: Vec<usize>,
+        /// What to measure.
+        #[arg(long, value_enum, default_value = "lockstep")]
+        mesh: MeshKind,
+        /// With --mesh zenoh: how long latency and CPU are sampled per size, s.
+        #[arg(long, default_value_t = 5.0)]
+        window_s: f64,
         /// Control ticks per run.
         #[arg(long, default_value_t = 100)]
         ticks: u64,
@@ -124,9 +131,39 @@ fn main() -> anyhow::Result<()> {
         }
         Cmd::Bench {
             robots,
+            mesh: MeshKind::Zenoh,
+            window_s,
+            json,
+            ..
+        } => {
+            anyhow::ensure!(window_s.is_finite() && window_s > 0.0, "--window-s must be positive");
+            anyhow::ensure!(
+                robots.iter().all(|n| *n >= 2),
+                "--robots sizes must be at least 2 on the mesh"
+            );
+            let runtime = tokio::runtime::Runtime::new()?;
+            let binary = std::env::current_exe()?.with_file_name(format!("mesh-node{}", std::env::consts::EXE_SUFFIX));
+            let mut rows = Vec::with_capacity(robots.len());
+            for n in robots {
+                let window = std::time::Duration::from_secs_f64(window_s);
+                let row = runtime
+                    .block_on(sim_mesh::mesh_bench::measure(n, window, Some(binary.clone())))
+                    .map_err(|e| anyhow::anyhow!(e))?;
+                rows.push(row);
+            }
+            print!("{}", sim_mesh::mesh_bench::table(&rows));
+            if let Some(path) = &json {
+                std::fs::write(path, serde_json::to_string_pretty(&rows)? + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            Ok(())
+        }
+        Cmd::Bench {
+            robots,
             ticks,
             repeats,
             json,
+            ..
         } => {
             anyhow::ensure!(ticks > 0 && repeats > 0, "--ticks and --repeats must be positive");
             let mut rows = Vec::with_capacity(robots.len());

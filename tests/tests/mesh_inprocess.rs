@@ -336,3 +336,31 @@ async fn two_fleets_on_one_network_do_not_see_each_other() {
         n.shut_down().await;
     }
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_external_pose_replaces_the_bases_own() {
+    let fleet = Fleet::new("posein").unwrap();
+    let mut node = start("posein", "p0", Pose::new(0.0, 0.0, 0.0), vec![]).await;
+    let source = Watcher::new(fleet, vec![endpoint(node.port)]).await;
+    let mocap = wire::encode_pose_in(&wire::PoseInMsg {
+        t_s: 0.0,
+        pose: Pose::new(3.0, -2.0, 1.0),
+    });
+    let key = fleet.pose_in(&node.id);
+    let used = command(&source, key, mocap, || {
+        node.status()
+            .pose
+            .is_some_and(|p| (p.position_m - Vector2::new(3.0, -2.0)).norm() < 1e-9)
+    })
+    .await;
+    assert!(used, "{:?}", node.status().pose);
+    // Once it goes stale (0.5 s), the base's own pose is used again.
+    assert!(
+        wait_for(Duration::from_secs(3), || node
+            .status()
+            .pose
+            .is_some_and(|p| p.position_m.norm() < 1e-9))
+        .await
+    );
+    node.shut_down().await;
+}

@@ -8,7 +8,8 @@ use crate::control::{
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
 use nalgebra::Vector2;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 
 /// A formation to hold: revision, objective and every robot's offset.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -19,6 +20,35 @@ pub struct Formation {
     pub objective: Objective,
     /// Offset `o_i` of each robot from the formation's reference point, m, world frame.
     pub offsets_m: BTreeMap<RobotId, Vector2<f64>>,
+}
+
+/// A formation with its offsets indexed for lookup, cheap to clone and share: a
+/// simulator hands one to every robot instead of a copy each.
+#[derive(Debug, Clone, Default)]
+pub struct SharedFormation(Arc<(Formation, HashMap<RobotId, Vector2<f64>>)>);
+
+impl SharedFormation {
+    /// Indexes `formation`.
+    pub fn new(formation: Formation) -> Self {
+        let index = formation.offsets_m.iter().map(|(id, o)| (*id, *o)).collect();
+        Self(Arc::new((formation, index)))
+    }
+
+    /// The formation.
+    pub fn formation(&self) -> &Formation {
+        &self.0.0
+    }
+
+    /// A robot's offset.
+    pub fn offset_m(&self, id: &RobotId) -> Option<Vector2<f64>> {
+        self.0.1.get(id).copied()
+    }
+}
+
+impl From<Formation> for SharedFormation {
+    fn from(formation: Formation) -> Self {
+        Self::new(formation)
+    }
 }
 
 /// How a controller is set up.
@@ -54,7 +84,7 @@ impl ControllerConfig {
 pub struct Controller {
     id: RobotId,
     config: ControllerConfig,
-    formation: Formation,
+    formation: SharedFormation,
     table: NeighbourTable,
     law_state: LawState,
     last: Command,
@@ -73,7 +103,7 @@ impl Controller {
             id,
             table: NeighbourTable::new(config.neighbour_timeout_s, config.max_range_m),
             config,
-            formation: Formation::default(),
+            formation: SharedFormation::default(),
             law_state: LawState::default(),
             last: Command::still(Mode::Hold),
             stopped: false,
@@ -99,9 +129,11 @@ impl Controller {
     /// is finite; returns whether it was applied. A new formation restarts the law's
     /// memory (bump timer, avoidance latch), so the fleet drives at the feed-forward peak
     /// again until it has re-formed.
-    pub fn apply_formation(&mut self, formation: Formation) -> bool {
-        let finite = formation.offsets_m.values().all(|o| o.x.is_finite() && o.y.is_finite());
-        if formation.rev <= self.formation.rev || !finite {
+    pub fn apply_formation(&mut self, formation: impl Into<SharedFormation>) -> bool {
+        let formation = formation.into();
+        let f = formation.formation();
+        let finite = f.offsets_m.values().all(|o| o.x.is_finite() && o.y.is_finite());
+        if f.rev <= self.formation.formation().rev || !finite {
             return false;
         }
         self.formation = formation;
@@ -111,7 +143,7 @@ impl Controller {
 
     /// The formation held.
     pub fn formation(&self) -> &Formation {
-        &self.formation
+        self.formation.formation()
     }
 
     /// Stops (the next tick commands zero and holds) or resumes.
@@ -175,9 +207,9 @@ impl Controller {
         self.neighbours.clear();
         self.obstacles.clear();
         for (id, s) in self.table.neighbours(now_s, pose.position_m) {
-            let offset_m = match self.formation.objective {
+            let offset_m = match self.formation.formation().objective {
                 Objective::Heading => Some(Vector2::zeros()),
-                Objective::Formation => self.formation.offsets_m.get(&id).copied(),
+                Objective::Formation => self.formation.offset_m(&id),
             };
             if let Some(offset_m) = offset_m {
                 self.neighbours.push(Neighbour {
@@ -197,9 +229,9 @@ impl Controller {
         self.obstacles.extend_from_slice(&self.sensed_robots);
         self.obstacles.extend_from_slice(&self.static_obstacles);
 
-        let own_offset = match self.formation.objective {
+        let own_offset = match self.formation.formation().objective {
             Objective::Heading => Some(Vector2::zeros()),
-            Objective::Formation => self.formation.offsets_m.get(&self.id).copied(),
+            Objective::Formation => self.formation.offset_m(&self.id),
         };
         let cmd = match (self.stopped, own_offset) {
             (true, _) => {
@@ -214,7 +246,7 @@ impl Controller {
                     commanded_speed_mps: self.last.v_mps,
                     neighbours: &self.neighbours,
                     obstacles: &self.obstacles,
-                    objective: self.formation.objective,
+                    objective: self.formation.formation().objective,
                     t_s: now_s,
                     period_s: self.config.period_s,
                 };

@@ -21,7 +21,7 @@ use crate::report::Report;
 use crate::scenario::{Graph, Scenario};
 use mesh_node::base::integrate_unicycle as integrate;
 use mesh_node::control::{Command, Mode, Objective, Obstacle};
-use mesh_node::controller::{ControllerConfig, Formation};
+use mesh_node::controller::{ControllerConfig, Formation, SharedFormation};
 use mesh_node::neighbours::PeerState;
 use mesh_node::spatial::Grid;
 use mesh_node::{Controller, Pose, RobotId};
@@ -124,6 +124,8 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
     let mut graph = GraphSource::new(&scenario.graph, n);
     let mut grid = Grid::default();
     let mut link_ids: Vec<RobotId> = Vec::new();
+    let mut published: Vec<PeerState> = Vec::with_capacity(n);
+    let mut sensed: Vec<Obstacle> = Vec::new();
 
     let mut next_formation = 0usize;
     let mut metrics = RunMetrics::new(contact_m);
@@ -140,8 +142,9 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 objective: change.objective,
                 offsets_m: ids.iter().copied().zip(change.offsets_m.iter().copied()).collect(),
             };
+            let shared = SharedFormation::new(formation);
             for c in &mut controllers {
-                c.apply_formation(formation.clone());
+                c.apply_formation(shared.clone());
             }
             metrics.formation_started(rev, change.objective, t_s);
             next_formation += 1;
@@ -162,19 +165,16 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 m.heading_rad = mesh_node::control::angle::wrap(m.heading_rad + noise.sample(&mut rng));
             }
         }
-        let published: Vec<PeerState> = measured
-            .iter()
-            .zip(&commands)
-            .map(|(pose, cmd)| PeerState {
-                pose: *pose,
-                commanded_speed_mps: cmd.v_mps,
-                commanded_turn_radps: cmd.w_radps,
-                mode: cmd.mode,
-                formation_rev: metrics.formation_count() as u64,
-            })
-            .collect();
+        published.clear();
+        published.extend(measured.iter().zip(&commands).map(|(pose, cmd)| PeerState {
+            pose: *pose,
+            commanded_speed_mps: cmd.v_mps,
+            commanded_turn_radps: cmd.w_radps,
+            mode: cmd.mode,
+            formation_rev: metrics.formation_count() as u64,
+        }));
         let links = graph.links_at(t_s, &positions);
-        grid.rebuild(&positions, gains.sensing_radius_m);
+        // `grid` is still built over `positions`: the last integration step rebuilt it.
         for (i, c) in controllers.iter_mut().enumerate() {
             link_ids.clear();
             link_ids.extend(links[i].iter().map(|&j| ids[j]));
@@ -185,13 +185,13 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                     table.record(ids[j], published[j], t_s);
                 }
             }
-            let mut sensed: Vec<Obstacle> = Vec::new();
+            sensed.clear();
             grid.for_each_within(&positions, positions[i], gains.sensing_radius_m, |j, _| {
                 if j != i {
                     sensed.push(Obstacle::robot_at(&poses[j], commands[j].v_mps));
                 }
             });
-            c.set_sensed_robots(sensed);
+            c.set_sensed_robots(sensed.drain(..));
         }
         for (i, c) in controllers.iter_mut().enumerate() {
             commands[i] = c.step(t_s, measured[i]);

@@ -13,6 +13,7 @@ pub mod base;
 pub mod clock;
 pub mod config;
 pub mod control;
+pub mod fleet;
 pub mod controller;
 pub mod id;
 pub mod inbox;

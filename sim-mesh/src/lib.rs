@@ -14,6 +14,7 @@ pub mod graph;
 pub mod mesh_bench;
 pub mod mesh_run;
 pub mod metrics;
+pub mod observers;
 pub mod report;
 pub mod run;
 pub mod scenario;

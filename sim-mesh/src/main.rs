@@ -4,10 +4,17 @@ use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use sim_mesh::scenario::Scenario;
 use sim_mesh::trace::TraceWriter;
-use sim_mesh::{NoObserver, TickObserver, run};
+use mesh_viz::logger::DrawOptions;
+use mesh_viz::MeshLogger;
+use sim_mesh::observers::{Fanout, Interrupt, Interrupted, Progress, Recorder};
+use sim_mesh::{TickObserver, run};
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, IsTerminal};
 use std::path::PathBuf;
+use std::process::ExitCode;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
 
 /// Simulated robot fleets running the mesh-node control law.
 #[derive(Parser)]
@@ -25,33 +32,47 @@ enum MeshKind {
     Zenoh,
 }
 
+#[derive(clap::Args)]
+struct RunArgs {
+    /// Scenario file (TOML, see docs/scenarios.md); the embedded paper-fig4 when omitted.
+    scenario: Option<PathBuf>,
+    /// Seed for noise and radio loss, replacing the scenario's.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Simulated time to run, s, replacing the scenario's.
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Write the report as JSON here.
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
+    /// Write one CSV row per robot per control tick here: t,id,x,y,theta,v,w,mode.
+    #[arg(long, value_name = "FILE.csv")]
+    trace: Option<PathBuf>,
+    /// Record the run here (open it with `rerun FILE.rrd`) [default: runs/<scenario>.rrd].
+    #[arg(long, value_name = "FILE.rrd")]
+    rrd: Option<PathBuf>,
+    /// Do not write a recording file.
+    #[arg(long, conflicts_with = "rrd")]
+    no_rrd: bool,
+    /// Stream to a running Rerun viewer (default URL rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = mesh_viz::sink::DEFAULT_VIEWER_URL)]
+    connect: Option<String>,
+    /// Spawn the Rerun viewer (`rerun` on PATH) and stream to it.
+    #[arg(long)]
+    spawn: bool,
+    /// How the robots talk.
+    #[arg(long, value_enum, default_value = "lockstep")]
+    mesh: MeshKind,
+    /// With --mesh zenoh: an endpoint (e.g. tcp/127.0.0.1:7447) where outside clients can
+    /// join the simulated mesh.
+    #[arg(long, value_name = "ENDPOINT")]
+    listen: Option<String>,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
-    /// Run a scenario in lockstep and print its metrics.
-    Run {
-        /// Scenario file (TOML, see docs/scenarios.md); the embedded paper-fig4 when
-        /// omitted.
-        scenario: Option<PathBuf>,
-        /// Seed for noise and radio loss, replacing the scenario's.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Simulated time to run, s, replacing the scenario's.
-        #[arg(long)]
-        duration_s: Option<f64>,
-        /// Write the report as JSON here.
-        #[arg(long, value_name = "FILE.json")]
-        report: Option<PathBuf>,
-        /// Write one CSV row per robot per control tick here: t,id,x,y,theta,v,w,mode.
-        #[arg(long, value_name = "FILE.csv")]
-        trace: Option<PathBuf>,
-        /// How the robots talk.
-        #[arg(long, value_enum, default_value = "lockstep")]
-        mesh: MeshKind,
-        /// With --mesh zenoh: an endpoint (e.g. tcp/127.0.0.1:7447) where outside clients
-        /// can join the simulated mesh.
-        #[arg(long, value_name = "ENDPOINT")]
-        listen: Option<String>,
-    },
+    /// Run a scenario, print its metrics, and record it for the Rerun viewer.
+    Run(RunArgs),
     /// Measure and print a table (use a release build). Lockstep: throughput on
     /// generated fleets (radio range, about six neighbours each, avoidance on). Zenoh:
     /// discovery, state latency, CPU and memory per peer, time to notice a lost peer.
@@ -77,58 +98,99 @@ enum Cmd {
     },
 }
 
-fn main() -> anyhow::Result<()> {
-    match Cli::parse().command {
-        Cmd::Run {
-            scenario,
-            seed,
-            duration_s,
-            report,
-            trace,
-            mesh,
-            listen,
-        } => {
-            let mut sc = match &scenario {
-                Some(path) => Scenario::load(path)?,
-                None => Scenario::default_scenario()?,
-            };
-            if let Some(seed) = seed {
-                sc.seed = seed;
-            }
-            if let Some(d) = duration_s {
-                anyhow::ensure!(d.is_finite() && d > 0.0, "--duration-s must be positive, got {d}");
-                sc.duration_s = d;
-            }
-            anyhow::ensure!(
-                listen.is_none() || mesh == MeshKind::Zenoh,
-                "--listen needs --mesh zenoh"
-            );
-            let runtime = match mesh {
-                MeshKind::Zenoh => Some(tokio::runtime::Runtime::new()?),
-                MeshKind::Lockstep => None,
-            };
-            let go = |observer: &mut dyn TickObserver| match &runtime {
-                Some(rt) => rt.block_on(sim_mesh::mesh_run::run_on_mesh(&sc, listen.clone(), observer)),
-                None => run(&sc, observer),
-            };
-            let result = match &trace {
-                Some(path) => {
-                    let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-                    let mut writer = TraceWriter::new(BufWriter::new(file))?;
-                    let r = go(&mut writer);
-                    writer.finish()?;
-                    r
-                }
-                None => go(&mut NoObserver),
-            };
-            let result = result.map_err(|e| anyhow::anyhow!(e))?;
-            print!("{result}");
-            if let Some(path) = &report {
-                let json = serde_json::to_string_pretty(&result)?;
-                std::fs::write(path, json + "\n").with_context(|| format!("cannot write {}", path.display()))?;
-            }
-            Ok(())
+fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
+    let mut sc = match &args.scenario {
+        Some(path) => Scenario::load(path)?,
+        None => Scenario::default_scenario()?,
+    };
+    if let Some(seed) = args.seed {
+        sc.seed = seed;
+    }
+    if let Some(d) = args.duration_s {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration-s must be positive, got {d}");
+        sc.duration_s = d;
+    }
+    anyhow::ensure!(args.listen.is_none() || args.mesh == MeshKind::Zenoh, "--listen needs --mesh zenoh");
+    let rrd = match (&args.rrd, args.no_rrd) {
+        (_, true) => None,
+        (Some(path), false) => Some(path.clone()),
+        (None, false) => Some(PathBuf::from("runs").join(format!("{}.rrd", sc.name))),
+    };
+    let output = mesh_viz::sink::Output { rrd: rrd.clone(), connect: args.connect.clone(), spawn: args.spawn };
+
+    let interrupted = Arc::new(AtomicBool::new(false));
+    let flag = interrupted.clone();
+    ctrlc::set_handler(move || flag.store(true, Ordering::SeqCst)).context("cannot install the Ctrl-C handler")?;
+
+    let mut recorder = if output.is_empty() {
+        None
+    } else {
+        let rec = mesh_viz::sink::open("robot-mesh", &output)?;
+        let logger = MeshLogger::new(rec, DrawOptions { body_radius_m: sc.gains.body_radius_m, ..DrawOptions::default() });
+        logger.log_obstacles(&sc.obstacles)?;
+        Some(Recorder(logger))
+    };
+    let mut trace = match &args.trace {
+        Some(path) => {
+            let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+            Some(TraceWriter::new(BufWriter::new(file))?)
         }
+        None => None,
+    };
+    let ticks = ((sc.duration_s / sc.control_period_s).round() as u64).max(1);
+    let mut progress = std::io::stdout().is_terminal().then(|| Progress::new(ticks));
+    let mut stop = Interrupt(interrupted.clone());
+    let mut observers: Vec<&mut dyn TickObserver> = vec![&mut stop];
+    if let Some(r) = recorder.as_mut() {
+        observers.push(r);
+    }
+    if let Some(t) = trace.as_mut() {
+        observers.push(t);
+    }
+    if let Some(p) = progress.as_mut() {
+        observers.push(p);
+    }
+    let mut all = Fanout(observers);
+    let result = match args.mesh {
+        MeshKind::Zenoh => tokio::runtime::Runtime::new()?.block_on(sim_mesh::mesh_run::run_on_mesh(&sc, args.listen.clone(), &mut all)),
+        MeshKind::Lockstep => run(&sc, &mut all),
+    };
+    drop(all);
+    drop(progress);
+    if let Some(t) = trace {
+        t.finish()?;
+    }
+    if let Some(Recorder(logger)) = &recorder
+        && let Err(e) = logger.flush(Duration::from_secs(10))
+    {
+        eprintln!("warning: {e} (the recording file, if any, is still complete)");
+    }
+    drop(recorder);
+    let report = match result {
+        Ok(report) => report,
+        Err(e) if e.downcast_ref::<Interrupted>().is_some() => {
+            eprintln!("{e}");
+            if let Some(path) = &rrd {
+                eprintln!("recording so far: {} (open it with `rerun {}`)", path.display(), path.display());
+            }
+            return Ok(ExitCode::from(130));
+        }
+        Err(e) => return Err(anyhow::anyhow!(e)),
+    };
+    print!("{report}");
+    if let Some(path) = &args.report {
+        let json = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, json + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    if let Some(path) = &rrd {
+        println!("recording               {} (open it with `rerun {}`)", path.display(), path.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> anyhow::Result<ExitCode> {
+    match Cli::parse().command {
+        Cmd::Run(args) => run_scenario(args),
         Cmd::Bench {
             robots,
             mesh: MeshKind::Zenoh,
@@ -156,7 +218,7 @@ fn main() -> anyhow::Result<()> {
                 std::fs::write(path, serde_json::to_string_pretty(&rows)? + "\n")
                     .with_context(|| format!("cannot write {}", path.display()))?;
             }
-            Ok(())
+            Ok(ExitCode::SUCCESS)
         }
         Cmd::Bench {
             robots,
@@ -176,7 +238,7 @@ fn main() -> anyhow::Result<()> {
                 std::fs::write(path, serde_json::to_string_pretty(&rows)? + "\n")
                     .with_context(|| format!("cannot write {}", path.display()))?;
             }
-            Ok(())
+            Ok(ExitCode::SUCCESS)
         }
     }
 }

@@ -20,7 +20,7 @@ use crate::metrics::RunMetrics;
 use crate::report::Report;
 use crate::scenario::{Graph, Scenario};
 use mesh_node::base::integrate_unicycle as integrate;
-use mesh_node::control::{Command, Mode, Objective, Obstacle};
+use mesh_node::control::{Command, Mode, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation, SharedFormation};
 use mesh_node::neighbours::PeerState;
 use mesh_node::spatial::Grid;
@@ -34,33 +34,7 @@ use rand_distr::{Distribution, Normal};
 pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
 
 /// What one control tick looked like, for traces and viewers.
-#[derive(Debug, Clone, Copy)]
-pub struct TickView<'a> {
-    /// Tick index from 0.
-    pub step: u64,
-    /// Simulated time, s.
-    pub t_s: f64,
-    /// Robot ids, by index.
-    pub ids: &'a [RobotId],
-    /// True poses at `t_s`, by index.
-    pub poses: &'a [Pose],
-    /// Commands issued at `t_s`, held until the next tick.
-    pub commands: &'a [Command],
-    /// Each robot's graph links this tick, by index.
-    pub links: &'a [Vec<usize>],
-    /// The formation in force.
-    pub formation_rev: u64,
-    /// Its objective.
-    pub objective: Objective,
-    /// Its offsets, by index.
-    pub offsets_m: &'a [Vector2<f64>],
-    /// Formation error now (formation objective), m.
-    pub formation_error_m: Option<f64>,
-    /// Heading spread now, rad.
-    pub heading_spread_rad: f64,
-    /// Smallest centre distance now, m.
-    pub min_separation_m: Option<f64>,
-}
+pub type TickView<'a> = mesh_node::fleet::FleetView<'a>;
 
 /// Something that watches a run tick by tick.
 pub trait TickObserver {

@@ -1,9 +1,31 @@
 //! # mesh-viz: mesh state in the Rerun viewer
 //!
-//! This crate will own turning snapshots of a mesh (robots, neighbour edges, formation
-//! slots, obstacles, metrics, events) into Rerun entities, and the passive observer that
-//! watches a live mesh. It must not know how the snapshots were produced: the
-//! simulator and the observer both feed it.
+//! This crate owns turning views of a fleet ([`mesh_node::fleet::FleetView`]) into Rerun
+//! entities ([`logger::MeshLogger`]), the default layout a newcomer sees
+//! ([`blueprint::default_blueprint`]), where a recording goes ([`sink::Output`]), and the
+//! passive `mesh-viz` observer that watches a live mesh. It must not know how the
+//! views were produced: the simulator and the observer both feed it.
 //!
-//! Status: not built yet (the viz issue); the workspace member exists so the layout is
-//! fixed from the start.
+//! Entities (one batched call per entity per tick, never one per robot):
+//!
+//! | path | what |
+//! | --- | --- |
+//! | `world/robots` | robot positions, one colour per robot, ids as labels |
+//! | `world/avoiding` | the robots in avoidance mode, highlighted in yellow |
+//! | `world/headings` | heading arrows |
+//! | `world/trails` | bounded trails |
+//! | `world/links` | neighbour edges as they switch |
+//! | `world/slots` | the formation's target slots (translation-aligned, as the formation error) |
+//! | `world/obstacles` | static obstacles (static) |
+//! | `metrics/formation_error_m`, `metrics/heading_spread_rad`, `metrics/min_separation_m` | fleet metrics |
+//! | `plots/v_mps`, `plots/w_radps` | every robot's commanded speeds, one series per robot |
+//! | `events` | neighbour links gained and lost, formation switches, stop and resume, rejections |
+//!
+//! Timelines: `sim_time` (seconds) and `step` (control ticks).
+
+pub mod blueprint;
+pub mod colors;
+pub mod logger;
+pub mod sink;
+
+pub use logger::{MeshLogger, VizError};

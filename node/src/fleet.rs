@@ -2,8 +2,8 @@
 //! the mesh observer assembles from what it hears, and what the viewer draws. Plain
 //! borrowed slices, indexed by robot.
 
-use crate::control::{Command, Objective, Pose};
 use crate::RobotId;
+use crate::control::{Command, Objective, Pose};
 use nalgebra::Vector2;
 
 /// The fleet at one control tick.

@@ -2,18 +2,18 @@
 
 use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
+use mesh_viz::MeshLogger;
+use mesh_viz::logger::DrawOptions;
+use sim_mesh::observers::{Fanout, Interrupt, Interrupted, Progress, Recorder};
 use sim_mesh::scenario::Scenario;
 use sim_mesh::trace::TraceWriter;
-use mesh_viz::logger::DrawOptions;
-use mesh_viz::MeshLogger;
-use sim_mesh::observers::{Fanout, Interrupt, Interrupted, Progress, Recorder};
 use sim_mesh::{TickObserver, run};
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 /// Simulated robot fleets running the mesh-node control law.
@@ -110,13 +110,20 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         anyhow::ensure!(d.is_finite() && d > 0.0, "--duration-s must be positive, got {d}");
         sc.duration_s = d;
     }
-    anyhow::ensure!(args.listen.is_none() || args.mesh == MeshKind::Zenoh, "--listen needs --mesh zenoh");
+    anyhow::ensure!(
+        args.listen.is_none() || args.mesh == MeshKind::Zenoh,
+        "--listen needs --mesh zenoh"
+    );
     let rrd = match (&args.rrd, args.no_rrd) {
         (_, true) => None,
         (Some(path), false) => Some(path.clone()),
         (None, false) => Some(PathBuf::from("runs").join(format!("{}.rrd", sc.name))),
     };
-    let output = mesh_viz::sink::Output { rrd: rrd.clone(), connect: args.connect.clone(), spawn: args.spawn };
+    let output = mesh_viz::sink::Output {
+        rrd: rrd.clone(),
+        connect: args.connect.clone(),
+        spawn: args.spawn,
+    };
 
     let interrupted = Arc::new(AtomicBool::new(false));
     let flag = interrupted.clone();
@@ -126,7 +133,13 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         None
     } else {
         let rec = mesh_viz::sink::open("robot-mesh", &output)?;
-        let logger = MeshLogger::new(rec, DrawOptions { body_radius_m: sc.gains.body_radius_m, ..DrawOptions::default() });
+        let logger = MeshLogger::new(
+            rec,
+            DrawOptions {
+                body_radius_m: sc.gains.body_radius_m,
+                ..DrawOptions::default()
+            },
+        );
         logger.log_obstacles(&sc.obstacles)?;
         Some(Recorder(logger))
     };
@@ -152,7 +165,11 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
     }
     let mut all = Fanout(observers);
     let result = match args.mesh {
-        MeshKind::Zenoh => tokio::runtime::Runtime::new()?.block_on(sim_mesh::mesh_run::run_on_mesh(&sc, args.listen.clone(), &mut all)),
+        MeshKind::Zenoh => tokio::runtime::Runtime::new()?.block_on(sim_mesh::mesh_run::run_on_mesh(
+            &sc,
+            args.listen.clone(),
+            &mut all,
+        )),
         MeshKind::Lockstep => run(&sc, &mut all),
     };
     drop(all);
@@ -171,7 +188,11 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         Err(e) if e.downcast_ref::<Interrupted>().is_some() => {
             eprintln!("{e}");
             if let Some(path) = &rrd {
-                eprintln!("recording so far: {} (open it with `rerun {}`)", path.display(), path.display());
+                eprintln!(
+                    "recording so far: {} (open it with `rerun {}`)",
+                    path.display(),
+                    path.display()
+                );
             }
             return Ok(ExitCode::from(130));
         }
@@ -183,7 +204,11 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         std::fs::write(path, json + "\n").with_context(|| format!("cannot write {}", path.display()))?;
     }
     if let Some(path) = &rrd {
-        println!("recording               {} (open it with `rerun {}`)", path.display(), path.display());
+        println!(
+            "recording               {} (open it with `rerun {}`)",
+            path.display(),
+            path.display()
+        );
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -244,6 +244,7 @@ pub async fn run_on_mesh(
     let mut step = tokio::time::interval(dt);
     step.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut result = Ok(());
+    let mut final_poses: Option<Vec<Pose>> = None;
     'run: for k in 0..=ticks {
         let t_s = k as f64 * period_s;
         while next_formation < scenario.formations.len() && scenario.formations[next_formation].at_s <= t_s + 1e-9 {
@@ -275,6 +276,24 @@ pub async fn run_on_mesh(
         let poses: Vec<Pose> = robots.iter().map(|r| r.base.true_pose()).collect();
         let (formation_error, spread) = metrics.sample(t_s, &poses, current.objective, &current.offsets_m);
         if k == ticks {
+            let view = TickView {
+                step: k,
+                t_s,
+                ids: &ids,
+                poses: &poses,
+                commands: &commands,
+                links: &links,
+                formation_rev: rev,
+                objective: current.objective,
+                offsets_m: &current.offsets_m,
+                formation_error_m: formation_error,
+                heading_spread_rad: spread,
+                min_separation_m: metrics.closest_now_m(),
+            };
+            if let Err(e) = observer.on_finish(&view) {
+                result = Err(e);
+            }
+            final_poses = Some(poses.clone());
             break;
         }
         for (c, r) in commands.iter_mut().zip(&robots) {
@@ -322,7 +341,7 @@ pub async fn run_on_mesh(
         }
     }
 
-    let poses: Vec<Pose> = robots.iter().map(|r| r.base.true_pose()).collect();
+    let poses: Vec<Pose> = final_poses.unwrap_or_else(|| robots.iter().map(|r| r.base.true_pose()).collect());
     for r in &mut robots {
         if let Some(tx) = r.shutdown.take() {
             let _ = tx.send(());

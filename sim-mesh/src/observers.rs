@@ -3,8 +3,8 @@
 
 use crate::run::{ObserverError, TickObserver, TickView};
 use mesh_viz::MeshLogger;
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 /// Feeds every tick to each observer in turn; the first error ends the run.
 pub struct Fanout<'a>(pub Vec<&'a mut dyn TickObserver>);
@@ -16,6 +16,13 @@ impl TickObserver for Fanout<'_> {
         }
         Ok(())
     }
+
+    fn on_finish(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
+        for o in &mut self.0 {
+            o.on_finish(view)?;
+        }
+        Ok(())
+    }
 }
 
 /// Records every tick into Rerun.
@@ -23,6 +30,10 @@ pub struct Recorder(pub MeshLogger);
 
 impl TickObserver for Recorder {
     fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
+        Ok(self.0.log(view)?)
+    }
+
+    fn on_finish(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
         Ok(self.0.log(view)?)
     }
 }
@@ -65,8 +76,14 @@ impl TickObserver for Progress {
     fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
         self.0.set_position(view.step + 1);
         if view.step % 10 == 0 {
-            let e = view.formation_error_m.map_or(String::new(), |e| format!("formation error {e:.3} m, "));
-            self.0.set_message(format!("t {:.1} s, {e}heading spread {:.1} deg", view.t_s, view.heading_spread_rad.to_degrees()));
+            let e = view
+                .formation_error_m
+                .map_or(String::new(), |e| format!("formation error {e:.3} m, "));
+            self.0.set_message(format!(
+                "t {:.1} s, {e}heading spread {:.1} deg",
+                view.t_s,
+                view.heading_spread_rad.to_degrees()
+            ));
         }
         Ok(())
     }

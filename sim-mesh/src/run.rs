@@ -40,6 +40,12 @@ pub type TickView<'a> = mesh_node::fleet::FleetView<'a>;
 pub trait TickObserver {
     /// Called once per control tick, after the controllers stepped.
     fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError>;
+
+    /// Called once at the end with the final state (time = the run's duration, the
+    /// poses the report gives, the last commands).
+    fn on_finish(&mut self, _view: &TickView<'_>) -> Result<(), ObserverError> {
+        Ok(())
+    }
 }
 
 /// An observer that watches nothing.
@@ -126,6 +132,20 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
         let current = &scenario.formations[next_formation - 1];
         let (formation_error, spread) = metrics.sample(t_s, &poses, current.objective, &current.offsets_m);
         if k == ticks {
+            observer.on_finish(&TickView {
+                step: k,
+                t_s,
+                ids: &ids,
+                poses: &poses,
+                commands: &commands,
+                links: graph.links_at(t_s, &positions),
+                formation_rev: metrics.formation_count() as u64,
+                objective: current.objective,
+                offsets_m: &current.offsets_m,
+                formation_error_m: formation_error,
+                heading_spread_rad: spread,
+                min_separation_m: metrics.closest_now_m(),
+            })?;
             break;
         }
 

@@ -112,8 +112,17 @@ impl Child {
 
     /// Sends SIGTERM (a polite stop) and waits up to `timeout` for it to exit; true if it did.
     pub fn terminate(&mut self, timeout: std::time::Duration) -> bool {
+        self.signal("-TERM", timeout)
+    }
+
+    /// Sends SIGINT (Ctrl-C) and waits up to `timeout` for it to exit; true if it did.
+    pub fn interrupt(&mut self, timeout: std::time::Duration) -> bool {
+        self.signal("-INT", timeout)
+    }
+
+    fn signal(&mut self, signal: &str, timeout: std::time::Duration) -> bool {
         let pid = self.child.id().to_string();
-        let _ = Command::new("kill").args(["-TERM", &pid]).status();
+        let _ = Command::new("kill").args([signal, &pid]).status();
         let deadline = std::time::Instant::now() + timeout;
         while std::time::Instant::now() < deadline {
             if let Ok(Some(_)) = self.child.try_wait() {
@@ -227,4 +236,59 @@ pub fn fleet_metrics(
     }
     let e = mesh_node::metrics::formation_error_m(&poses, &offs)?;
     Some((e, mesh_node::metrics::heading_spread_rad(&poses)))
+}
+
+/// What a decoded `.rrd` recording holds, per entity path (data store only, not the
+/// blueprint).
+#[derive(Debug, Default)]
+pub struct Recording {
+    /// Rows per entity path (leading `/`), summed over the chunks on the timelines
+    /// (static data, such as series names, is not counted).
+    pub rows: std::collections::BTreeMap<String, usize>,
+    /// The `world/robots` positions of the row with the highest `step`.
+    pub last_robot_positions: Vec<[f32; 2]>,
+    /// The largest `step` seen.
+    pub last_step: i64,
+}
+
+/// Decodes an `.rrd` file (also one cut short: complete messages before the cut count).
+pub fn read_recording(path: &Path) -> Result<Recording, String> {
+    use rerun::external::re_log_encoding::DecoderApp;
+    use rerun::log::{Chunk, LogMsg};
+    let file = std::fs::File::open(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let decoder = DecoderApp::decode_eager(std::io::BufReader::new(file)).map_err(|e| e.to_string())?;
+    let mut out = Recording {
+        last_step: -1,
+        ..Recording::default()
+    };
+    let positions = rerun::Points2D::descriptor_positions().component;
+    for msg in decoder {
+        let msg = msg.map_err(|e| e.to_string())?;
+        let LogMsg::ArrowMsg(store, arrow) = msg else { continue };
+        if !store.is_recording() {
+            continue;
+        }
+        let chunk = Chunk::from_arrow_msg(&arrow).map_err(|e| e.to_string())?;
+        if chunk.is_static() {
+            continue;
+        }
+        let entity = chunk.entity_path().to_string();
+        *out.rows.entry(entity.clone()).or_default() += chunk.num_rows();
+        if entity == "/world/robots" {
+            let step = rerun::TimelineName::from("step");
+            let steps: Vec<i64> = chunk
+                .timelines()
+                .get(&step)
+                .map(|c| c.times_raw().to_vec())
+                .unwrap_or_default();
+            for (row, p) in chunk.iter_slices::<[f32; 2]>(positions).enumerate() {
+                let s = steps.get(row).copied().unwrap_or(-1);
+                if s >= out.last_step {
+                    out.last_step = s;
+                    out.last_robot_positions = p.to_vec();
+                }
+            }
+        }
+    }
+    Ok(out)
 }

@@ -19,6 +19,7 @@ fn run_writes_report_and_trace() {
         &[
             "run",
             fig12.to_str().unwrap(),
+            "--no-rrd",
             "--report",
             report.to_str().unwrap(),
             "--trace",
@@ -80,6 +81,7 @@ fn the_same_seed_gives_a_byte_identical_report() {
             &[
                 "run",
                 fig7.to_str().unwrap(),
+                "--no-rrd",
                 "--seed",
                 seed,
                 "--duration-s",
@@ -99,7 +101,7 @@ fn the_same_seed_gives_a_byte_identical_report() {
 
 #[test]
 fn no_scenario_runs_the_embedded_default() {
-    let out = run("sim-mesh", &["run", "--duration-s", "1"]);
+    let out = run("sim-mesh", &["run", "--no-rrd", "--duration-s", "1"]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     assert!(text(&out.stdout).contains("paper-fig4"), "{}", text(&out.stdout));
 }
@@ -122,7 +124,7 @@ fn bad_files_fail_with_the_field_named() {
     for (k, (body, expected)) in cases.iter().enumerate() {
         let path = dir.path(&format!("bad{k}.toml"));
         std::fs::write(&path, body).unwrap();
-        let out = run("sim-mesh", &["run", path.to_str().unwrap()]);
+        let out = run("sim-mesh", &["run", "--no-rrd", path.to_str().unwrap()]);
         assert!(!out.status.success(), "accepted case {k}");
         let stderr = text(&out.stderr);
         assert!(
@@ -131,7 +133,10 @@ fn bad_files_fail_with_the_field_named() {
         );
         assert!(!stderr.contains("panicked"), "{stderr}");
     }
-    let missing = run("sim-mesh", &["run", dir.path("nope.toml").to_str().unwrap()]);
+    let missing = run(
+        "sim-mesh",
+        &["run", "--no-rrd", dir.path("nope.toml").to_str().unwrap()],
+    );
     assert!(!missing.status.success());
     assert!(text(&missing.stderr).contains("cannot read scenario"));
 }

@@ -17,6 +17,7 @@ fn fig12_on_zenoh_converges_and_outside_clients_can_join() {
         fig12.to_str().unwrap(),
         "--mesh",
         "zenoh",
+        "--no-rrd",
         "--duration-s",
         "25",
         "--listen",
@@ -81,6 +82,7 @@ fn fig12_on_zenoh_converges_and_outside_clients_can_join() {
         &[
             "run",
             fig12.to_str().unwrap(),
+            "--no-rrd",
             "--duration-s",
             "25",
             "--report",

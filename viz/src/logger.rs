@@ -1,9 +1,9 @@
 //! Fleet views into Rerun entities (the table in the crate docs).
 
 use crate::colors;
+use mesh_node::RobotId;
 use mesh_node::control::{Mode, Objective};
 use mesh_node::fleet::FleetView;
-use mesh_node::RobotId;
 use rerun::RecordingStream;
 use std::collections::{BTreeSet, VecDeque};
 use std::time::Duration;
@@ -33,7 +33,10 @@ pub struct DrawOptions {
 
 impl Default for DrawOptions {
     fn default() -> Self {
-        Self { body_radius_m: 0.17, trail_len: 600 }
+        Self {
+            body_radius_m: 0.17,
+            trail_len: 600,
+        }
     }
 }
 
@@ -55,7 +58,15 @@ fn xy(p: nalgebra::Vector2<f64>) -> [f32; 2] {
 impl MeshLogger {
     /// A logger writing to `rec`.
     pub fn new(rec: RecordingStream, options: DrawOptions) -> Self {
-        Self { rec, options, ids: Vec::new(), trails: Vec::new(), links: BTreeSet::new(), rev: 0, stopped: Vec::new() }
+        Self {
+            rec,
+            options,
+            ids: Vec::new(),
+            trails: Vec::new(),
+            links: BTreeSet::new(),
+            rev: 0,
+            stopped: Vec::new(),
+        }
     }
 
     /// The recording stream.
@@ -70,7 +81,11 @@ impl MeshLogger {
         }
         let points = rerun::Points2D::new(circles.iter().map(|(c, _)| xy(*c)))
             .with_radii(circles.iter().map(|(_, r)| *r as f32))
-            .with_colors([rerun::Color::from_rgb(colors::OBSTACLE[0], colors::OBSTACLE[1], colors::OBSTACLE[2])]);
+            .with_colors([rerun::Color::from_rgb(
+                colors::OBSTACLE[0],
+                colors::OBSTACLE[1],
+                colors::OBSTACLE[2],
+            )]);
         self.rec.log_static("world/obstacles", &points)?;
         Ok(())
     }
@@ -90,18 +105,25 @@ impl MeshLogger {
         self.stopped = vec![false; ids.len()];
         self.links.clear();
         let names: Vec<String> = ids.iter().map(|id| id.to_string()).collect();
-        let colors: Vec<rerun::Color> =
-            (0..ids.len()).map(|i| colors::robot(i)).map(|c| rerun::Color::from_rgb(c[0], c[1], c[2])).collect();
+        let colors: Vec<rerun::Color> = (0..ids.len())
+            .map(|i| colors::robot(i))
+            .map(|c| rerun::Color::from_rgb(c[0], c[1], c[2]))
+            .collect();
         for path in ["plots/v_mps", "plots/w_radps"] {
-            self.rec
-                .log_static(path, &rerun::SeriesLines::new().with_names(names.clone()).with_colors(colors.clone()))?;
+            self.rec.log_static(
+                path,
+                &rerun::SeriesLines::new()
+                    .with_names(names.clone())
+                    .with_colors(colors.clone()),
+            )?;
         }
         for (path, name) in [
             ("metrics/formation_error_m", "formation error (m)"),
             ("metrics/heading_spread_rad", "heading spread (rad)"),
             ("metrics/min_separation_m", "min separation (m)"),
         ] {
-            self.rec.log_static(path, &rerun::SeriesLines::new().with_names([name]))?;
+            self.rec
+                .log_static(path, &rerun::SeriesLines::new().with_names([name]))?;
         }
         Ok(())
     }
@@ -116,8 +138,10 @@ impl MeshLogger {
         rec.set_duration_secs("sim_time", v.t_s.max(0.0));
         let n = v.ids.len();
         let positions: Vec<[f32; 2]> = v.poses.iter().map(|p| xy(p.position_m)).collect();
-        let robot_colors: Vec<rerun::Color> =
-            (0..n).map(colors::robot).map(|c| rerun::Color::from_rgb(c[0], c[1], c[2])).collect();
+        let robot_colors: Vec<rerun::Color> = (0..n)
+            .map(colors::robot)
+            .map(|c| rerun::Color::from_rgb(c[0], c[1], c[2]))
+            .collect();
         let body = self.options.body_radius_m as f32;
 
         rec.log(
@@ -127,12 +151,20 @@ impl MeshLogger {
                 .with_colors(robot_colors.iter().copied())
                 .with_labels(v.ids.iter().map(|id| id.to_string())),
         )?;
-        let avoiding: Vec<[f32; 2]> =
-            v.commands.iter().zip(&positions).filter(|(c, _)| c.mode == Mode::Avoid).map(|(_, p)| *p).collect();
+        let avoiding: Vec<[f32; 2]> = v
+            .commands
+            .iter()
+            .zip(&positions)
+            .filter(|(c, _)| c.mode == Mode::Avoid)
+            .map(|(_, p)| *p)
+            .collect();
         let yellow = rerun::Color::from_rgb(colors::AVOIDING[0], colors::AVOIDING[1], colors::AVOIDING[2]);
         rec.log(
             "world/avoiding",
-            &rerun::Points2D::new(avoiding).with_radii([body * 1.6]).with_colors([yellow]).with_draw_order(-1.0),
+            &rerun::Points2D::new(avoiding)
+                .with_radii([body * 1.6])
+                .with_colors([yellow])
+                .with_draw_order(-1.0),
         )?;
         let arrow_m = (2.0 * body).max(0.2);
         rec.log(
@@ -187,12 +219,18 @@ impl MeshLogger {
         if let Some(e) = v.formation_error_m {
             rec.log("metrics/formation_error_m", &rerun::Scalars::single(e))?;
         }
-        rec.log("metrics/heading_spread_rad", &rerun::Scalars::single(v.heading_spread_rad))?;
+        rec.log(
+            "metrics/heading_spread_rad",
+            &rerun::Scalars::single(v.heading_spread_rad),
+        )?;
         if let Some(d) = v.min_separation_m {
             rec.log("metrics/min_separation_m", &rerun::Scalars::single(d))?;
         }
         rec.log("plots/v_mps", &rerun::Scalars::new(v.commands.iter().map(|c| c.v_mps)))?;
-        rec.log("plots/w_radps", &rerun::Scalars::new(v.commands.iter().map(|c| c.w_radps)))?;
+        rec.log(
+            "plots/w_radps",
+            &rerun::Scalars::new(v.commands.iter().map(|c| c.w_radps)),
+        )?;
 
         let mut events = Vec::new();
         if v.formation_rev != self.rev {
@@ -204,12 +242,22 @@ impl MeshLogger {
             self.rev = v.formation_rev;
         }
         let name = |i: usize| v.ids[i].to_string();
-        let gained: Vec<String> = links.difference(&self.links).map(|&(i, j)| format!("+{}-{}", name(i), name(j))).collect();
-        let lost: Vec<String> = self.links.difference(&links).map(|&(i, j)| format!("-{}-{}", name(i), name(j))).collect();
+        let gained: Vec<String> = links
+            .difference(&self.links)
+            .map(|&(i, j)| format!("+{}-{}", name(i), name(j)))
+            .collect();
+        let lost: Vec<String> = self
+            .links
+            .difference(&links)
+            .map(|&(i, j)| format!("-{}-{}", name(i), name(j)))
+            .collect();
         if !gained.is_empty() || !lost.is_empty() {
             let changes = gained.len() + lost.len();
             if changes <= 12 {
-                events.push(format!("links {}", gained.into_iter().chain(lost).collect::<Vec<_>>().join(" ")));
+                events.push(format!(
+                    "links {}",
+                    gained.into_iter().chain(lost).collect::<Vec<_>>().join(" ")
+                ));
             } else {
                 events.push(format!("links: {changes} changed ({} now)", links.len()));
             }
@@ -223,7 +271,10 @@ impl MeshLogger {
             }
         }
         if !events.is_empty() {
-            rec.log("events", &rerun::TextLog::new(events.join("; ")).with_level(rerun::TextLogLevel::INFO))?;
+            rec.log(
+                "events",
+                &rerun::TextLog::new(events.join("; ")).with_level(rerun::TextLogLevel::INFO),
+            )?;
         }
         Ok(())
     }
@@ -231,6 +282,8 @@ impl MeshLogger {
     /// Flushes everything logged so far (waiting at most `timeout`); the file is
     /// complete once the logger is dropped.
     pub fn flush(&self, timeout: Duration) -> Result<(), VizError> {
-        self.rec.flush_with_timeout(timeout).map_err(|e| VizError::Viewer(e.to_string()))
+        self.rec
+            .flush_with_timeout(timeout)
+            .map_err(|e| VizError::Viewer(e.to_string()))
     }
 }

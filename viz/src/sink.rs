@@ -51,7 +51,8 @@ pub fn open(app_id: &'static str, output: &Output) -> Result<rerun::RecordingStr
     let mut sinks: Vec<Box<dyn LogSink>> = Vec::new();
     if let Some(path) = &output.rrd {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).map_err(|e| VizError::File(format!("cannot create {}: {e}", dir.display())))?;
+            std::fs::create_dir_all(dir)
+                .map_err(|e| VizError::File(format!("cannot create {}: {e}", dir.display())))?;
         }
         let file = FileSink::new(path).map_err(|e| VizError::File(format!("{}: {e}", path.display())))?;
         sinks.push(Box::new(file));
@@ -68,7 +69,11 @@ pub fn open(app_id: &'static str, output: &Output) -> Result<rerun::RecordingStr
         viewer_url.get_or_insert_with(|| opts.connect_addr().to_string());
     }
     if let Some(url) = &viewer_url {
-        let url = if url.contains("://") { url.clone() } else { format!("rerun+http://{url}/proxy") };
+        let url = if url.contains("://") {
+            url.clone()
+        } else {
+            format!("rerun+http://{url}/proxy")
+        };
         if !output.spawn {
             reachable(&url)?;
         }
@@ -88,14 +93,24 @@ mod tests {
 
     #[test]
     fn urls_give_their_socket() {
-        assert_eq!(host_port("rerun+http://127.0.0.1:9876/proxy"), Some("127.0.0.1:9876".parse().unwrap()));
+        assert_eq!(
+            host_port("rerun+http://127.0.0.1:9876/proxy"),
+            Some("127.0.0.1:9876".parse().unwrap())
+        );
         assert_eq!(host_port("nonsense"), None);
     }
 
     #[test]
     fn an_absent_viewer_is_an_error_not_a_hang() {
-        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
-        let out = Output { connect: Some(format!("rerun+http://127.0.0.1:{port}/proxy")), ..Output::default() };
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        let out = Output {
+            connect: Some(format!("rerun+http://127.0.0.1:{port}/proxy")),
+            ..Output::default()
+        };
         assert!(matches!(open("t", &out), Err(VizError::Viewer(_))));
     }
 }

@@ -1,0 +1,147 @@
+//! Recordings: a run decodes with the expected entities and one row per control tick
+//! per series; an interrupted run and a run whose viewer vanished leave files that
+//! decode.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use mesh_tests::{Child, Scratch, free_port, read_recording, run, scenario};
+use std::time::{Duration, Instant};
+
+const ENTITIES: [&str; 12] = [
+    "/world/robots",
+    "/world/avoiding",
+    "/world/headings",
+    "/world/trails",
+    "/world/links",
+    "/world/slots",
+    "/metrics/formation_error_m",
+    "/metrics/heading_spread_rad",
+    "/metrics/min_separation_m",
+    "/plots/v_mps",
+    "/plots/w_radps",
+    "/events",
+];
+
+#[test]
+fn a_recorded_run_decodes_with_every_entity_and_the_reports_final_poses() {
+    let dir = Scratch::new("rrd");
+    let (rrd, report) = (dir.path("fig12.rrd"), dir.path("fig12.json"));
+    let fig12 = scenario("paper-fig12.toml");
+    let out = run(
+        "sim-mesh",
+        &[
+            "run",
+            fig12.to_str().unwrap(),
+            "--duration-s",
+            "12",
+            "--rrd",
+            rrd.to_str().unwrap(),
+            "--report",
+            report.to_str().unwrap(),
+        ],
+    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    let ticks = json["ticks"].as_u64().unwrap() as usize;
+
+    let rec = read_recording(&rrd).unwrap();
+    for e in ENTITIES {
+        assert!(
+            rec.rows.contains_key(e),
+            "no {e} in {:?}",
+            rec.rows.keys().collect::<Vec<_>>()
+        );
+    }
+    // One row per control tick per series: ticks 0..ticks-1 and the final state at the end.
+    for e in [
+        "/metrics/heading_spread_rad",
+        "/metrics/formation_error_m",
+        "/plots/v_mps",
+        "/plots/w_radps",
+        "/world/robots",
+    ] {
+        assert_eq!(rec.rows[e], ticks + 1, "{e}");
+    }
+    assert_eq!(rec.last_step, ticks as i64);
+    let poses = json["final_poses"].as_array().unwrap();
+    assert_eq!(rec.last_robot_positions.len(), poses.len());
+    for (p, q) in rec.last_robot_positions.iter().zip(poses) {
+        let (x, y) = (q["x_m"].as_f64().unwrap(), q["y_m"].as_f64().unwrap());
+        assert!(
+            (f64::from(p[0]) - x).abs() < 1e-5 && (f64::from(p[1]) - y).abs() < 1e-5,
+            "{p:?} vs ({x}, {y})"
+        );
+    }
+}
+
+#[test]
+fn an_interrupted_run_leaves_a_recording_that_decodes() {
+    let dir = Scratch::new("sigint");
+    let rrd = dir.path("cut.rrd");
+    let fig12 = scenario("paper-fig12.toml");
+    // Real time on the mesh, so there is a run to interrupt.
+    let args: Vec<String> = [
+        "run",
+        fig12.to_str().unwrap(),
+        "--mesh",
+        "zenoh",
+        "--duration-s",
+        "60",
+        "--rrd",
+        rrd.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut sim = Child::spawn("sim-mesh", &args, dir.path("sim.log"));
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0) < 20_000 && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(
+        sim.interrupt(Duration::from_secs(30)),
+        "sim-mesh did not stop on SIGINT"
+    );
+    let log = std::fs::read_to_string(dir.path("sim.log")).unwrap_or_default();
+    assert!(log.contains("interrupted"), "{log}");
+    let rec = read_recording(&rrd).unwrap();
+    assert!(
+        rec.rows.get("/world/robots").copied().unwrap_or(0) > 0,
+        "{:?}",
+        rec.rows
+    );
+    assert_eq!(rec.last_robot_positions.len(), 4);
+}
+
+#[test]
+fn a_viewer_that_goes_away_mid_stream_loses_nothing_of_the_file() {
+    let dir = Scratch::new("viewergone");
+    let rrd = dir.path("gone.rrd");
+    // A "viewer" that accepts the connection and then vanishes.
+    let port = free_port();
+    let listener = std::net::TcpListener::bind(("127.0.0.1", port)).unwrap();
+    let vanisher = std::thread::spawn(move || {
+        if let Ok((conn, _)) = listener.accept() {
+            drop(conn);
+        }
+    });
+    let url = format!("rerun+http://127.0.0.1:{port}/proxy");
+    let fig12 = scenario("paper-fig12.toml");
+    let out = run(
+        "sim-mesh",
+        &[
+            "run",
+            fig12.to_str().unwrap(),
+            "--duration-s",
+            "8",
+            "--rrd",
+            rrd.to_str().unwrap(),
+            "--connect",
+            &url,
+        ],
+    );
+    let _ = vanisher.join();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rec = read_recording(&rrd).unwrap();
+    assert_eq!(rec.rows["/world/robots"], 81);
+}

@@ -26,6 +26,7 @@
 pub mod blueprint;
 pub mod colors;
 pub mod logger;
+pub mod observer;
 pub mod sink;
 
 pub use logger::{MeshLogger, VizError};

@@ -106,7 +106,7 @@ impl MeshLogger {
         self.links.clear();
         let names: Vec<String> = ids.iter().map(|id| id.to_string()).collect();
         let colors: Vec<rerun::Color> = (0..ids.len())
-            .map(|i| colors::robot(i))
+            .map(colors::robot)
             .map(|c| rerun::Color::from_rgb(c[0], c[1], c[2]))
             .collect();
         for path in ["plots/v_mps", "plots/w_radps"] {

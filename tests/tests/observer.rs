@@ -1,0 +1,118 @@
+//! `mesh-viz` against a simulated mesh on loopback: it records every robot, and no
+//! robot counts it as a neighbour.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use mesh_tests::{Child, Scratch, endpoint, free_port, read_recording, run};
+use std::time::{Duration, Instant};
+
+const SQUARE: &str = r#"
+name = "watched"
+duration_s = 60.0
+[graph]
+kind = "fixed"
+edges = [["a", "b"], ["a", "c"], ["a", "d"], ["b", "c"], ["b", "d"], ["c", "d"]]
+[[robots]]
+id = "a"
+x_m = -1.0
+y_m = -1.0
+[[robots]]
+id = "b"
+x_m = 1.0
+y_m = -1.0
+[[robots]]
+id = "c"
+x_m = 1.0
+y_m = 1.0
+[[robots]]
+id = "d"
+x_m = -1.0
+y_m = 1.0
+[[formations]]
+at_s = 0.0
+offsets_m = { a = [0.0, 0.0], b = [1.0, 0.0], c = [1.0, 1.0], d = [0.0, 1.0] }
+"#;
+
+/// Each robot's neighbour count as `mesh-node list` prints it.
+fn neighbour_counts(port: u16) -> Vec<(String, String)> {
+    let out = run(
+        "mesh-node",
+        &[
+            "list",
+            "--fleet",
+            "watched",
+            "--no-multicast",
+            "--connect",
+            &endpoint(port),
+            "--wait-s",
+            "1.5",
+        ],
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let cols: Vec<&str> = l.split_whitespace().collect();
+            (cols.len() > 3).then(|| (cols[0].to_owned(), cols[3].to_owned()))
+        })
+        .collect()
+}
+
+#[test]
+fn the_observer_records_every_robot_and_is_nobodys_neighbour() {
+    let dir = Scratch::new("observer");
+    let scenario = dir.path("watched.toml");
+    std::fs::write(&scenario, SQUARE).unwrap();
+    let port = free_port();
+    let args: Vec<String> = [
+        "run",
+        scenario.to_str().unwrap(),
+        "--mesh",
+        "zenoh",
+        "--no-rrd",
+        "--listen",
+        &endpoint(port),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let _sim = Child::spawn("sim-mesh", &args, dir.path("sim.log"));
+    let all_three = |counts: &[(String, String)]| counts.len() == 4 && counts.iter().all(|(_, n)| n == "3");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let mut before = neighbour_counts(port);
+    while !all_three(&before) && Instant::now() < deadline {
+        before = neighbour_counts(port);
+    }
+    assert!(all_three(&before), "{before:?}");
+
+    let rrd = dir.path("watched.rrd");
+    let viz_args: Vec<String> = [
+        "--fleet",
+        "watched",
+        "--no-multicast",
+        "--connect",
+        &endpoint(port),
+        "--rrd",
+        rrd.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut viz = Child::spawn("mesh-viz", &viz_args, dir.path("viz.log"));
+    // While it watches, every robot still counts exactly the three others.
+    for _ in 0..3 {
+        let during = neighbour_counts(port);
+        assert!(all_three(&during), "the observer changed a neighbour count: {during:?}");
+    }
+    assert!(
+        viz.terminate(Duration::from_secs(20)),
+        "mesh-viz did not stop on SIGTERM"
+    );
+    let rec = read_recording(&rrd).unwrap();
+    assert!(
+        rec.rows.get("/world/robots").copied().unwrap_or(0) > 0,
+        "{:?}",
+        rec.rows
+    );
+    assert_eq!(rec.last_robot_positions.len(), 4, "every robot recorded");
+}

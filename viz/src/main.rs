@@ -1,0 +1,163 @@
+//! `mesh-viz`: watch a live fleet in the Rerun viewer, or record it.
+
+use anyhow::Context;
+use clap::Parser;
+use mesh_node::keys::Fleet;
+use mesh_node::mesh::{self, MeshSettings};
+use mesh_viz::MeshLogger;
+use mesh_viz::logger::DrawOptions;
+use mesh_viz::observer::{Heard, Observer};
+use mesh_viz::sink::{self, Output};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// A passive observer of a robot fleet: it joins the mesh without a liveliness token,
+/// never publishes (so no robot counts it as a neighbour), and streams what it hears to
+/// the Rerun viewer or into a recording.
+#[derive(Parser)]
+#[command(version, about)]
+struct Cli {
+    /// The fleet to watch.
+    #[arg(long)]
+    fleet: String,
+    /// Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable); gossip finds
+    /// the rest of the fleet from there.
+    #[arg(long)]
+    connect: Vec<String>,
+    /// Zenoh endpoint to listen on (repeatable).
+    #[arg(long)]
+    listen: Vec<String>,
+    /// Turn multicast scouting off.
+    #[arg(long)]
+    no_multicast: bool,
+    /// Record into this .rrd file.
+    #[arg(long, value_name = "FILE.rrd")]
+    rrd: Option<PathBuf>,
+    /// Stream to a running Rerun viewer (default URL rerun+http://127.0.0.1:9876/proxy).
+    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = sink::DEFAULT_VIEWER_URL)]
+    viewer: Option<String>,
+    /// Spawn the Rerun viewer (`rerun` on PATH) and stream to it.
+    #[arg(long)]
+    spawn: bool,
+    /// Views per second.
+    #[arg(long, default_value_t = 10.0)]
+    rate_hz: f64,
+    /// Stop after this long, s (default: until Ctrl-C or SIGTERM).
+    #[arg(long)]
+    duration_s: Option<f64>,
+    /// Body radius drawn for each robot, m.
+    #[arg(long, default_value_t = 0.17)]
+    body_radius_m: f64,
+}
+
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        if let Ok(mut term) = signal(SignalKind::terminate()) {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => {}
+                _ = term.recv() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
+}
+
+#[tokio::main]
+async fn main() -> anyhow::Result<()> {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let fleet = Fleet::new(&cli.fleet).with_context(|| format!("--fleet {:?}", cli.fleet))?;
+    anyhow::ensure!(
+        cli.rate_hz.is_finite() && cli.rate_hz > 0.0,
+        "--rate-hz must be positive"
+    );
+    let output = Output {
+        rrd: cli.rrd.clone(),
+        connect: cli.viewer.clone(),
+        spawn: cli.spawn,
+    };
+    anyhow::ensure!(
+        !output.is_empty(),
+        "nothing to do: give --rrd FILE, --viewer [URL] or --spawn"
+    );
+
+    let rec = sink::open("robot-mesh", &output)?;
+    let mut logger = MeshLogger::new(
+        rec,
+        DrawOptions {
+            body_radius_m: cli.body_radius_m,
+            ..DrawOptions::default()
+        },
+    );
+    let settings = MeshSettings {
+        listen: cli.listen.clone(),
+        connect: cli.connect.clone(),
+        multicast_scouting: !cli.no_multicast,
+        ..MeshSettings::robot()
+    };
+    let session = mesh::open(&settings).await?;
+    let mut observer = Observer::join(&session, fleet)
+        .await
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    // Learn the formation held now, as a late joiner does (a query, not a publication).
+    for bytes in mesh::query_formation(&session, &fleet, Duration::from_secs(1))
+        .await
+        .unwrap_or_default()
+    {
+        if let Ok(f) = mesh_node::wire::decode_formation(&bytes) {
+            tracing::info!(rev = f.rev, "formation held by the fleet");
+        }
+    }
+    tracing::info!(%fleet, "observing");
+
+    let start = Instant::now();
+    let period = Duration::from_secs_f64(1.0 / cli.rate_hz);
+    let mut tick = tokio::time::interval(period);
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let end = cli.duration_s.map(|d| start + Duration::from_secs_f64(d.max(0.0)));
+    let shutdown = shutdown_signal();
+    tokio::pin!(shutdown);
+    let mut step = 0u64;
+    let result: anyhow::Result<()> = 'run: loop {
+        tokio::select! {
+            _ = &mut shutdown => break Ok(()),
+            _ = tick.tick() => {
+                if end.is_some_and(|e| Instant::now() >= e) {
+                    break Ok(());
+                }
+                let t_s = start.elapsed().as_secs_f64();
+                for h in observer.take_heard() {
+                    let (level, text) = match h {
+                        Heard::Joined(id) => ("INFO", format!("{id} joined")),
+                        Heard::Left(id) => ("WARN", format!("{id} left")),
+                        Heard::Formation(rev) => ("INFO", format!("formation rev {rev} published")),
+                        Heard::Stop(true, why) => ("WARN", format!("stop ({why})")),
+                        Heard::Stop(false, _) => ("INFO", "resume".to_owned()),
+                        Heard::Rejected(sender, reason) => ("WARN", format!("rejected a message from {sender}: {reason}")),
+                    };
+                    if let Err(e) = logger.log_event(step, t_s, level, &text) {
+                        break 'run Err(e.into());
+                    }
+                }
+                if let Err(e) = observer.with_view(step, t_s, |view| logger.log(view)) {
+                    break Err(e.into());
+                }
+                step += 1;
+            }
+        }
+    };
+    let _ = session.close().await;
+    if let Err(e) = logger.flush(Duration::from_secs(10)) {
+        tracing::warn!("{e} (the recording file, if any, is still complete)");
+    }
+    drop(logger);
+    result
+}

@@ -75,7 +75,7 @@ impl Progress {
 impl TickObserver for Progress {
     fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
         self.0.set_position(view.step + 1);
-        if view.step % 10 == 0 {
+        if view.step.is_multiple_of(10) {
             let e = view
                 .formation_error_m
                 .map_or(String::new(), |e| format!("formation error {e:.3} m, "));

@@ -5,7 +5,9 @@
 //! must reach the lattice itself as their formation (so every robot moves, and avoidance
 //! is live). Each size runs `ticks` control ticks, `repeats` times; the figure is
 //! robot-control-steps per second (robots × ticks / wall time of the run, set-up
-//! excluded), reported as the median with the min-max spread.
+//! excluded), reported as the median with the min-max spread. With a recording folder,
+//! each size also runs while recording into an `.rrd` file there; the difference in the
+//! medians, per robot per tick, is the cost of recording.
 
 use crate::run::{NoObserver, run};
 use crate::scenario::{FormationChange, Graph, Robot, Scenario};
@@ -37,6 +39,10 @@ pub struct BenchRow {
     pub steps_per_s_max: f64,
     /// Median nanoseconds per robot-step (including integration and metrics).
     pub ns_per_robot_step_median: f64,
+    /// Recording cost: median ns per robot per tick with a recording minus without.
+    pub recording_ns_per_robot_step: Option<f64>,
+    /// Size of one run's recording, bytes.
+    pub recording_bytes: Option<u64>,
 }
 
 /// A fleet of `robots` as described in the module docs, seeded.
@@ -81,18 +87,61 @@ pub fn fleet(robots: usize, ticks: u64, seed: u64) -> Scenario {
     }
 }
 
-/// Measures one size.
-pub fn measure(robots: usize, ticks: u64, repeats: usize) -> Result<BenchRow, crate::run::ObserverError> {
-    let scenario = fleet(robots, ticks, 1);
+fn measure_rates(
+    scenario: &crate::scenario::Scenario,
+    repeats: usize,
+    recording: Option<&std::path::Path>,
+) -> Result<Vec<f64>, crate::run::ObserverError> {
     let mut rates = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {
+        let mut recorder = match recording {
+            Some(path) => {
+                let output = mesh_viz::sink::Output {
+                    rrd: Some(path.to_path_buf()),
+                    ..Default::default()
+                };
+                let rec = mesh_viz::sink::open("robot-mesh-bench", &output)?;
+                Some(crate::observers::Recorder(mesh_viz::MeshLogger::new(
+                    rec,
+                    Default::default(),
+                )))
+            }
+            None => None,
+        };
         let started = Instant::now();
-        let report = run(&scenario, &mut NoObserver)?;
+        let report = match recorder.as_mut() {
+            Some(r) => run(scenario, r)?,
+            None => run(scenario, &mut NoObserver)?,
+        };
+        // The recording's cost includes getting it onto the disk.
+        drop(recorder);
         let wall_s = started.elapsed().as_secs_f64();
         rates.push((report.robots as f64 * report.ticks as f64) / wall_s);
     }
     rates.sort_by(f64::total_cmp);
+    Ok(rates)
+}
+
+/// Measures one size; with `record_dir`, also the cost of recording into it.
+pub fn measure(
+    robots: usize,
+    ticks: u64,
+    repeats: usize,
+    record_dir: Option<&std::path::Path>,
+) -> Result<BenchRow, crate::run::ObserverError> {
+    let scenario = fleet(robots, ticks, 1);
+    let rates = measure_rates(&scenario, repeats, None)?;
     let median = rates[rates.len() / 2];
+    let (recording_ns_per_robot_step, recording_bytes) = match record_dir {
+        Some(dir) => {
+            let path = dir.join(format!("bench-{robots}.rrd"));
+            let with = measure_rates(&scenario, repeats, Some(&path))?;
+            let with_median = with[with.len() / 2];
+            let bytes = std::fs::metadata(&path).map(|m| m.len()).ok();
+            (Some(1e9 / with_median - 1e9 / median), bytes)
+        }
+        None => (None, None),
+    };
     Ok(BenchRow {
         robots,
         ticks,
@@ -101,22 +150,32 @@ pub fn measure(robots: usize, ticks: u64, repeats: usize) -> Result<BenchRow, cr
         steps_per_s_min: rates[0],
         steps_per_s_max: rates[rates.len() - 1],
         ns_per_robot_step_median: 1e9 / median,
+        recording_ns_per_robot_step,
+        recording_bytes,
     })
 }
 
 /// The table printed for a set of rows.
 pub fn table(rows: &[BenchRow]) -> String {
-    let mut out = String::from("robots  ticks  runs  robot-steps/s (median)  spread (min..max)        ns/robot-step\n");
+    let mut out = String::from(
+        "robots  ticks  runs  robot-steps/s (median)  spread (min..max)        ns/robot-step  recording ns/robot-tick  rrd bytes\n",
+    );
     for r in rows {
+        let rec = r
+            .recording_ns_per_robot_step
+            .map_or("-".to_owned(), |v| format!("{v:.0}"));
+        let bytes = r.recording_bytes.map_or("-".to_owned(), |v| v.to_string());
         out += &format!(
-            "{:>6}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}\n",
+            "{:>6}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}  {:>23}  {:>9}\n",
             r.robots,
             r.ticks,
             r.repeats,
             r.steps_per_s_median,
             r.steps_per_s_min,
             r.steps_per_s_max,
-            r.ns_per_robot_step_median
+            r.ns_per_robot_step_median,
+            rec,
+            bytes
         );
     }
     out

@@ -95,6 +95,9 @@ enum Cmd {
         /// Write the rows as JSON here too.
         #[arg(long, value_name = "FILE.json")]
         json: Option<PathBuf>,
+        /// Lockstep: also measure the cost of recording, writing the .rrd files here.
+        #[arg(long, value_name = "DIR")]
+        record_dir: Option<PathBuf>,
     },
 }
 
@@ -250,13 +253,17 @@ fn main() -> anyhow::Result<ExitCode> {
             ticks,
             repeats,
             json,
+            record_dir,
             ..
         } => {
             anyhow::ensure!(ticks > 0 && repeats > 0, "--ticks and --repeats must be positive");
             let mut rows = Vec::with_capacity(robots.len());
             for n in robots {
                 anyhow::ensure!(n > 0, "--robots sizes must be positive");
-                rows.push(sim_mesh::bench::measure(n, ticks, repeats).map_err(|e| anyhow::anyhow!(e))?);
+                rows.push(
+                    sim_mesh::bench::measure(n, ticks, repeats, record_dir.as_deref())
+                        .map_err(|e| anyhow::anyhow!(e))?,
+                );
             }
             print!("{}", sim_mesh::bench::table(&rows));
             if let Some(path) = &json {

@@ -140,3 +140,16 @@ fn bad_files_fail_with_the_field_named() {
     assert!(!missing.status.success());
     assert!(text(&missing.stderr).contains("cannot read scenario"));
 }
+
+#[test]
+fn spawn_without_a_viewer_on_path_says_how_to_get_one() {
+    let out = std::process::Command::new(mesh_tests::binary("sim-mesh"))
+        .args(["run", "--no-rrd", "--spawn", "--duration-s", "1"])
+        .env("PATH", "/nonexistent")
+        .env("RUST_BACKTRACE", "0")
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let stderr = text(&out.stderr);
+    assert!(stderr.contains("pip install rerun-sdk==0.36.3"), "{stderr}");
+}

@@ -22,6 +22,7 @@ pub mod mesh;
 pub mod metrics;
 pub mod neighbours;
 pub mod runtime;
+pub mod signals;
 pub mod spatial;
 pub mod wire;
 

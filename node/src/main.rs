@@ -11,6 +11,7 @@ use mesh_node::controller::Formation;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::runtime::{Node, NodeOptions};
+use mesh_node::signals::shutdown_signal;
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
 use serde::Deserialize;
@@ -141,28 +142,6 @@ fn operator_settings(mesh: &MeshArgs) -> MeshSettings {
         connect: mesh.connect.clone(),
         multicast_scouting: !mesh.no_multicast,
         ..MeshSettings::robot()
-    }
-}
-
-async fn shutdown_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => {
-                tokio::select! {
-                    _ = tokio::signal::ctrl_c() => {}
-                    _ = term.recv() => {}
-                }
-            }
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
     }
 }
 

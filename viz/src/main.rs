@@ -4,6 +4,7 @@ use anyhow::Context;
 use clap::Parser;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
+use mesh_node::signals::shutdown_signal;
 use mesh_viz::MeshLogger;
 use mesh_viz::logger::DrawOptions;
 use mesh_viz::observer::{Heard, Observer};
@@ -48,21 +49,6 @@ struct Cli {
     /// Body radius drawn for each robot, m.
     #[arg(long, default_value_t = 0.17)]
     body_radius_m: f64,
-}
-
-async fn shutdown_signal() {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        if let Ok(mut term) = signal(SignalKind::terminate()) {
-            tokio::select! {
-                _ = tokio::signal::ctrl_c() => {}
-                _ = term.recv() => {}
-            }
-            return;
-        }
-    }
-    let _ = tokio::signal::ctrl_c().await;
 }
 
 #[tokio::main]

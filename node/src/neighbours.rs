@@ -169,6 +169,15 @@ impl NeighbourTable {
         }
     }
 
+    /// How many reachable peers' last state (or none at all) is older than `age_s` at
+    /// `now_s`: neighbours whose data the law is using late, or not at all.
+    pub fn late_reachable(&self, now_s: f64, age_s: f64) -> usize {
+        self.entries
+            .iter()
+            .filter(|e| e.reachable && (e.state.is_none() || now_s - e.heard_at_s > age_s))
+            .count()
+    }
+
     /// Every peer with a fresh state at `now_s`, in id order.
     pub fn heard(&self, now_s: f64) -> impl Iterator<Item = (RobotId, &PeerState)> {
         self.entries

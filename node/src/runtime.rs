@@ -109,6 +109,8 @@ pub struct NodeStatus {
     pub formation_rev: u64,
     /// Rejections by reason, over all senders (indexed by `RejectReason::index`).
     pub rejected: crate::inbox::Counts,
+    /// Reachable peers whose last state was older than 1.5 control periods on this tick.
+    pub late_peers: usize,
     /// Ticks run.
     pub ticks: u64,
 }
@@ -365,6 +367,10 @@ impl<B: Base, C: Clock> Node<B, C> {
                 heard,
                 formation_rev: self.controller.formation().rev,
                 rejected: by_reason,
+                late_peers: self
+                    .controller
+                    .table()
+                    .late_reachable(now_s, 1.5 * self.options.controller.period_s),
                 ticks: st.ticks + 1,
             };
         }

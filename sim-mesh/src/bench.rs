@@ -43,6 +43,8 @@ pub struct BenchRow {
     pub recording_ns_per_robot_step: Option<f64>,
     /// Size of one run's recording, bytes.
     pub recording_bytes: Option<u64>,
+    /// Peak resident memory of this process after this size's runs (VmHWM), MiB.
+    pub peak_rss_mib: f64,
 }
 
 /// A fleet of `robots` as described in the module docs, seeded.
@@ -152,13 +154,25 @@ pub fn measure(
         ns_per_robot_step_median: 1e9 / median,
         recording_ns_per_robot_step,
         recording_bytes,
+        peak_rss_mib: peak_rss_mib(),
     })
+}
+
+/// This process's peak resident memory (VmHWM), MiB; 0 where /proc is not there.
+pub fn peak_rss_mib() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmHWM:")?.split_whitespace().next()?.parse::<f64>().ok())
+        })
+        .map_or(0.0, |kib| kib / 1024.0)
 }
 
 /// The table printed for a set of rows.
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = String::from(
-        "robots  ticks  runs  robot-steps/s (median)  spread (min..max)        ns/robot-step  recording ns/robot-tick  rrd bytes\n",
+        "robots  ticks  runs  robot-steps/s (median)  spread (min..max)        ns/robot-step  recording ns/robot-tick  rrd bytes  peak RSS MiB\n",
     );
     for r in rows {
         let rec = r
@@ -166,7 +180,7 @@ pub fn table(rows: &[BenchRow]) -> String {
             .map_or("-".to_owned(), |v| format!("{v:.0}"));
         let bytes = r.recording_bytes.map_or("-".to_owned(), |v| v.to_string());
         out += &format!(
-            "{:>6}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}  {:>23}  {:>9}\n",
+            "{:>6}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}  {:>23}  {:>9}  {:>12.1}\n",
             r.robots,
             r.ticks,
             r.repeats,
@@ -175,7 +189,8 @@ pub fn table(rows: &[BenchRow]) -> String {
             r.steps_per_s_max,
             r.ns_per_robot_step_median,
             rec,
-            bytes
+            bytes,
+            r.peak_rss_mib
         );
     }
     out

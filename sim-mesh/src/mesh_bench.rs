@@ -8,6 +8,9 @@
 //!   receives, its clock minus the state's `t` (all share one clock), over a window;
 //! - CPU and memory: this process's CPU time and resident memory over the window,
 //!   divided by N (so they include each node's share of the runtime);
+//! - stale ticks: over the window, the fraction of node ticks on which some reachable
+//!   peer's last state was older than 1.5 control periods (data arriving late or not at
+//!   all);
 //! - loss of a peer: one extra `mesh-node` process joins; the time from killing it
 //!   (SIGKILL: the OS closes its sockets) and from freezing it (SIGSTOP: it goes silent,
 //!   so only the lease can tell) until no node counts it as a neighbour.
@@ -42,14 +45,12 @@ pub struct MeshBenchRow {
     pub cpu_per_peer_percent: f64,
     /// Resident memory per node (this process's RSS / N), MiB.
     pub rss_per_peer_mib: f64,
+    /// Fraction of node ticks with a late reachable peer, over the window.
+    pub stale_tick_fraction: f64,
     /// Time until a killed peer left every node's neighbours, s.
     pub killed_noticed_s: Option<f64>,
     /// Time until a frozen (silent) peer left every node's neighbours, s.
     pub frozen_noticed_s: Option<f64>,
-}
-
-fn free_port() -> Result<u16, ObserverError> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
 }
 
 fn endpoint(port: u16) -> String {
@@ -100,15 +101,16 @@ pub async fn measure(
 ) -> Result<MeshBenchRow, ObserverError> {
     let fleet = Fleet::new(&format!("bench{peers}"))?;
     let clock = MonotonicClock::new();
-    let ports: Vec<u16> = (0..peers).map(|_| free_port()).collect::<Result<_, _>>()?;
+    // Each node listens on a port the OS picks, read back from the session.
+    let mut endpoints: Vec<String> = Vec::with_capacity(peers);
     let mut statuses: Vec<StatusHandle> = Vec::new();
     let mut stops = Vec::new();
     let mut tasks = Vec::new();
     let started = Instant::now();
-    for (k, port) in ports.iter().enumerate() {
-        let connect = if k == 0 { vec![] } else { vec![endpoint(ports[0])] };
+    for k in 0..peers {
+        let connect = endpoints.first().cloned().into_iter().collect();
         let settings = MeshSettings {
-            listen: vec![endpoint(*port)],
+            listen: vec![endpoint(0)],
             connect,
             multicast_scouting: false,
             ..MeshSettings::robot()
@@ -116,6 +118,8 @@ pub async fn measure(
         let id = RobotId::new(&format!("p{k}"))?;
         let base = SimBase::new(clock.clone(), Pose::new(k as f64, 0.0, 0.0));
         let node = Node::start(NodeOptions::new(fleet, id), &settings, base, clock.clone()).await?;
+        let bound = node.link().locators().await;
+        endpoints.push(bound.into_iter().next().ok_or("a node listens nowhere")?);
         statuses.push(node.status_handle());
         let (tx, rx) = oneshot::channel::<()>();
         stops.push(tx);
@@ -133,11 +137,7 @@ pub async fn measure(
         .map(|_| started.elapsed().as_secs_f64());
 
     // Latency and load over the window.
-    let watcher = mesh_node::mesh::open(&MeshSettings::explicit(
-        vec![endpoint(free_port()?)],
-        ports.iter().map(|p| endpoint(*p)).collect(),
-    ))
-    .await?;
+    let watcher = mesh_node::mesh::open(&MeshSettings::explicit(vec![endpoint(0)], endpoints.clone())).await?;
     let samples: Arc<Mutex<Vec<f64>>> = Arc::default();
     let (s, c, f) = (samples.clone(), clock.clone(), fleet);
     let subscriber = watcher
@@ -157,7 +157,22 @@ pub async fn measure(
         v.clear();
     }
     let (cpu0, t0) = (cpu_seconds(), Instant::now());
-    tokio::time::sleep(window).await;
+    let (mut node_ticks, mut late_ticks) = (0u64, 0u64);
+    let mut seen: Vec<u64> = statuses
+        .iter()
+        .map(|s| s.lock().map(|s| s.ticks).unwrap_or(0))
+        .collect();
+    while t0.elapsed() < window {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        for (s, last) in statuses.iter().zip(&mut seen) {
+            let (ticks, late) = s.lock().map(|s| (s.ticks, s.late_peers)).unwrap_or((*last, 0));
+            if ticks > *last {
+                node_ticks += 1;
+                late_ticks += u64::from(late > 0);
+                *last = ticks;
+            }
+        }
+    }
     let cpu_per_peer_percent = 100.0 * (cpu_seconds() - cpu0) / t0.elapsed().as_secs_f64() / peers as f64;
     let rss_per_peer_mib = rss_mib() / peers as f64;
     drop(subscriber);
@@ -168,10 +183,9 @@ pub async fn measure(
     let (mut killed_noticed_s, mut frozen_noticed_s) = (None, None);
     if let Some(bin) = mesh_node_binary.filter(|b| b.exists()) {
         for signal in ["KILL", "STOP"] {
-            let port = free_port()?;
             let mut child = std::process::Command::new(&bin)
                 .args(["run", "--fleet", fleet.as_str(), "--id", "extra", "--no-multicast"])
-                .args(["--listen", &endpoint(port), "--connect", &endpoint(ports[0])])
+                .args(["--listen", &endpoint(0), "--connect", &endpoints[0]])
                 .env("RUST_LOG", "error")
                 .stdout(std::process::Stdio::null())
                 .stderr(std::process::Stdio::null())
@@ -208,6 +222,11 @@ pub async fn measure(
         latency_samples: lat.len(),
         cpu_per_peer_percent,
         rss_per_peer_mib,
+        stale_tick_fraction: if node_ticks == 0 {
+            1.0
+        } else {
+            late_ticks as f64 / node_ticks as f64
+        },
         killed_noticed_s,
         frozen_noticed_s,
     })
@@ -217,11 +236,11 @@ pub async fn measure(
 pub fn table(rows: &[MeshBenchRow]) -> String {
     let opt = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.3}"));
     let mut out = String::from(
-        "peers  discovery s  latency p50 ms  p99 ms  samples  cpu/peer %  rss/peer MiB  killed noticed s  frozen noticed s\n",
+        "peers  discovery s  latency p50 ms  p99 ms  samples  cpu/peer %  rss/peer MiB  stale ticks %  killed noticed s  frozen noticed s\n",
     );
     for r in rows {
         out += &format!(
-            "{:>5}  {:>11}  {:>14.2}  {:>6.2}  {:>7}  {:>10.2}  {:>12.1}  {:>16}  {:>16}\n",
+            "{:>5}  {:>11}  {:>14.2}  {:>6.2}  {:>7}  {:>10.2}  {:>12.1}  {:>13.2}  {:>16}  {:>16}\n",
             r.peers,
             opt(r.discovery_s),
             r.latency_p50_ms,
@@ -229,9 +248,19 @@ pub fn table(rows: &[MeshBenchRow]) -> String {
             r.latency_samples,
             r.cpu_per_peer_percent,
             r.rss_per_peer_mib,
+            100.0 * r.stale_tick_fraction,
             opt(r.killed_noticed_s),
             opt(r.frozen_noticed_s)
         );
     }
+    let held = rows
+        .iter()
+        .filter(|r| r.stale_tick_fraction < 0.01)
+        .map(|r| r.peers)
+        .max();
+    out += &format!(
+        "largest N measured with under 1 % stale ticks: {}\n",
+        held.map_or("none".to_owned(), |n| n.to_string())
+    );
     out
 }

@@ -66,10 +66,6 @@ impl Base for NoisyBase {
     }
 }
 
-fn free_port() -> Result<u16, ObserverError> {
-    Ok(std::net::TcpListener::bind("127.0.0.1:0")?.local_addr()?.port())
-}
-
 fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
@@ -136,7 +132,8 @@ pub async fn run_on_mesh(
     let gains = scenario.gains;
     let ids: Vec<RobotId> = scenario.robots.iter().map(|r| r.id).collect();
     let index: BTreeMap<RobotId, usize> = ids.iter().enumerate().map(|(i, id)| (*id, i)).collect();
-    let ports: Vec<u16> = (0..n).map(|_| free_port()).collect::<Result<_, _>>()?;
+    // Each robot listens on a port the OS picks, read back from its session.
+    let mut endpoints: Vec<String> = Vec::with_capacity(n);
     let edges = session_edges(&scenario.graph, n);
     let clock = MonotonicClock::new();
     let bases: Vec<SimBase<MonotonicClock>> = scenario
@@ -160,9 +157,9 @@ pub async fn run_on_mesh(
         let connect = edges
             .iter()
             .filter(|(a, b)| *b == i && *a < i)
-            .map(|(a, _)| endpoint(ports[*a]))
+            .map(|(a, _)| endpoints[*a].clone())
             .collect();
-        let settings = MeshSettings::explicit(vec![endpoint(ports[i])], connect);
+        let settings = MeshSettings::explicit(vec![endpoint(0)], connect);
         let base = NoisyBase {
             inner: bases[i].clone(),
             rng: ChaCha8Rng::seed_from_u64(scenario.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)),
@@ -178,6 +175,7 @@ pub async fn run_on_mesh(
             ..NodeOptions::new(fleet, *id)
         };
         let mut node = Node::start(options, &settings, base, clock.clone()).await?;
+        endpoints.push(node.link().locators().await.into_iter().next().ok_or("a robot listens nowhere")?);
         node.set_static_obstacles(statics.clone());
 
         let (graph, own, index, filter_clock) =
@@ -225,11 +223,8 @@ pub async fn run_on_mesh(
         });
     }
 
-    let operator_listen = match listen {
-        Some(e) => e,
-        None => endpoint(free_port()?),
-    };
-    let operator_settings = MeshSettings::explicit(vec![operator_listen], ports.iter().map(|p| endpoint(*p)).collect());
+    let operator_listen = listen.unwrap_or_else(|| endpoint(0));
+    let operator_settings = MeshSettings::explicit(vec![operator_listen], endpoints.clone());
     let operator = mesh_node::mesh::open(&operator_settings).await?;
 
     let mut metrics = RunMetrics::new(2.0 * gains.body_radius_m);

@@ -20,7 +20,7 @@ pub fn scenario(name: &str) -> PathBuf {
     workspace_root().join("scenarios").join(name)
 }
 
-/// A workspace binary built beside the running test (`cargo test --workspace` builds
+/// A workspace binary built beside the running test (`cargo test --workspace --all-targets` builds
 /// every member's binaries into the same profile folder as the test executables).
 pub fn binary(name: &str) -> PathBuf {
     let exe = std::env::current_exe().unwrap_or_default();
@@ -33,7 +33,7 @@ pub fn binary(name: &str) -> PathBuf {
     let path = profile_dir.join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
     assert!(
         path.exists(),
-        "{} is not built; run the tests with `cargo test --workspace`",
+        "{} is not built; run the tests with `cargo test --workspace --all-targets`",
         path.display()
     );
     path

@@ -1,0 +1,55 @@
+//! One robot's command, the law alone: 2, 6 and 20 neighbours, with and without an
+//! obstacle in range. `cargo bench -p mesh-node --bench law`; under `cargo test` each
+//! case runs once.
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use mesh_node::control::{Gains, LawInput, LawState, Neighbour, Objective, Obstacle, Pose, command};
+use nalgebra::Vector2;
+use std::hint::black_box;
+
+fn neighbours(n: usize) -> Vec<Neighbour> {
+    (0..n)
+        .map(|k| {
+            let a = k as f64 * 0.7;
+            Neighbour {
+                pose: Pose::new(3.0 * a.cos(), 3.0 * a.sin(), a),
+                offset_m: Vector2::new((k % 3) as f64, (k / 3) as f64),
+                commanded_speed_mps: 0.2,
+            }
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let gains = Gains::default();
+    let mut group = c.benchmark_group("command");
+    for n in [2usize, 6, 20] {
+        let ns = neighbours(n);
+        for (label, obstacles) in [
+            ("no obstacle", Vec::new()),
+            (
+                "obstacle in range",
+                vec![Obstacle::robot(Vector2::new(0.8, 0.1), Vector2::new(-0.2, 0.0))],
+            ),
+        ] {
+            let input = LawInput {
+                pose: Pose::new(0.0, 0.0, 0.1),
+                offset_m: Vector2::new(0.5, 0.5),
+                commanded_speed_mps: 0.2,
+                neighbours: &ns,
+                obstacles: &obstacles,
+                objective: Objective::Formation,
+                t_s: 10.0,
+                period_s: 0.1,
+            };
+            group.bench_with_input(BenchmarkId::new(label, n), &input, |b, input| {
+                let mut state = LawState::default();
+                b.iter(|| command(black_box(input), &mut state, &gains))
+            });
+        }
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

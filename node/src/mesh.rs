@@ -358,7 +358,13 @@ impl MeshLink {
     /// The endpoints this session listens on, as bound (so `tcp/127.0.0.1:0` can be
     /// given and the chosen port read back).
     pub async fn locators(&self) -> Vec<String> {
-        self.session.info().locators().await.iter().map(|l| l.to_string()).collect()
+        self.session
+            .info()
+            .locators()
+            .await
+            .iter()
+            .map(|l| l.to_string())
+            .collect()
     }
 
     /// The session (for operator tools sharing it).

@@ -175,7 +175,14 @@ pub async fn run_on_mesh(
             ..NodeOptions::new(fleet, *id)
         };
         let mut node = Node::start(options, &settings, base, clock.clone()).await?;
-        endpoints.push(node.link().locators().await.into_iter().next().ok_or("a robot listens nowhere")?);
+        endpoints.push(
+            node.link()
+                .locators()
+                .await
+                .into_iter()
+                .next()
+                .ok_or("a robot listens nowhere")?,
+        );
         node.set_static_obstacles(statics.clone());
 
         let (graph, own, index, filter_clock) =

@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
-use mesh_tests::{run, Scratch};
+use mesh_tests::{Scratch, run};
 
 #[test]
 fn lockstep_bench_with_recording_runs_and_writes_json() {
@@ -39,12 +39,28 @@ fn lockstep_bench_with_recording_runs_and_writes_json() {
 fn mesh_bench_runs_and_writes_json() {
     let dir = Scratch::new("bench-mesh");
     let json = dir.path("m.json");
-    let out = run("sim-mesh", &["bench", "--mesh", "zenoh", "--robots", "2", "--window-s", "0.5", "--json", json.to_str().unwrap()]);
+    let out = run(
+        "sim-mesh",
+        &[
+            "bench",
+            "--mesh",
+            "zenoh",
+            "--robots",
+            "2",
+            "--window-s",
+            "0.5",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+    );
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let rows: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let row = &rows[0];
     assert_eq!(row["peers"], 2);
     assert!(row["discovery_s"].is_number(), "{row}");
     assert!(row["latency_samples"].as_u64().unwrap() > 0, "{row}");
-    assert!(row["killed_noticed_s"].is_number() && row["frozen_noticed_s"].is_number(), "{row}");
+    assert!(
+        row["killed_noticed_s"].is_number() && row["frozen_noticed_s"].is_number(),
+        "{row}"
+    );
 }

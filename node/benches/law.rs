@@ -2,6 +2,8 @@
 //! obstacle in range. `cargo bench -p mesh-node --bench law`; under `cargo test` each
 //! case runs once.
 
+#![allow(missing_docs)] // criterion's macros generate the undocumented `benches` and `main`
+
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use mesh_node::control::{Gains, LawInput, LawState, Neighbour, Objective, Obstacle, Pose, command};
 use nalgebra::Vector2;

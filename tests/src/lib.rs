@@ -71,12 +71,25 @@ impl Drop for Scratch {
     }
 }
 
-/// A TCP port on 127.0.0.1 that was free a moment ago.
+/// A TCP port on 127.0.0.1 that was free a moment ago, for a server a test starts.
+///
+/// Ports come from 20000-31999, below the kernel's ephemeral range (32768 and up), so a
+/// port the OS hands out to some other socket (an outgoing connection, a `:0` bind)
+/// cannot take it between this check and the server's bind; a counter shared by the
+/// process keeps parallel tests from picking the same one.
 pub fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .unwrap_or_else(|e| panic!("no free port on 127.0.0.1: {e}"))
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    let base = 20_000 + (std::process::id() % 40) * 300;
+    for _ in 0..12_000 {
+        let k = NEXT.fetch_add(1, Ordering::SeqCst);
+        let port = (base + k % 12_000) as u16;
+        let port = if port >= 32_000 { port - 12_000 } else { port };
+        if std::net::TcpListener::bind(("127.0.0.1", port)).is_ok() {
+            return port;
+        }
+    }
+    panic!("no free port on 127.0.0.1 in 20000-31999")
 }
 
 /// `tcp/127.0.0.1:<port>`.

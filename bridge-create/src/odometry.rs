@@ -1,0 +1,145 @@
+//! Odometry for both models, as pure functions of successive sensor readings.
+//!
+//! - Create 1 (wheel base 0.258 m) reports distance (mm) and angle (degrees) since the
+//!   last read (packets 19 and 20).
+//! - Create 2 (wheel base 0.235 m) has wheel encoders (packets 43 and 44): 508.8 counts
+//!   per wheel revolution, 72 mm wheels. Counts wrap at 16 bits; the difference of two
+//!   readings is taken as a wrapping 16-bit difference, so a rollover is a small step.
+
+/// Which robot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Model {
+    /// iRobot Create (57600 baud).
+    Create1,
+    /// iRobot Create 2 (115200 baud).
+    Create2,
+}
+
+impl Model {
+    /// Distance between the wheels, m.
+    pub fn wheel_base_m(self) -> f64 {
+        match self {
+            Model::Create1 => 0.258,
+            Model::Create2 => 0.235,
+        }
+    }
+
+    /// The serial baud rate.
+    pub fn baud(self) -> u32 {
+        match self {
+            Model::Create1 => 57_600,
+            Model::Create2 => 115_200,
+        }
+    }
+}
+
+/// Encoder counts per wheel revolution (Create 2).
+pub const COUNTS_PER_REV: f64 = 508.8;
+/// Wheel diameter, m (Create 2).
+pub const WHEEL_DIAMETER_M: f64 = 0.072;
+
+/// Metres of wheel travel per encoder count.
+pub fn metres_per_count() -> f64 {
+    std::f64::consts::PI * WHEEL_DIAMETER_M / COUNTS_PER_REV
+}
+
+/// The signed change from `before` to `after` of a 16-bit counter that wraps.
+pub fn wrapping_delta(before: u16, after: u16) -> i32 {
+    i32::from(after.wrapping_sub(before) as i16)
+}
+
+/// A planar pose from odometry: x, y (m) and heading (rad) in the odometry frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct OdomPose {
+    /// x, m.
+    pub x_m: f64,
+    /// y, m.
+    pub y_m: f64,
+    /// Heading, rad (unwrapped).
+    pub theta_rad: f64,
+}
+
+impl OdomPose {
+    /// Advances by a travelled distance and a turn, integrating along the mid-heading.
+    pub fn advance(&mut self, distance_m: f64, turn_rad: f64) {
+        let mid = self.theta_rad + 0.5 * turn_rad;
+        self.x_m += distance_m * mid.cos();
+        self.y_m += distance_m * mid.sin();
+        self.theta_rad += turn_rad;
+    }
+}
+
+/// Odometry state for one robot.
+#[derive(Debug, Clone, Default)]
+pub struct Odometry {
+    /// The integrated pose.
+    pub pose: OdomPose,
+    last_encoders: Option<(u16, u16)>,
+}
+
+impl Odometry {
+    /// Create 1: distance (mm) and angle (degrees) since the last read.
+    pub fn create1(&mut self, distance_mm: i16, angle_deg: i16) {
+        self.pose
+            .advance(f64::from(distance_mm) / 1000.0, f64::from(angle_deg).to_radians());
+    }
+
+    /// Create 2: the current left and right encoder counts. The first reading only sets
+    /// the reference.
+    pub fn create2(&mut self, left: u16, right: u16) {
+        if let Some((l0, r0)) = self.last_encoders {
+            let dl = f64::from(wrapping_delta(l0, left)) * metres_per_count();
+            let dr = f64::from(wrapping_delta(r0, right)) * metres_per_count();
+            self.pose
+                .advance(0.5 * (dl + dr), (dr - dl) / Model::Create2.wheel_base_m());
+        }
+        self.last_encoders = Some((left, right));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rollover_is_a_small_step() {
+        assert_eq!(wrapping_delta(65_530, 4), 10);
+        assert_eq!(wrapping_delta(4, 65_530), -10);
+        assert_eq!(wrapping_delta(100, 100), 0);
+    }
+
+    #[test]
+    fn create2_straight_and_turn() {
+        let mut o = Odometry::default();
+        o.create2(65_000, 65_000);
+        let counts = (1.0 / metres_per_count()).round() as u16; // about 1 m
+        o.create2(65_000u16.wrapping_add(counts), 65_000u16.wrapping_add(counts));
+        assert!(
+            (o.pose.x_m - 1.0).abs() < 0.01 && o.pose.y_m.abs() < 1e-9,
+            "{:?}",
+            o.pose
+        );
+        // Wheels opposite: turning in place counter-clockwise.
+        let quarter = (std::f64::consts::FRAC_PI_4 * Model::Create2.wheel_base_m() / metres_per_count()).round() as u16;
+        let (l, r) = o.last_encoders.unwrap();
+        o.create2(l.wrapping_sub(quarter), r.wrapping_add(quarter));
+        assert!(
+            (o.pose.theta_rad - std::f64::consts::FRAC_PI_2).abs() < 0.01,
+            "{:?}",
+            o.pose
+        );
+    }
+
+    #[test]
+    fn create1_distance_and_angle() {
+        let mut o = Odometry::default();
+        o.create1(500, 0);
+        o.create1(0, 90);
+        o.create1(500, 0);
+        assert!(
+            (o.pose.x_m - 0.5).abs() < 1e-9 && (o.pose.y_m - 0.5).abs() < 1e-9,
+            "{:?}",
+            o.pose
+        );
+    }
+}

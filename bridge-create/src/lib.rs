@@ -8,9 +8,8 @@
 //! packets and their sizes, and a stream-frame parser that says `Incomplete` or
 //! `Invalid` and resynchronises on the next header), and [`odometry`] for both models
 //! (Create 1 from distance and angle, Create 2 from wrapping encoder counts). Still to
-//! come (the bridge issue):
-//! the serial driver with its watchdog and odometry, the `create-emu` emulator on a
-//! pseudo-terminal, `create-ctl`, and the node on a Create.
+//! come (the bridge issue): the serial driver with its watchdog, the `create-emu`
+//! emulator on a pseudo-terminal, `create-ctl`, and the node on a Create.
 
 pub mod odometry;
 pub mod oi;

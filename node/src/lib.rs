@@ -21,8 +21,8 @@ pub mod keys;
 pub mod mesh;
 pub mod metrics;
 pub mod neighbours;
+pub mod process;
 pub mod runtime;
-pub mod signals;
 pub mod spatial;
 pub mod wire;
 

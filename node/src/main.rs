@@ -10,8 +10,8 @@ use mesh_node::control::{Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
+use mesh_node::process::{init_logging, shutdown_signal};
 use mesh_node::runtime::{Node, NodeOptions};
-use mesh_node::signals::shutdown_signal;
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
 use serde::Deserialize;
@@ -313,12 +313,7 @@ async fn list(mesh: &MeshArgs, wait_s: f64) -> anyhow::Result<()> {
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .init();
+    init_logging();
     match Cli::parse().command {
         Cmd::Run {
             mesh,

@@ -164,6 +164,9 @@ pub enum Incoming {
     },
 }
 
+/// Wraps a sample's payload into the event of its key.
+type PayloadEvent = fn(Vec<u8>) -> Incoming;
+
 /// A robot's presence on the mesh: keep it alive as long as the robot is.
 pub struct MeshLink {
     session: zenoh::Session,
@@ -217,42 +220,21 @@ impl MeshLink {
                 .await
                 .map_err(zerr)?,
         );
-        let send = sender(&tx);
-        subscribers.push(
-            session
-                .declare_subscriber(fleet.formation())
-                .callback(move |sample| {
-                    send(Incoming::Formation {
-                        bytes: sample.payload().to_bytes().into_owned(),
-                    })
-                })
-                .await
-                .map_err(zerr)?,
-        );
-        let send = sender(&tx);
-        subscribers.push(
-            session
-                .declare_subscriber(fleet.stop())
-                .callback(move |sample| {
-                    send(Incoming::Stop {
-                        bytes: sample.payload().to_bytes().into_owned(),
-                    })
-                })
-                .await
-                .map_err(zerr)?,
-        );
-        let send = sender(&tx);
-        subscribers.push(
-            session
-                .declare_subscriber(fleet.pose_in(&id))
-                .callback(move |sample| {
-                    send(Incoming::PoseIn {
-                        bytes: sample.payload().to_bytes().into_owned(),
-                    })
-                })
-                .await
-                .map_err(zerr)?,
-        );
+        let payloads: [(String, PayloadEvent); 3] = [
+            (fleet.formation(), |bytes| Incoming::Formation { bytes }),
+            (fleet.stop(), |bytes| Incoming::Stop { bytes }),
+            (fleet.pose_in(&id), |bytes| Incoming::PoseIn { bytes }),
+        ];
+        for (key, event) in payloads {
+            let send = sender(&tx);
+            subscribers.push(
+                session
+                    .declare_subscriber(key)
+                    .callback(move |sample| send(event(sample.payload().to_bytes().into_owned())))
+                    .await
+                    .map_err(zerr)?,
+            );
+        }
         let send = sender(&tx);
         let f = fleet;
         subscribers.push(

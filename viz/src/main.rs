@@ -4,7 +4,7 @@ use anyhow::Context;
 use clap::Parser;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
-use mesh_node::signals::shutdown_signal;
+use mesh_node::process::{init_logging, shutdown_signal};
 use mesh_viz::MeshLogger;
 use mesh_viz::logger::DrawOptions;
 use mesh_viz::observer::{Heard, Observer};
@@ -53,12 +53,7 @@ struct Cli {
 
 #[tokio::main]
 async fn main() -> anyhow::Result<()> {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,zenoh=warn"));
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .init();
+    init_logging();
     let cli = Cli::parse();
     let fleet = Fleet::new(&cli.fleet).with_context(|| format!("--fleet {:?}", cli.fleet))?;
     anyhow::ensure!(

@@ -398,6 +398,26 @@ mod tests {
     }
 
     #[test]
+    fn a_zenoh_file_is_used_as_it_is() {
+        let path = std::env::temp_dir().join(format!("mesh-zenoh-{}.json5", std::process::id()));
+        std::fs::write(&path, r#"{ mode: "peer", scouting: { multicast: { enabled: false } }, transport: { link: { tx: { lease: 4321 } } } }"#)
+            .unwrap();
+        let settings = MeshSettings {
+            zenoh_config_file: Some(path.clone()),
+            lease_ms: 1000,
+            ..MeshSettings::robot()
+        };
+        let json = format!("{}", settings.zenoh_config().unwrap());
+        let _ = std::fs::remove_file(&path);
+        assert!(json.contains("4321"), "the file's lease, not the settings': {json}");
+        let missing = MeshSettings {
+            zenoh_config_file: Some("/nonexistent.json5".into()),
+            ..MeshSettings::robot()
+        };
+        assert!(matches!(missing.zenoh_config(), Err(MeshError::Config(_))));
+    }
+
+    #[test]
     fn a_bad_endpoint_is_a_config_error() {
         let e = MeshSettings::explicit(vec!["nonsense".into()], vec![]).zenoh_config();
         assert!(matches!(e, Err(MeshError::Config(_))), "{e:?}");

@@ -7,9 +7,11 @@
 //! Built so far: [`oi`], the pure Open Interface codec (commands to bytes, the sensor
 //! packets and their sizes, and a stream-frame parser that says `Incomplete` or
 //! `Invalid` and resynchronises on the next header), and [`odometry`] for both models
-//! (Create 1 from distance and angle, Create 2 from wrapping encoder counts). Still to
-//! come (the bridge issue): the serial driver with its watchdog, the `create-emu`
-//! emulator on a pseudo-terminal, `create-ctl`, and the node on a Create.
+//! (Create 1 from distance and angle, Create 2 from wrapping encoder counts), and
+//! [`emu`], the robot's byte-level behaviour as a pure state machine. Still to come (the
+//! bridge issue): the serial driver with its watchdog, `create-emu` serving [`emu`] on a
+//! pseudo-terminal with fault injection, `create-ctl`, and the node on a Create.
 
+pub mod emu;
 pub mod odometry;
 pub mod oi;

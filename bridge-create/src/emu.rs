@@ -1,6 +1,6 @@
 //! The byte-level behaviour of a Create 1 or 2, as a pure state machine: feed it the
 //! bytes a host writes, step its clock, and it answers and streams as the robot would.
-//! `create-emu` (to come) serves it on a pseudo-terminal; tests use it directly.
+//! `create-emu` serves it on a pseudo-terminal; tests also use it directly.
 //!
 //! Modelled: the OI modes and their rules (Start to Passive; Safe and Full only after
 //! Start; Passive does not drive; Safe stops and falls back to Passive on a wheel drop or

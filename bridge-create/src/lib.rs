@@ -8,9 +8,10 @@
 //! packets and their sizes, and a stream-frame parser that says `Incomplete` or
 //! `Invalid` and resynchronises on the next header), and [`odometry`] for both models
 //! (Create 1 from distance and angle, Create 2 from wrapping encoder counts), and
-//! [`emu`], the robot's byte-level behaviour as a pure state machine. Still to come (the
-//! bridge issue): the serial driver with its watchdog, `create-emu` serving [`emu`] on a
-//! pseudo-terminal with fault injection, `create-ctl`, and the node on a Create.
+//! [`emu`], the robot's byte-level behaviour as a pure state machine, which the
+//! `create-emu` binary serves on a pseudo-terminal (it prints the pty's path; faults:
+//! dropped bytes, corrupted checksums, going silent). Still to come (the bridge issue):
+//! the serial driver with its watchdog, `create-ctl`, and the node on a Create.
 
 pub mod emu;
 pub mod odometry;

@@ -22,7 +22,8 @@ pub enum Invalid {
     NoHeader,
     /// The checksum does not add up.
     Checksum,
-    /// A packet id the Open Interface does not define, or packets that overrun `n`.
+    /// No packets, a packet id the Open Interface does not define, or packets that
+    /// overrun `n`.
     BadPacket,
 }
 
@@ -66,6 +67,11 @@ pub fn parse_frame(buf: &[u8]) -> Parse {
         Some(_) => return invalid(Invalid::NoHeader),
     }
     let Some(&n) = buf.get(1) else { return Parse::Incomplete };
+    if n == 0 {
+        // A stream carries at least one packet; `19 0 0` is also what a distance packet
+        // of 0 mm looks like, which the header-exclusive checksum would accept.
+        return invalid(Invalid::BadPacket);
+    }
     let total = usize::from(n) + 3;
     if buf.len() < total {
         return Parse::Incomplete;
@@ -220,6 +226,18 @@ mod tests {
             parse_frame(&f),
             Parse::Invalid {
                 reason: Invalid::Checksum,
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn an_empty_frame_is_not_a_frame() {
+        // 19 0 0: a distance packet of 0 mm seen from the middle of a frame.
+        assert!(matches!(
+            parse_frame(&[HEADER, 0, 0]),
+            Parse::Invalid {
+                reason: Invalid::BadPacket,
                 ..
             }
         ));

@@ -10,9 +10,13 @@
 //! (Create 1 from distance and angle, Create 2 from wrapping encoder counts), and
 //! [`emu`], the robot's byte-level behaviour as a pure state machine, which the
 //! `create-emu` binary serves on a pseudo-terminal (it prints the pty's path; faults:
-//! dropped bytes, corrupted checksums, going silent). Still to come (the bridge issue):
-//! the serial driver with its watchdog, `create-ctl`, and the node on a Create.
+//! dropped bytes, corrupted checksums, going silent), and [`driver`], the robot on a
+//! real serial port (OI start, stream, `(v, w)` to wheel speeds with curvature-keeping
+//! saturation, a watchdog, stop on bump / wheel drop / cliff, a safe shutdown). Still to
+//! come (the bridge issue): reconnecting after a serial error, `create-ctl`, and the node
+//! on a Create.
 
+pub mod driver;
 pub mod emu;
 pub mod odometry;
 pub mod oi;

@@ -119,3 +119,91 @@ fn injected_faults_are_counted_and_the_stream_recovers() {
         frames.len()
     );
 }
+
+fn path_of(args: &[&str]) -> (Emu, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_create-emu"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(child.stdout.take().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    (Emu(child), line.trim().to_owned())
+}
+
+fn wait_for(timeout: Duration, mut condition: impl FnMut() -> bool) -> bool {
+    let deadline = Instant::now() + timeout;
+    while Instant::now() < deadline {
+        if condition() {
+            return true;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    condition()
+}
+
+#[test]
+fn the_watchdog_stops_the_wheels_within_250_ms_of_the_last_command() {
+    use bridge_create::driver::{Driver, DriverConfig};
+    use bridge_create::odometry::Model;
+    let (_emu, path) = path_of(&["--model", "create2"]);
+    let driver = Driver::connect(DriverConfig::new(path, Model::Create2)).unwrap();
+    let start = Instant::now();
+    while start.elapsed() < Duration::from_millis(400) {
+        driver.command(0.2, 0.0).unwrap();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let driving = |d: &Driver| {
+        d.sensors()
+            .is_some_and(|s| s.requested[2] == Some(200) && s.requested[3] == Some(200))
+    };
+    assert!(
+        wait_for(Duration::from_millis(100), || driving(&driver)),
+        "{:?}",
+        driver.sensors()
+    );
+    let last_command = Instant::now();
+    let stopped = |d: &Driver| {
+        d.sensors()
+            .is_some_and(|s| s.requested[2] == Some(0) && s.requested[3] == Some(0))
+    };
+    assert!(
+        wait_for(Duration::from_millis(250), || stopped(&driver)),
+        "{:?}",
+        driver.sensors()
+    );
+    assert!(
+        last_command.elapsed() >= Duration::from_millis(150),
+        "it must not stop before the watchdog period"
+    );
+    assert_eq!(driver.counters().checksum_failures, 0);
+    driver.shutdown();
+}
+
+#[test]
+fn shutdown_leaves_the_robot_stopped_in_passive() {
+    use bridge_create::driver::{Driver, DriverConfig};
+    use bridge_create::odometry::Model;
+    let (_emu, path) = path_of(&["--model", "create1"]);
+    let driver = Driver::connect(DriverConfig::new(path.clone(), Model::Create1)).unwrap();
+    driver.command(0.3, 0.5).unwrap();
+    driver.shutdown();
+    let mut port = std::fs::OpenOptions::new().read(true).write(true).open(&path).unwrap();
+    let rx = reader(port.try_clone().unwrap());
+    port.write_all(&command::query_list(&[id::OI_MODE, 41, 42]).unwrap().0)
+        .unwrap();
+    let mut reply = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(2);
+    while reply.len() < 5 && Instant::now() < deadline {
+        if let Ok(b) = rx.recv_timeout(Duration::from_millis(100)) {
+            reply.extend(b);
+        }
+    }
+    assert_eq!(
+        reply.get(..5),
+        Some(&[1u8, 0, 0, 0, 0][..]),
+        "Passive, both wheels at 0: {reply:?}"
+    );
+}

@@ -207,3 +207,36 @@ fn shutdown_leaves_the_robot_stopped_in_passive() {
         "Passive, both wheels at 0: {reply:?}"
     );
 }
+
+#[test]
+fn a_bump_stops_the_robot_and_it_stays_stopped() {
+    use bridge_create::driver::{Driver, DriverConfig};
+    use bridge_create::odometry::Model;
+    let (_emu, path) = path_of(&["--model", "create2", "--bump-after-s", "0.6"]);
+    let driver = Driver::connect(DriverConfig::new(path, Model::Create2)).unwrap();
+    let moving = |d: &Driver| d.sensors().is_some_and(|s| s.requested[2] == Some(150));
+    let mut went = false;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while driver.hazard().is_none() && Instant::now() < deadline {
+        driver.command(0.15, 0.0).unwrap();
+        went |= moving(&driver);
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(went, "it drove before the bump");
+    assert_eq!(driver.hazard(), Some("bump"));
+    // Commands keep coming, but the wheels stay at zero.
+    for _ in 0..10 {
+        driver.command(0.15, 0.0).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let stopped = |d: &Driver| {
+        d.sensors()
+            .is_some_and(|s| s.requested[2] == Some(0) && s.requested[3] == Some(0))
+    };
+    assert!(
+        wait_for(Duration::from_millis(200), || stopped(&driver)),
+        "{:?}",
+        driver.sensors()
+    );
+    driver.shutdown();
+}

@@ -1,6 +1,7 @@
 //! `create-emu`: an emulated iRobot Create 1 or 2 on a pseudo-terminal. It prints the
 //! path of the pty it serves on the first line of stdout, then behaves like the robot at
-//! the byte level until killed, with optional faults to test a driver against.
+//! the byte level until killed, with optional faults to test a driver against: dropped
+//! bytes, corrupted checksums, a bumper pressed, going silent.
 
 use anyhow::Context;
 use bridge_create::emu::Emulator;
@@ -36,6 +37,9 @@ struct Cli {
     /// Stop sending anything after this long, s (the robot goes silent).
     #[arg(long)]
     silent_after_s: Option<f64>,
+    /// Press the front bumper after this long, s (and keep it pressed).
+    #[arg(long)]
+    bump_after_s: Option<f64>,
     /// Seed for the faults.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -81,6 +85,9 @@ fn main() -> anyhow::Result<()> {
                 // EIO: no client has the pty open right now.
                 Err(_) => break,
             }
+        }
+        if cli.bump_after_s.is_some_and(|s| start.elapsed().as_secs_f64() >= s) {
+            emu.bumps_wheel_drops |= 0b0011;
         }
         let now = Instant::now();
         let frames = emu.step(now.duration_since(last).as_secs_f64());

@@ -22,21 +22,9 @@ impl Drop for Emu {
 }
 
 fn start(args: &[&str]) -> (Emu, std::fs::File) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_create-emu"))
-        .args(args)
-        .stdout(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stdout.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let port = std::fs::OpenOptions::new()
-        .read(true)
-        .write(true)
-        .open(line.trim())
-        .unwrap();
-    (Emu(child), port)
+    let (emu, path) = path_of(args);
+    let port = std::fs::OpenOptions::new().read(true).write(true).open(path).unwrap();
+    (emu, port)
 }
 
 /// Reads the port on a thread into a channel, so every wait has a deadline.

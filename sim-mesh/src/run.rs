@@ -131,67 +131,51 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
         }
         let current = &scenario.formations[next_formation - 1];
         let (formation_error, spread) = metrics.sample(t_s, &poses, current.objective, &current.offsets_m);
-        if k == ticks {
-            observer.on_finish(&TickView {
-                step: k,
-                t_s,
-                ids: &ids,
-                poses: &poses,
-                commands: &commands,
-                links: graph.links_at(t_s, &positions),
-                formation_rev: metrics.formation_count() as u64,
-                objective: current.objective,
-                offsets_m: &current.offsets_m,
-                formation_error_m: formation_error,
-                heading_spread_rad: spread,
-                min_separation_m: metrics.closest_now_m(),
-            })?;
-            break;
-        }
-
-        for (m, p) in measured.iter_mut().zip(&poses) {
-            *m = *p;
-            if let Some(noise) = position_noise {
-                m.position_m.x += noise.sample(&mut rng);
-                m.position_m.y += noise.sample(&mut rng);
-            }
-            if let Some(noise) = heading_noise {
-                m.heading_rad = mesh_node::control::angle::wrap(m.heading_rad + noise.sample(&mut rng));
-            }
-        }
-        published.clear();
-        published.extend(measured.iter().zip(&commands).map(|(pose, cmd)| PeerState {
-            pose: *pose,
-            commanded_speed_mps: cmd.v_mps,
-            commanded_turn_radps: cmd.w_radps,
-            mode: cmd.mode,
-            formation_rev: metrics.formation_count() as u64,
-        }));
         let links = graph.links_at(t_s, &positions);
-        // `grid` is still built over `positions`: the last integration step rebuilt it.
-        for (i, c) in controllers.iter_mut().enumerate() {
-            link_ids.clear();
-            link_ids.extend(links[i].iter().map(|&j| ids[j]));
-            let table = c.table_mut();
-            table.set_reachable_exactly(&link_ids);
-            for &j in &links[i] {
-                if loss_probability == 0.0 || rng.random::<f64>() >= loss_probability {
-                    table.record(ids[j], published[j], t_s);
+        if k < ticks {
+            for (m, p) in measured.iter_mut().zip(&poses) {
+                *m = *p;
+                if let Some(noise) = position_noise {
+                    m.position_m.x += noise.sample(&mut rng);
+                    m.position_m.y += noise.sample(&mut rng);
+                }
+                if let Some(noise) = heading_noise {
+                    m.heading_rad = mesh_node::control::angle::wrap(m.heading_rad + noise.sample(&mut rng));
                 }
             }
-            sensed.clear();
-            grid.for_each_within(&positions, positions[i], gains.sensing_radius_m, |j, _| {
-                if j != i {
-                    sensed.push(Obstacle::robot_at(&poses[j], commands[j].v_mps));
+            published.clear();
+            published.extend(measured.iter().zip(&commands).map(|(pose, cmd)| PeerState {
+                pose: *pose,
+                commanded_speed_mps: cmd.v_mps,
+                commanded_turn_radps: cmd.w_radps,
+                mode: cmd.mode,
+                formation_rev: metrics.formation_count() as u64,
+            }));
+            // `grid` is still built over `positions`: the last integration step rebuilt it.
+            for (i, c) in controllers.iter_mut().enumerate() {
+                link_ids.clear();
+                link_ids.extend(links[i].iter().map(|&j| ids[j]));
+                let table = c.table_mut();
+                table.set_reachable_exactly(&link_ids);
+                for &j in &links[i] {
+                    if loss_probability == 0.0 || rng.random::<f64>() >= loss_probability {
+                        table.record(ids[j], published[j], t_s);
+                    }
                 }
-            });
-            c.set_sensed_robots(sensed.drain(..));
+                sensed.clear();
+                grid.for_each_within(&positions, positions[i], gains.sensing_radius_m, |j, _| {
+                    if j != i {
+                        sensed.push(Obstacle::robot_at(&poses[j], commands[j].v_mps));
+                    }
+                });
+                c.set_sensed_robots(sensed.drain(..));
+            }
+            for (i, c) in controllers.iter_mut().enumerate() {
+                commands[i] = c.step(t_s, measured[i]);
+            }
+            metrics.modes(&commands);
         }
-        for (i, c) in controllers.iter_mut().enumerate() {
-            commands[i] = c.step(t_s, measured[i]);
-        }
-        metrics.modes(&commands);
-        observer.on_tick(&TickView {
+        let view = TickView {
             step: k,
             t_s,
             ids: &ids,
@@ -204,7 +188,12 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
             formation_error_m: formation_error,
             heading_spread_rad: spread,
             min_separation_m: metrics.closest_now_m(),
-        })?;
+        };
+        if k == ticks {
+            observer.on_finish(&view)?;
+            break;
+        }
+        observer.on_tick(&view)?;
 
         for _ in 0..substeps {
             for ((pose, p), cmd) in poses.iter_mut().zip(&mut positions).zip(&commands) {

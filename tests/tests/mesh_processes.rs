@@ -60,6 +60,21 @@ fn fleet_of(n: usize) -> (Vec<Robot>, Vec<(String, Vector2<f64>)>) {
     (robots, offsets)
 }
 
+/// Starts every robot (the first as the seed the others connect to) and a watcher
+/// connected to all of them.
+async fn start_all(fleet: &str, robots: &mut [Robot], dir: &Scratch) -> Watcher {
+    let seed = robots[0].port;
+    for (k, r) in robots.iter_mut().enumerate() {
+        let child = spawn(fleet, r, (k > 0).then_some(seed), dir);
+        r.process = Some(child);
+    }
+    Watcher::new(
+        Fleet::new(fleet).unwrap(),
+        robots.iter().map(|r| endpoint(r.port)).collect(),
+    )
+    .await
+}
+
 fn formation_file(dir: &Scratch, offsets: &[(String, Vector2<f64>)], rev: u64) -> String {
     let mut text = format!("rev = {rev}\n[offsets_m]\n");
     for (id, o) in offsets {
@@ -92,16 +107,7 @@ async fn ten_peers_find_each_other_and_converge() {
     let dir = Scratch::new("ten");
     let fleet = "ten";
     let (mut robots, offsets) = fleet_of(10);
-    let seed = robots[0].port;
-    for (k, r) in robots.iter_mut().enumerate() {
-        let child = spawn(fleet, r, (k > 0).then_some(seed), &dir);
-        r.process = Some(child);
-    }
-    let watcher = Watcher::new(
-        Fleet::new(fleet).unwrap(),
-        robots.iter().map(|r| endpoint(r.port)).collect(),
-    )
-    .await;
+    let watcher = start_all(fleet, &mut robots, &dir).await;
     let all_linked = wait_for(Duration::from_secs(30), || {
         let s = watcher.snapshot();
         s.len() == 10 && s.values().all(|m| m.neighbours == Some(9))
@@ -134,15 +140,7 @@ async fn a_killed_peer_leaves_and_is_taken_back_and_learns_the_formation() {
     let (mut robots, mut offsets) = fleet_of(4);
     offsets.truncate(4);
     let seed = robots[0].port;
-    for (k, r) in robots.iter_mut().enumerate() {
-        let child = spawn(fleet, r, (k > 0).then_some(seed), &dir);
-        r.process = Some(child);
-    }
-    let watcher = Watcher::new(
-        Fleet::new(fleet).unwrap(),
-        robots.iter().map(|r| endpoint(r.port)).collect(),
-    )
-    .await;
+    let watcher = start_all(fleet, &mut robots, &dir).await;
     let linked = |n: u32, ids: &[&str]| {
         let s = watcher.snapshot();
         ids.iter().all(|id| s.get(*id).is_some_and(|m| m.neighbours == Some(n)))

@@ -4,7 +4,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
-use mesh_tests::{Child, Scratch, free_port, read_recording, run, scenario};
+use mesh_tests::{Child, Scratch, read_recording, run, scenario};
 use std::time::{Duration, Instant};
 
 const ENTITIES: [&str; 12] = [
@@ -118,8 +118,8 @@ fn a_viewer_that_goes_away_mid_stream_loses_nothing_of_the_file() {
     let dir = Scratch::new("viewergone");
     let rrd = dir.path("gone.rrd");
     // A "viewer" that accepts the connection and then vanishes.
-    let port = free_port();
-    let listener = std::net::TcpListener::bind(("127.0.0.1", port)).unwrap();
+    let listener = std::net::TcpListener::bind(("127.0.0.1", 0)).unwrap();
+    let port = listener.local_addr().unwrap().port();
     let vanisher = std::thread::spawn(move || {
         if let Ok((conn, _)) = listener.accept() {
             drop(conn);

@@ -277,41 +277,22 @@ pub async fn run_on_mesh(
         let current = &scenario.formations[next_formation - 1];
         let poses: Vec<Pose> = robots.iter().map(|r| r.base.true_pose()).collect();
         let (formation_error, spread) = metrics.sample(t_s, &poses, current.objective, &current.offsets_m);
-        if k == ticks {
-            let view = TickView {
-                step: k,
-                t_s,
-                ids: &ids,
-                poses: &poses,
-                commands: &commands,
-                links: &links,
-                formation_rev: rev,
-                objective: current.objective,
-                offsets_m: &current.offsets_m,
-                formation_error_m: formation_error,
-                heading_spread_rad: spread,
-                min_separation_m: metrics.closest_now_m(),
-            };
-            if let Err(e) = observer.on_finish(&view) {
-                result = Err(e);
+        if k < ticks {
+            for (c, r) in commands.iter_mut().zip(&robots) {
+                let st = r.status.lock().map(|s| s.clone()).unwrap_or_default();
+                *c = Command {
+                    v_mps: st.command.0,
+                    w_radps: st.command.1,
+                    mode: st.mode.unwrap_or(Mode::Hold),
+                };
             }
-            final_poses = Some(poses.clone());
-            break;
+            metrics.modes(&commands);
+            for (l, r) in links.iter_mut().zip(&robots) {
+                let st = r.status.lock().map(|s| s.neighbours.clone()).unwrap_or_default();
+                *l = st.iter().filter_map(|id| index.get(id).copied()).collect();
+            }
         }
-        for (c, r) in commands.iter_mut().zip(&robots) {
-            let st = r.status.lock().map(|s| s.clone()).unwrap_or_default();
-            *c = Command {
-                v_mps: st.command.0,
-                w_radps: st.command.1,
-                mode: st.mode.unwrap_or(Mode::Hold),
-            };
-        }
-        metrics.modes(&commands);
-        for (l, r) in links.iter_mut().zip(&robots) {
-            let st = r.status.lock().map(|s| s.neighbours.clone()).unwrap_or_default();
-            *l = st.iter().filter_map(|id| index.get(id).copied()).collect();
-        }
-        if let Err(e) = observer.on_tick(&TickView {
+        let view = TickView {
             step: k,
             t_s,
             ids: &ids,
@@ -324,7 +305,15 @@ pub async fn run_on_mesh(
             formation_error_m: formation_error,
             heading_spread_rad: spread,
             min_separation_m: metrics.closest_now_m(),
-        }) {
+        };
+        if k == ticks {
+            if let Err(e) = observer.on_finish(&view) {
+                result = Err(e);
+            }
+            final_poses = Some(poses.clone());
+            break;
+        }
+        if let Err(e) = observer.on_tick(&view) {
             result = Err(e);
             break 'run;
         }

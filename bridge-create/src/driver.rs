@@ -9,7 +9,7 @@ use crate::odometry::Model;
 use crate::oi::command;
 use crate::oi::packet::{Sensors, id};
 use crate::oi::stream::{StreamCounters, StreamParser};
-use mesh_node::control::{DriveLimits, WheelSpeeds};
+use mesh_law::{DriveLimits, WheelSpeeds};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};

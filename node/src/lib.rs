@@ -12,7 +12,6 @@
 pub mod base;
 pub mod clock;
 pub mod config;
-pub mod control;
 pub mod controller;
 pub mod fleet;
 pub mod id;
@@ -25,6 +24,10 @@ pub mod process;
 pub mod runtime;
 pub mod spatial;
 pub mod wire;
+
+/// The control law, from its own crate ([`mesh_law`]), so a robot bridge can use its
+/// wheel saturation without the mesh.
+pub use mesh_law as control;
 
 pub use control::{Command, Gains, Mode, Objective, Pose};
 pub use controller::Controller;

@@ -69,7 +69,7 @@ pub fn saturate(command: Command, drive: &DriveLimits) -> Command {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::control::types::Mode;
+    use crate::types::Mode;
 
     #[test]
     fn within_limits_is_exact() {

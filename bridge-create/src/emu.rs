@@ -36,6 +36,7 @@ pub struct Emulator {
     stream: Option<Vec<u8>>,
     stream_paused: bool,
     since_frame_s: f64,
+    drive_commands: u64,
 }
 
 fn data_len(op: u8, rest: &[u8]) -> Option<usize> {
@@ -66,6 +67,7 @@ impl Emulator {
             stream: None,
             stream_paused: false,
             since_frame_s: 0.0,
+            drive_commands: 0,
         }
     }
 
@@ -77,6 +79,11 @@ impl Emulator {
     /// The wheel speeds being driven, mm/s: (left, right).
     pub fn wheels_mm_s(&self) -> (i16, i16) {
         self.wheels_mm_s
+    }
+
+    /// Drive and Drive Direct commands received so far, in any mode.
+    pub fn drive_commands(&self) -> u64 {
+        self.drive_commands
     }
 
     fn drives(&self) -> bool {
@@ -107,6 +114,9 @@ impl Emulator {
 
     fn execute(&mut self, cmd: &[u8], out: &mut Vec<u8>) {
         let i16_at = |i: usize| i16::from_be_bytes([cmd[i], cmd[i + 1]]);
+        if matches!(cmd[0], opcode::DRIVE | opcode::DRIVE_DIRECT) {
+            self.drive_commands += 1;
+        }
         match cmd[0] {
             opcode::START => self.mode = OiMode::Passive,
             opcode::SAFE if self.mode != OiMode::Off => self.mode = OiMode::Safe,

@@ -16,6 +16,7 @@
 //! come (the bridge issue): reconnecting after a serial error, `create-ctl`, and the node
 //! on a Create.
 
+pub mod battery;
 pub mod driver;
 pub mod emu;
 pub mod odometry;

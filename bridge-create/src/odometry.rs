@@ -78,6 +78,22 @@ pub struct Odometry {
 }
 
 impl Odometry {
+    /// Takes one stream frame of `model`: distance and angle on a Create 1, encoder
+    /// counts on a Create 2. A frame without them changes nothing.
+    pub fn update(&mut self, model: Model, s: &crate::oi::packet::Sensors) {
+        match (model, s.distance_mm, s.angle_deg, s.encoders) {
+            (Model::Create1, Some(d), Some(a), _) => self.create1(d, a),
+            (Model::Create2, _, _, [Some(l), Some(r)]) => self.create2(l, r),
+            _ => {}
+        }
+    }
+
+    /// Forgets the last encoder reading, so the next one only sets the reference: after
+    /// a reconnect the robot may have restarted its counters.
+    pub fn resync(&mut self) {
+        self.last_encoders = None;
+    }
+
     /// Create 1: distance (mm) and angle (degrees) since the last read.
     pub fn create1(&mut self, distance_mm: i16, angle_deg: i16) {
         self.pose

@@ -97,9 +97,18 @@ mod tests {
             ..Sensors::default()
         };
         let b = Battery::from_sensors(&s).unwrap();
-        assert_eq!((b.voltage_v, b.current_a, b.charging), (14.8, -0.45, ChargingState::NotCharging));
+        assert_eq!(
+            (b.voltage_v, b.current_a, b.charging),
+            (14.8, -0.45, ChargingState::NotCharging)
+        );
         assert_eq!(b.fraction(), Some(0.5));
-        assert_eq!(Battery::from_sensors(&Sensors { capacity_mah: None, ..s }), None);
+        assert_eq!(
+            Battery::from_sensors(&Sensors {
+                capacity_mah: None,
+                ..s
+            }),
+            None
+        );
         assert_eq!(Battery { capacity_ah: 0.0, ..b }.fraction(), None);
     }
 }

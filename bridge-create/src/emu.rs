@@ -165,7 +165,7 @@ impl Emulator {
         }
     }
 
-    /// The bytes of packet or group `pid` now (reading 19 or 20 resets its counter).
+    /// The bytes of packet or group `pid` now (reading 19 or 20 takes what it reports off its counter).
     pub fn packet(&mut self, pid: u8) -> Vec<u8> {
         let Some(members) = packet::members(pid) else {
             return Vec::new();
@@ -181,13 +181,14 @@ impl Emulator {
                 id::BUMPS_WHEEL_DROPS => vec![self.bumps_wheel_drops],
                 9..=12 => vec![u8::from(self.cliffs[usize::from(m - 9)])],
                 id::DISTANCE => {
+                    // The counter keeps what it could not report, as an integer count would.
                     let mm = (self.since_read.0 * 1000.0).round() as i64;
-                    self.since_read.0 = 0.0;
+                    self.since_read.0 -= mm as f64 / 1000.0;
                     (mm.clamp(-32768, 32767) as i16).to_be_bytes().to_vec()
                 }
                 id::ANGLE => {
                     let deg = self.since_read.1.to_degrees().round() as i64;
-                    self.since_read.1 = 0.0;
+                    self.since_read.1 -= (deg as f64).to_radians();
                     (deg.clamp(-32768, 32767) as i16).to_be_bytes().to_vec()
                 }
                 id::VOLTAGE => be16(15_000),

@@ -21,3 +21,4 @@ pub mod driver;
 pub mod emu;
 pub mod odometry;
 pub mod oi;
+pub mod square;

@@ -4,7 +4,7 @@
 //! with optional faults to test a driver against: dropped bytes, corrupted checksums, a
 //! bumper pressed, going silent, and a disconnect (the pty goes away, as an unplugged
 //! USB cable's does, and with `--reconnect-after-s` a new one comes back). On exit it
-//! prints one JSON line: the body's true pose, the faults injected, and the times
+//! prints one JSON line: the OI mode, the wheel speeds, the body's true pose, the faults injected, and the times
 //! between drive commands (the host's control loop as the robot sees it).
 
 use anyhow::Context;
@@ -113,7 +113,11 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 fn summary(model: Model, emu: &Emulator, t: &Tally) -> String {
     let mut iv = t.command_intervals_ms.clone();
     iv.sort_by(f64::total_cmp);
-    let mean = if iv.is_empty() { 0.0 } else { iv.iter().sum::<f64>() / iv.len() as f64 };
+    let mean = if iv.is_empty() {
+        0.0
+    } else {
+        iv.iter().sum::<f64>() / iv.len() as f64
+    };
     let sd = if iv.len() < 2 {
         0.0
     } else {
@@ -121,7 +125,7 @@ fn summary(model: Model, emu: &Emulator, t: &Tally) -> String {
     };
     format!(
         concat!(
-            r#"{{"model":"{}","pose":{{"x_m":{:.6},"y_m":{:.6},"heading_rad":{:.6}}},"#,
+            r#"{{"model":"{}","mode":"{:?}","wheels_mm_s":[{},{}],"pose":{{"x_m":{:.6},"y_m":{:.6},"heading_rad":{:.6}}},"#,
             r#""drive_commands":{},"command_interval_ms":{{"mean":{:.3},"sd":{:.3},"p50":{:.3},"p99":{:.3},"max":{:.3}}},"#,
             r#""frames_sent":{},"frames_corrupted":{},"bytes_dropped":{},"disconnects":{}}}"#
         ),
@@ -129,6 +133,9 @@ fn summary(model: Model, emu: &Emulator, t: &Tally) -> String {
             Model::Create1 => "create1",
             Model::Create2 => "create2",
         },
+        emu.mode(),
+        emu.wheels_mm_s().0,
+        emu.wheels_mm_s().1,
         emu.pose.0,
         emu.pose.1,
         emu.pose.2,
@@ -171,7 +178,9 @@ fn main() -> anyhow::Result<()> {
     while !quit.load(Ordering::SeqCst) {
         let elapsed_s = start.elapsed().as_secs_f64();
         let unplugged = cli.disconnect_after_s.is_some_and(|d| elapsed_s >= d)
-            && cli.reconnect_after_s.is_none_or(|r| elapsed_s < cli.disconnect_after_s.unwrap_or(0.0) + r);
+            && cli
+                .reconnect_after_s
+                .is_none_or(|r| elapsed_s < cli.disconnect_after_s.unwrap_or(0.0) + r);
         match (&pty, unplugged) {
             (Some(_), true) => {
                 pty = None;
@@ -197,7 +206,9 @@ fn main() -> anyhow::Result<()> {
                         if emu.drive_commands() > before {
                             let now = Instant::now();
                             if let Some(t) = tally.last_command.replace(now) {
-                                tally.command_intervals_ms.push(now.duration_since(t).as_secs_f64() * 1e3);
+                                tally
+                                    .command_intervals_ms
+                                    .push(now.duration_since(t).as_secs_f64() * 1e3);
                             }
                         }
                     }

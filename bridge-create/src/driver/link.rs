@@ -82,7 +82,9 @@ fn connection(config: &DriverConfig, shared: &Mutex<Shared>, running: &AtomicBoo
             return "shut down".into();
         }
         sh.writer = Some(port);
-        let stream = command::stream(&config.stream_packets()).map(|b| b.0).unwrap_or_default();
+        let stream = command::stream(&config.stream_packets())
+            .map(|b| b.0)
+            .unwrap_or_default();
         for bytes in [command::start().0, command::safe().0, stream] {
             if !sh.write(&bytes) {
                 return sh.link_error.clone().unwrap_or_default();

@@ -69,13 +69,24 @@ impl OdomPose {
     }
 }
 
+/// The most a wheel can travel between two frames, m: 500 mm/s for 200 ms (13 frames
+/// lost in a row). A frame saying more is a damaged frame whose checksum happened to
+/// pass (an 8-bit sum lets 1 in 256 through); it is counted and not integrated.
+pub const MAX_WHEEL_STEP_M: f64 = 0.1;
+
 /// Odometry state for one robot.
 #[derive(Debug, Clone, Default)]
 pub struct Odometry {
     /// The integrated pose.
     pub pose: OdomPose,
+    /// Frames refused for a step no wheel can make.
+    pub implausible_frames: u64,
     last_encoders: Option<(u16, u16)>,
+    refused_in_a_row: u32,
 }
+
+/// Encoder readings refused in a row before the newest becomes the reference.
+pub const IMPLAUSIBLE_IN_A_ROW: u32 = 3;
 
 impl Odometry {
     /// Takes one stream frame of `model`: distance and angle on a Create 1, encoder
@@ -92,24 +103,53 @@ impl Odometry {
     /// a reconnect the robot may have restarted its counters.
     pub fn resync(&mut self) {
         self.last_encoders = None;
+        self.refused_in_a_row = 0;
+    }
+
+    /// Integrates a step of the wheels' centre and a turn, unless a wheel would have
+    /// moved more than [`MAX_WHEEL_STEP_M`].
+    fn step(&mut self, distance_m: f64, turn_rad: f64, wheel_base_m: f64) -> bool {
+        let wheel_m = distance_m.abs() + 0.5 * wheel_base_m * turn_rad.abs();
+        if wheel_m > MAX_WHEEL_STEP_M {
+            self.implausible_frames += 1;
+            return false;
+        }
+        self.pose.advance(distance_m, turn_rad);
+        true
     }
 
     /// Create 1: distance (mm) and angle (degrees) since the last read.
     pub fn create1(&mut self, distance_mm: i16, angle_deg: i16) {
-        self.pose
-            .advance(f64::from(distance_mm) / 1000.0, f64::from(angle_deg).to_radians());
+        self.step(
+            f64::from(distance_mm) / 1000.0,
+            f64::from(angle_deg).to_radians(),
+            Model::Create1.wheel_base_m(),
+        );
     }
 
     /// Create 2: the current left and right encoder counts. The first reading only sets
-    /// the reference.
+    /// the reference. A reading no wheel can have reached is refused and the reference
+    /// kept, so the next good reading loses no motion; after
+    /// [`IMPLAUSIBLE_IN_A_ROW`] refusals in a row the newest reading becomes the
+    /// reference (the robot's counters really moved on, e.g. after a long gap).
     pub fn create2(&mut self, left: u16, right: u16) {
-        if let Some((l0, r0)) = self.last_encoders {
-            let dl = f64::from(wrapping_delta(l0, left)) * metres_per_count();
-            let dr = f64::from(wrapping_delta(r0, right)) * metres_per_count();
-            self.pose
-                .advance(0.5 * (dl + dr), (dr - dl) / Model::Create2.wheel_base_m());
+        let Some((l0, r0)) = self.last_encoders else {
+            self.last_encoders = Some((left, right));
+            return;
+        };
+        let dl = f64::from(wrapping_delta(l0, left)) * metres_per_count();
+        let dr = f64::from(wrapping_delta(r0, right)) * metres_per_count();
+        let base = Model::Create2.wheel_base_m();
+        if self.step(0.5 * (dl + dr), (dr - dl) / base, base) {
+            self.refused_in_a_row = 0;
+            self.last_encoders = Some((left, right));
+        } else {
+            self.refused_in_a_row += 1;
+            if self.refused_in_a_row >= IMPLAUSIBLE_IN_A_ROW {
+                self.refused_in_a_row = 0;
+                self.last_encoders = Some((left, right));
+            }
         }
-        self.last_encoders = Some((left, right));
     }
 }
 
@@ -127,31 +167,71 @@ mod tests {
     #[test]
     fn create2_straight_and_turn() {
         let mut o = Odometry::default();
-        o.create2(65_000, 65_000);
-        let counts = (1.0 / metres_per_count()).round() as u16; // about 1 m
-        o.create2(65_000u16.wrapping_add(counts), 65_000u16.wrapping_add(counts));
+        // About 1 m straight in 100 frames, across the 16-bit rollover.
+        let step = (0.01 / metres_per_count()).round() as u16;
+        let (mut l, mut r) = (65_000u16, 65_000u16);
+        o.create2(l, r);
+        for _ in 0..100 {
+            (l, r) = (l.wrapping_add(step), r.wrapping_add(step));
+            o.create2(l, r);
+        }
+        let expected_m = 100.0 * f64::from(step) * metres_per_count();
         assert!(
-            (o.pose.x_m - 1.0).abs() < 0.01 && o.pose.y_m.abs() < 1e-9,
+            (o.pose.x_m - expected_m).abs() < 1e-9 && (expected_m - 1.0).abs() < 0.03 && o.pose.y_m.abs() < 1e-9,
             "{:?}",
             o.pose
         );
-        // Wheels opposite: turning in place counter-clockwise.
-        let quarter = (std::f64::consts::FRAC_PI_4 * Model::Create2.wheel_base_m() / metres_per_count()).round() as u16;
-        let (l, r) = o.last_encoders.unwrap();
-        o.create2(l.wrapping_sub(quarter), r.wrapping_add(quarter));
+        // Wheels opposite: turning in place counter-clockwise, a quarter turn in 10 frames.
+        let tenth =
+            (0.1 * std::f64::consts::FRAC_PI_4 * Model::Create2.wheel_base_m() / metres_per_count()).round() as u16;
+        for _ in 0..10 {
+            (l, r) = (l.wrapping_sub(tenth), r.wrapping_add(tenth));
+            o.create2(l, r);
+        }
         assert!(
-            (o.pose.theta_rad - std::f64::consts::FRAC_PI_2).abs() < 0.01,
+            (o.pose.theta_rad - std::f64::consts::FRAC_PI_2).abs() < 0.03, // whole counts
             "{:?}",
             o.pose
         );
+        assert_eq!(o.implausible_frames, 0);
+    }
+
+    #[test]
+    fn impossible_steps_are_refused_and_counted() {
+        let mut o = Odometry::default();
+        o.create2(1000, 1000);
+        o.create2(30_000, 30_000); // 13 m in one frame: a damaged frame
+        o.create2(1010, 1010);
+        assert_eq!(o.implausible_frames, 1);
+        assert!(
+            (o.pose.x_m - 10.0 * metres_per_count()).abs() < 1e-12,
+            "no motion lost: {:?}",
+            o.pose
+        );
+        // The counters really moved on: after three refusals the newest is the reference.
+        for k in 0..3 {
+            o.create2(40_000 + k, 40_000 + k);
+        }
+        o.create2(40_012, 40_012);
+        assert_eq!(o.implausible_frames, 4);
+        assert!((o.pose.x_m - 20.0 * metres_per_count()).abs() < 1e-12, "{:?}", o.pose);
+        o.create1(2_000, 0);
+        o.create1(0, 90);
+        assert_eq!(o.implausible_frames, 6, "2 m or 90 deg in 15 ms cannot be");
     }
 
     #[test]
     fn create1_distance_and_angle() {
         let mut o = Odometry::default();
-        o.create1(500, 0);
-        o.create1(0, 90);
-        o.create1(500, 0);
+        for _ in 0..10 {
+            o.create1(50, 0);
+        }
+        for _ in 0..9 {
+            o.create1(0, 10);
+        }
+        for _ in 0..10 {
+            o.create1(50, 0);
+        }
         assert!(
             (o.pose.x_m - 0.5).abs() < 1e-9 && (o.pose.y_m - 0.5).abs() < 1e-9,
             "{:?}",

@@ -230,10 +230,11 @@ fn a_silent_robot_is_stopped_and_the_driver_keeps_trying() {
     assert_eq!(end["wheels_mm_s"], serde_json::json!([0, 0]), "{end}");
 }
 
-/// Drives a 1 m square with `create-ctl square` and returns how far the emulated body
-/// ends from where it started (m, rad) and how far odometry is from the body (m).
-fn square(model: &str) -> (f64, f64, f64) {
-    let emu = Emu::start(&["--model", model]);
+/// Drives a 1 m square with `create-ctl square` on an emulator started with `faults`
+/// and returns how far the emulated body ends from where it started (m, rad), how far
+/// odometry is from the body (m), and create-ctl's stream line.
+fn square(model: &str, faults: &[&str]) -> (f64, f64, f64, String) {
+    let emu = Emu::start(&[&["--model", model], faults].concat());
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_create-ctl"))
         .args(["--port", &emu.path, "--model", model, "square", "--side-m", "1"])
         .args(["--speed-mps", "0.4", "--turn-radps", "2"])
@@ -243,6 +244,7 @@ fn square(model: &str) -> (f64, f64, f64) {
     assert!(out.status.success(), "{text}{}", String::from_utf8_lossy(&out.stderr));
     let line = text.lines().find(|l| l.starts_with("square done")).unwrap();
     let nums: Vec<f64> = line.split_whitespace().filter_map(|w| w.parse().ok()).collect();
+    let stream = text.lines().find(|l| l.starts_with("stream")).unwrap().to_owned();
     let end = emu.finish();
     let p = &end["pose"];
     let (x, y, th) = (
@@ -253,11 +255,11 @@ fn square(model: &str) -> (f64, f64, f64) {
     let heading_err = (th + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     let odometry_err = (nums[0] - x).hypot(nums[1] - y);
     eprintln!(
-        "{model} square: body ends {:.4} m, {:.3} deg from the start; odometry {odometry_err:.4} m off the body; {end}",
+        "{model} square {faults:?}: body ends {:.4} m, {:.3} deg from the start; odometry {odometry_err:.4} m off the body; {stream}; {end}",
         x.hypot(y),
         heading_err.to_degrees()
     );
-    (x.hypot(y), heading_err, odometry_err)
+    (x.hypot(y), heading_err, odometry_err, stream)
 }
 
 /// The bound on the square: 2 cm and 2° from the start. The emulated wheels do not slip,
@@ -268,7 +270,7 @@ const SQUARE_END_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
 
 #[test]
 fn a_create2_drives_a_1_m_square_by_encoder_odometry_and_ends_at_the_start() {
-    let (end_m, end_rad, odo_m) = square("create2");
+    let (end_m, end_rad, odo_m, _) = square("create2", &[]);
     assert!(
         end_m < SQUARE_END_M && end_rad.abs() < SQUARE_END_RAD,
         "{end_m} m, {end_rad} rad"
@@ -278,7 +280,37 @@ fn a_create2_drives_a_1_m_square_by_encoder_odometry_and_ends_at_the_start() {
 
 #[test]
 fn a_create1_drives_a_1_m_square_by_distance_and_angle_and_ends_at_the_start() {
-    let (end_m, end_rad, odo_m) = square("create1");
+    let (end_m, end_rad, odo_m, _) = square("create1", &[]);
+    assert!(
+        end_m < SQUARE_END_M && end_rad.abs() < SQUARE_END_RAD,
+        "{end_m} m, {end_rad} rad"
+    );
+    assert!(odo_m < 0.01, "odometry {odo_m} m off the body");
+}
+
+#[test]
+fn under_corrupted_and_dropped_bytes_the_square_still_ends_at_the_start() {
+    // Encoder counts are absolute, so a lost frame loses no motion on a Create 2.
+    let faults = [
+        "--corrupt-checksum-probability",
+        "0.05",
+        "--drop-byte-probability",
+        "0.001",
+        "--seed",
+        "7",
+    ];
+    let (end_m, end_rad, odo_m, stream) = square("create2", &faults);
+    let count = |what: &str| -> u64 {
+        let at = stream.find(what).unwrap();
+        stream[..at]
+            .split_whitespace()
+            .last()
+            .unwrap()
+            .trim_end_matches(',')
+            .parse()
+            .unwrap()
+    };
+    assert!(count("checksum failures") > 0 && count("resyncs") > 0, "{stream}");
     assert!(
         end_m < SQUARE_END_M && end_rad.abs() < SQUARE_END_RAD,
         "{end_m} m, {end_rad} rad"

@@ -31,8 +31,11 @@ pub struct RobotConfig {
     pub drive: DriveLimits,
     /// The zenoh session.
     pub mesh: MeshConfig,
-    /// Start pose of the simulated base (`--base sim`).
-    pub sim: SimConfig,
+    /// Where the robot starts: the simulated base's pose, or the Create's odometry
+    /// origin.
+    pub start: StartConfig,
+    /// The iRobot Create (`--base create`).
+    pub create: CreateConfig,
 }
 
 /// `[mesh]`.
@@ -68,16 +71,60 @@ impl Default for MeshConfig {
     }
 }
 
-/// `[sim]`: where the simulated base starts.
+/// `[start]`: where the robot starts, in the fleet's world frame. The simulated base
+/// starts there; a Create's odometry takes it as the pose where the driver connected.
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(default, deny_unknown_fields)]
-pub struct SimConfig {
+pub struct StartConfig {
     /// Start x, m. Default 0.
     pub x_m: f64,
     /// Start y, m. Default 0.
     pub y_m: f64,
     /// Start heading, degrees. Default 0.
     pub heading_deg: f64,
+}
+
+/// Which Create.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum CreateModel {
+    /// iRobot Create (57600 baud, wheel base 0.258 m, distance/angle odometry).
+    Create1,
+    /// iRobot Create 2 (115200 baud, wheel base 0.235 m, encoder odometry).
+    #[default]
+    Create2,
+}
+
+impl CreateModel {
+    /// The bridge's model.
+    pub fn model(self) -> bridge_create::odometry::Model {
+        match self {
+            Self::Create1 => bridge_create::odometry::Model::Create1,
+            Self::Create2 => bridge_create::odometry::Model::Create2,
+        }
+    }
+}
+
+/// `[create]`: the iRobot Create on a serial port; `--port` and `--model` replace them.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CreateConfig {
+    /// Serial port. Default none: `--port` must say.
+    pub port: Option<String>,
+    /// Which robot. Default `create2`.
+    pub model: CreateModel,
+    /// Wheels stop when no command came for this long, ms. Default 200.
+    pub watchdog_ms: u64,
+}
+
+impl Default for CreateConfig {
+    fn default() -> Self {
+        Self {
+            port: None,
+            model: CreateModel::default(),
+            watchdog_ms: 200,
+        }
+    }
 }
 
 /// A configuration error naming the field.
@@ -163,6 +210,28 @@ impl RobotConfig {
         positive("external_pose_timeout_s", self.external_pose_timeout_s.unwrap_or(0.5))
     }
 
+    /// The driver configuration, with `--port` and `--model` from the command line
+    /// replacing the file's; validated (a port is required; the watchdog must be
+    /// within 20..=1000 ms).
+    pub fn create_driver(
+        &self,
+        port: Option<&str>,
+        model: Option<CreateModel>,
+    ) -> Result<bridge_create::driver::DriverConfig, ConfigError> {
+        let port = port
+            .or(self.create.port.as_deref())
+            .ok_or_else(|| invalid("create.port", "a serial port is needed for --base create (or --port)"))?;
+        if !(20..=1000).contains(&self.create.watchdog_ms) {
+            return Err(invalid(
+                "create.watchdog_ms",
+                format!("must be within 20..=1000, got {}", self.create.watchdog_ms),
+            ));
+        }
+        let mut driver = bridge_create::driver::DriverConfig::new(port, model.unwrap_or(self.create.model).model());
+        driver.watchdog = std::time::Duration::from_millis(self.create.watchdog_ms);
+        Ok(driver)
+    }
+
     /// The mesh settings, with endpoints given on the command line added.
     pub fn mesh_settings(&self, listen: &[String], connect: &[String]) -> Result<MeshSettings, ConfigError> {
         if self.mesh.lease_ms == 0 {
@@ -204,6 +273,23 @@ mod tests {
         assert!(c.controller().unwrap_err().to_string().starts_with("control_period_s:"));
         let c: RobotConfig = toml::from_str("[gains]\nk_x = 0").unwrap();
         assert!(c.controller().unwrap_err().to_string().starts_with("gains.k_x:"));
+        let c: RobotConfig = toml::from_str("[create]\nwatchdog_ms = 5000").unwrap();
+        assert!(
+            c.create_driver(Some("/dev/x"), None)
+                .unwrap_err()
+                .to_string()
+                .starts_with("create.watchdog_ms:")
+        );
+        assert!(
+            c.create_driver(None, None)
+                .unwrap_err()
+                .to_string()
+                .starts_with("create.port:")
+        );
+        let e = toml::from_str::<RobotConfig>("[create]\nmodel = \"roomba\"")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("create1"), "{e}");
         let c: RobotConfig = toml::from_str("[mesh]\nlisten = [\"bogus\"]").unwrap();
         assert!(c.mesh_settings(&[], &[]).unwrap_err().to_string().starts_with("mesh:"));
     }

@@ -6,13 +6,16 @@
 //! every tool reports ([`metrics`]), and the uniform grid used to find nearby robots
 //! ([`spatial`]).
 //!
-//! It must not know about the simulator, the viewer or any particular robot base: those
-//! feed it poses and neighbour states and take its commands.
+//! It must not know about the simulator or the viewer: those feed it poses and neighbour
+//! states and take its commands. Its robot bases are a simulated unicycle
+//! ([`base::SimBase`]) and the iRobot Create ([`create_base::CreateBase`], over the
+//! `bridge-create` driver).
 
 pub mod base;
 pub mod clock;
 pub mod config;
 pub mod controller;
+pub mod create_base;
 pub mod fleet;
 pub mod id;
 pub mod inbox;

@@ -1,13 +1,16 @@
 //! `mesh-node`: one robot on the mesh, and the operator commands that need no server.
 
 use anyhow::{Context, bail};
+use bridge_create::driver::MAX_WHEEL_SPEED_MPS;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use mesh_node::RobotId;
+use mesh_node::base::Base;
 use mesh_node::base::SimBase;
 use mesh_node::clock::MonotonicClock;
-use mesh_node::config::RobotConfig;
-use mesh_node::control::{Objective, Pose};
+use mesh_node::config::{CreateModel, RobotConfig};
+use mesh_node::control::{DriveLimits, Objective, Pose};
 use mesh_node::controller::Formation;
+use mesh_node::create_base::CreateBase;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::process::{init_logging, shutdown_signal};
@@ -47,6 +50,8 @@ struct MeshArgs {
 enum BaseKind {
     /// A simulated unicycle in this process.
     Sim,
+    /// An iRobot Create on a serial port (--port, --model).
+    Create,
 }
 
 #[derive(Subcommand)]
@@ -64,13 +69,19 @@ enum Cmd {
         /// The robot base.
         #[arg(long, value_enum, default_value = "sim")]
         base: BaseKind,
-        /// Start x of the simulated base, m (replaces [sim] x_m).
+        /// Serial port of the Create, e.g. /dev/ttyUSB0 (replaces [create] port).
+        #[arg(long)]
+        port: Option<String>,
+        /// Which Create (replaces [create] model).
+        #[arg(long, value_enum)]
+        model: Option<CreateModel>,
+        /// Start x, m: the sim base's, or the Create's odometry origin (replaces [start] x_m).
         #[arg(long, allow_hyphen_values = true)]
         x_m: Option<f64>,
-        /// Start y of the simulated base, m (replaces [sim] y_m).
+        /// Start y, m (replaces [start] y_m).
         #[arg(long, allow_hyphen_values = true)]
         y_m: Option<f64>,
-        /// Start heading of the simulated base, degrees (replaces [sim] heading_deg).
+        /// Start heading, degrees (replaces [start] heading_deg).
         #[arg(long, allow_hyphen_values = true)]
         heading_deg: Option<f64>,
     },
@@ -145,12 +156,27 @@ fn operator_settings(mesh: &MeshArgs) -> MeshSettings {
     }
 }
 
-async fn run_robot(
+/// What `run` was asked for.
+struct RunArgs {
     mesh: MeshArgs,
     id: Option<String>,
     config: Option<PathBuf>,
+    base: BaseKind,
+    port: Option<String>,
+    model: Option<CreateModel>,
     start: (Option<f64>, Option<f64>, Option<f64>),
-) -> anyhow::Result<()> {
+}
+
+async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
+    let RunArgs {
+        mesh,
+        id,
+        config,
+        base,
+        port,
+        model,
+        start,
+    } = args;
     let cfg = match &config {
         Some(path) => RobotConfig::load(path)?,
         None => RobotConfig::default(),
@@ -170,15 +196,43 @@ async fn run_robot(
         external_pose_timeout_s: cfg.external_pose_timeout_s()?,
         ..NodeOptions::new(fleet, id)
     };
-    let x = start.0.unwrap_or(cfg.sim.x_m);
-    let y = start.1.unwrap_or(cfg.sim.y_m);
-    let heading = start.2.unwrap_or(cfg.sim.heading_deg);
+    let x = start.0.unwrap_or(cfg.start.x_m);
+    let y = start.1.unwrap_or(cfg.start.y_m);
+    let heading = start.2.unwrap_or(cfg.start.heading_deg);
     if !(x.is_finite() && y.is_finite() && heading.is_finite()) {
         bail!("the start pose must be finite, got ({x}, {y}, {heading} deg)");
     }
+    let start = Pose::new(x, y, heading.to_radians());
     let clock = MonotonicClock::new();
-    let base = SimBase::new(clock.clone(), Pose::new(x, y, heading.to_radians()));
-    let node = Node::start(options, &settings, base, clock).await?;
+    match base {
+        BaseKind::Sim => run_on(options, &settings, SimBase::new(clock.clone(), start), clock).await,
+        BaseKind::Create => {
+            let driver = cfg.create_driver(port.as_deref(), model)?;
+            // The law plans with the robot's real wheel base, and never past its wheels.
+            let mut options = options;
+            options.controller.drive = DriveLimits {
+                wheel_base_m: driver.model.wheel_base_m(),
+                max_wheel_speed_mps: options.controller.drive.max_wheel_speed_mps.min(MAX_WHEEL_SPEED_MPS),
+            };
+            let port = driver.port.clone();
+            // The driver blocks while it connects; it retries for its connect timeout.
+            let base = tokio::task::spawn_blocking(move || CreateBase::connect(driver, start)).await??;
+            tracing::info!(%port, "connected to the Create");
+            run_on(options, &settings, base, clock).await
+        }
+    }
+}
+
+/// Runs the node on `base` until Ctrl-C or SIGTERM; the base is dropped on the way out
+/// (a Create is then stopped and left in Passive).
+async fn run_on<B: Base + 'static>(
+    options: NodeOptions,
+    settings: &MeshSettings,
+    base: B,
+    clock: MonotonicClock,
+) -> anyhow::Result<()> {
+    let (id, fleet) = (options.id, options.fleet);
+    let node = Node::start(options, settings, base, clock).await?;
     tracing::info!(robot = %id, fleet = %fleet, "running");
     node.run_until(shutdown_signal()).await?;
     tracing::info!(robot = %id, "stopped and left the mesh");
@@ -319,11 +373,24 @@ async fn main() -> anyhow::Result<()> {
             mesh,
             id,
             config,
-            base: BaseKind::Sim,
+            base,
+            port,
+            model,
             x_m,
             y_m,
             heading_deg,
-        } => run_robot(mesh, id, config, (x_m, y_m, heading_deg)).await,
+        } => {
+            run_robot(RunArgs {
+                mesh,
+                id,
+                config,
+                base,
+                port,
+                model,
+                start: (x_m, y_m, heading_deg),
+            })
+            .await
+        }
         Cmd::Formation { file, mesh, for_s } => {
             let fleet = fleet(&mesh, None)?;
             let f = load_formation(&file)?;

@@ -107,10 +107,18 @@ pub struct Child {
 impl Child {
     /// Starts a workspace binary with `args`, stderr to `log`, stdout discarded.
     pub fn spawn(name: &str, args: &[String], log: PathBuf) -> Self {
-        let err = std::fs::File::create(&log).unwrap_or_else(|e| panic!("cannot create {}: {e}", log.display()));
+        Self::spawn_to(name, args, log, None)
+    }
+
+    /// As [`Child::spawn`], with stdout to the file `out` if given.
+    pub fn spawn_to(name: &str, args: &[String], log: PathBuf, out: Option<&Path>) -> Self {
+        let create =
+            |p: &Path| std::fs::File::create(p).unwrap_or_else(|e| panic!("cannot create {}: {e}", p.display()));
+        let err = create(&log);
+        let stdout = out.map_or_else(std::process::Stdio::null, |p| create(p).into());
         let child = Command::new(binary(name))
             .args(args)
-            .stdout(std::process::Stdio::null())
+            .stdout(stdout)
             .stderr(err)
             .spawn()
             .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));

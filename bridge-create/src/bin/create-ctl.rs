@@ -95,8 +95,8 @@ fn print_status(s: &DriverStatus) {
         s.odometry.theta_rad.to_degrees()
     );
     println!(
-        "stream     {} frames, {} checksum failures, {} resyncs, {} reconnects",
-        s.counters.frames, s.counters.checksum_failures, s.counters.resyncs, s.reconnects
+        "stream     {} frames, {} checksum failures, {} resyncs, {} implausible, {} reconnects",
+        s.counters.frames, s.counters.checksum_failures, s.counters.resyncs, s.implausible_frames, s.reconnects
     );
 }
 
@@ -174,6 +174,7 @@ fn main() -> anyhow::Result<()> {
             // Generous: four sides at a tenth of the top speed, plus the turns.
             let limit = Duration::from_secs_f64(40.0 * side_m / speed_mps + 60.0);
             let r = drive_loop(&driver, &quit, limit, |d| pilot.step(d.odometry()));
+            print_status(&driver.status());
             let o = driver.odometry();
             println!(
                 "square done: odometry ends at x {:.4} m, y {:.4} m, heading {:.2} deg",

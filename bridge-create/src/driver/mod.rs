@@ -125,6 +125,9 @@ pub struct DriverStatus {
     pub battery: Option<Battery>,
     /// The odometry pose, in the frame where the driver connected.
     pub odometry: OdomPose,
+    /// Frames whose odometry step no wheel can make (damaged frames that passed the
+    /// checksum), refused.
+    pub implausible_frames: u64,
 }
 
 #[derive(Default)]
@@ -306,6 +309,7 @@ impl Driver {
             mode: sh.latest.and_then(|s| s.oi_mode),
             battery: sh.latest.as_ref().and_then(Battery::from_sensors),
             odometry: sh.odometry.pose,
+            implausible_frames: sh.odometry.implausible_frames,
         }
     }
 

@@ -1,20 +1,24 @@
 //! # bridge-create: iRobot Create robots over the Open Interface
 //!
 //! This crate owns everything between a `mesh-node` and an iRobot Create 1 or 2 on a
-//! serial cable. It must not know about zenoh or the control law beyond the wheel-speed
-//! conversion it will reuse from `mesh-node`.
+//! serial cable. It knows nothing of zenoh or the mesh; of the control law it uses only
+//! the curvature-preserving wheel saturation (`mesh-law`).
 //!
-//! Built so far: [`oi`], the pure Open Interface codec (commands to bytes, the sensor
-//! packets and their sizes, and a stream-frame parser that says `Incomplete` or
-//! `Invalid` and resynchronises on the next header), and [`odometry`] for both models
-//! (Create 1 from distance and angle, Create 2 from wrapping encoder counts), and
-//! [`emu`], the robot's byte-level behaviour as a pure state machine, which the
-//! `create-emu` binary serves on a pseudo-terminal (it prints the pty's path; faults:
-//! dropped bytes, corrupted checksums, going silent), and [`driver`], the robot on a
-//! real serial port (OI start, stream, `(v, w)` to wheel speeds with curvature-keeping
-//! saturation, a watchdog, stop on bump / wheel drop / cliff, a safe shutdown). Still to
-//! come (the bridge issue): reconnecting after a serial error, `create-ctl`, and the node
-//! on a Create.
+//! - [`oi`]: the pure Open Interface codec: commands to bytes, the sensor packets and
+//!   their sizes, and a stream-frame parser that says `Incomplete` or `Invalid` and
+//!   resynchronises on the next header.
+//! - [`odometry`]: both models (Create 1 from distance and angle, Create 2 from wrapping
+//!   encoder counts), refusing steps no wheel can make; [`battery`]: packets 21-26 in SI
+//!   units.
+//! - [`driver`]: the robot on a real serial port: OI start, a 15 ms stream, `(v, w)` to
+//!   wheel speeds, a watchdog, stop on bump / wheel drop / cliff, reconnecting after a
+//!   serial error, an unplug or silence, and a safe shutdown.
+//! - [`square`]: a square driven by odometry, the classic odometry check.
+//! - [`emu`]: the robot's byte-level behaviour as a pure state machine.
+//!
+//! Binaries: `create-ctl` (a person at a robot: `info`, `drive`, `square`, `stop`) and
+//! `create-emu` (the emulator served on a pseudo-terminal, with faults). `mesh-node run
+//! --base create` runs a node on the driver. `docs/hardware.md` is the user's guide.
 
 pub mod battery;
 pub mod driver;

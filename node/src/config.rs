@@ -266,6 +266,18 @@ mod tests {
     }
 
     #[test]
+    fn the_complete_example_in_the_docs_loads_and_validates() {
+        let doc = include_str!("../../docs/mesh-node.md");
+        let at = doc.find("### A complete example").unwrap();
+        let block = doc[at..].split("```toml").nth(1).unwrap().split("```").next().unwrap();
+        let c: RobotConfig = toml::from_str(block).unwrap();
+        c.controller().unwrap();
+        c.mesh_settings(&[], &[]).unwrap();
+        let d = c.create_driver(None, None).unwrap();
+        assert_eq!((d.port.as_str(), d.watchdog.as_millis()), ("/dev/ttyUSB0", 200));
+    }
+
+    #[test]
     fn bad_fields_are_named() {
         let e = toml::from_str::<RobotConfig>("speed = 1").unwrap_err().to_string();
         assert!(e.contains("speed"), "{e}");

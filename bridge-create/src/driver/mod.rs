@@ -1,6 +1,6 @@
 //! The driver: a Create on a real serial port.
 //!
-//! A link thread owns the connection ([`link`]): it opens the port, starts the OI (Start,
+//! A link thread owns the connection (module `link`): it opens the port, starts the OI (Start,
 //! Safe, a 15 ms stream of what the driver needs), reads frames into odometry, battery
 //! and hazard state, and when the port fails or the stream goes silent it stops the
 //! wheels (if the port still takes bytes) and reconnects, retrying until it is back.

@@ -1,11 +1,15 @@
 //! `robot.toml`: the configuration of one `mesh-node`, every field optional with a
 //! documented default, unknown fields refused, values validated on load with an error
 //! naming the field. The zenoh side can point at a zenoh JSON5 file, which is passed
-//! through as it is.
+//! through as it is; `[mesh.tls]` and `[mesh.acl]` add mutual TLS and access control.
 
+use crate::RobotId;
+use crate::access::AccessPolicy;
 use crate::control::{DriveLimits, Gains};
 use crate::controller::ControllerConfig;
+use crate::keys::Fleet;
 use crate::mesh::MeshSettings;
+use crate::tls::{TLS_PREFIX, TlsFile, TlsIdentity};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
@@ -55,6 +59,49 @@ pub struct MeshConfig {
     pub gossip_autoconnect: bool,
     /// Link lease, ms. Default 1000.
     pub lease_ms: u64,
+    /// `[mesh.tls]`: mutual TLS against the fleet CA. Default none: plain TCP.
+    pub tls: Option<TlsConfig>,
+    /// `[mesh.acl]`: who may do what, by certificate common name. Required with TLS.
+    pub acl: Option<AclConfig>,
+}
+
+/// `[mesh.tls]`: this robot's TLS identity, PEM files relative to the config file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TlsConfig {
+    /// The fleet CA's certificate.
+    pub ca_file: PathBuf,
+    /// This robot's certificate; its common name must be the robot's id.
+    pub cert_file: PathBuf,
+    /// This robot's private key.
+    pub key_file: PathBuf,
+}
+
+/// `[mesh.acl]`: certificate common names by role (`docs/security.md`).
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AclConfig {
+    /// The fleet's robots (common name = robot id); this robot among them. Required.
+    pub robots: Vec<String>,
+    /// Who may command formation, stop and resume. At least one.
+    pub operators: Vec<String>,
+    /// Who may only watch. Default none.
+    pub observers: Vec<String>,
+    /// Who may publish external poses (`pose_in`). Default none.
+    pub localisers: Vec<String>,
+}
+
+/// What the command line adds to `[mesh]`.
+#[derive(Debug, Clone, Default)]
+pub struct MeshOverrides {
+    /// `--listen`: added to `listen`.
+    pub listen: Vec<String>,
+    /// `--connect`: added to `connect`.
+    pub connect: Vec<String>,
+    /// `--no-multicast`: multicast scouting off whatever the file says.
+    pub no_multicast: bool,
+    /// `--tls-ca`, `--tls-cert`, `--tls-key`: replace `[mesh.tls]`.
+    pub tls: Option<TlsIdentity>,
 }
 
 impl Default for MeshConfig {
@@ -67,6 +114,8 @@ impl Default for MeshConfig {
             multicast_scouting: r.multicast_scouting,
             gossip_autoconnect: r.gossip_autoconnect,
             lease_ms: r.lease_ms,
+            tls: None,
+            acl: None,
         }
     }
 }
@@ -174,10 +223,20 @@ impl RobotConfig {
             source,
         })?;
         let mut c: Self = toml::from_str(&text)?;
-        if let (Some(file), Some(dir)) = (&c.mesh.zenoh_config, path.parent())
-            && file.is_relative()
-        {
-            c.mesh.zenoh_config = Some(dir.join(file));
+        if let Some(dir) = path.parent() {
+            let relative_to_file = |file: &mut PathBuf| {
+                if file.is_relative() {
+                    *file = dir.join(&*file);
+                }
+            };
+            if let Some(file) = c.mesh.zenoh_config.as_mut() {
+                relative_to_file(file);
+            }
+            if let Some(tls) = c.mesh.tls.as_mut() {
+                relative_to_file(&mut tls.ca_file);
+                relative_to_file(&mut tls.cert_file);
+                relative_to_file(&mut tls.key_file);
+            }
         }
         Ok(c)
     }
@@ -232,27 +291,120 @@ impl RobotConfig {
         Ok(driver)
     }
 
-    /// The mesh settings, with endpoints given on the command line added.
-    pub fn mesh_settings(&self, listen: &[String], connect: &[String]) -> Result<MeshSettings, ConfigError> {
+    /// Robot `id`'s mesh settings for `fleet`, with the command line's additions;
+    /// validated. With TLS (`[mesh.tls]` or the flags) the robot needs `[mesh.acl]`
+    /// listing it among the robots, every endpoint must be `tls/...`, and the TLS files
+    /// are checked: readable, the certificate issued by the CA, valid now, its common
+    /// name the robot's id.
+    pub fn mesh_settings(&self, fleet: Fleet, id: RobotId, cli: &MeshOverrides) -> Result<MeshSettings, ConfigError> {
         if self.mesh.lease_ms == 0 {
             return Err(invalid("mesh.lease_ms", "must be positive, got 0"));
         }
+        let (tls, from_flags) = match (&cli.tls, &self.mesh.tls) {
+            (Some(t), _) => (Some(t.clone()), true),
+            (None, Some(t)) => (
+                Some(TlsIdentity {
+                    ca_file: t.ca_file.clone(),
+                    cert_file: t.cert_file.clone(),
+                    key_file: t.key_file.clone(),
+                }),
+                false,
+            ),
+            (None, None) => (None, false),
+        };
+        let access = match (&self.mesh.acl, &tls) {
+            (None, None) => None,
+            (Some(_), None) => {
+                return Err(invalid(
+                    "mesh.acl",
+                    "names certificate common names, so it needs TLS: [mesh.tls] or --tls-ca/--tls-cert/--tls-key",
+                ));
+            }
+            (None, Some(_)) => {
+                return Err(invalid(
+                    "mesh.acl",
+                    "a robot with TLS needs an access policy: [mesh.acl] robots = [...], operators = [...] (docs/security.md)",
+                ));
+            }
+            (Some(acl), Some(_)) => Some(access_policy(acl, fleet, id)?),
+        };
         let settings = MeshSettings {
             zenoh_config_file: self.mesh.zenoh_config.clone(),
-            listen: self.mesh.listen.iter().chain(listen).cloned().collect(),
-            connect: self.mesh.connect.iter().chain(connect).cloned().collect(),
-            multicast_scouting: self.mesh.multicast_scouting,
+            listen: self.mesh.listen.iter().chain(&cli.listen).cloned().collect(),
+            connect: self.mesh.connect.iter().chain(&cli.connect).cloned().collect(),
+            multicast_scouting: self.mesh.multicast_scouting && !cli.no_multicast,
             gossip_autoconnect: self.mesh.gossip_autoconnect,
             lease_ms: self.mesh.lease_ms,
+            tls,
+            access,
         };
+        if let Some(tls) = &settings.tls {
+            for (field, endpoints) in [("mesh.listen", &settings.listen), ("mesh.connect", &settings.connect)] {
+                if let Some(e) = endpoints.iter().find(|e| !e.starts_with(TLS_PREFIX)) {
+                    return Err(invalid(
+                        field,
+                        format!("with TLS every endpoint is {TLS_PREFIX}HOST:PORT, got {e:?}"),
+                    ));
+                }
+            }
+            let name = |file: TlsFile| if from_flags { file.flag() } else { file.field() };
+            let info = tls.check().map_err(|e| invalid(name(e.file), e.to_string()))?;
+            if info.common_name != id.as_str() {
+                return Err(invalid(
+                    name(TlsFile::Cert),
+                    format!(
+                        "{}: the certificate's common name is {:?}, not this robot's id {:?}",
+                        tls.cert_file.display(),
+                        info.common_name,
+                        id.as_str()
+                    ),
+                ));
+            }
+        }
         settings.zenoh_config().map_err(|e| invalid("mesh", e.to_string()))?;
         Ok(settings)
     }
 }
 
+/// `[mesh.acl]` validated into the policy for `fleet`; `id` must be one of the robots.
+fn access_policy(acl: &AclConfig, fleet: Fleet, id: RobotId) -> Result<AccessPolicy, ConfigError> {
+    let names = |role: &str, list: &[String]| -> Result<Vec<RobotId>, ConfigError> {
+        list.iter()
+            .map(|n| RobotId::new(n).map_err(|e| invalid(&format!("mesh.acl.{role}"), e.to_string())))
+            .collect()
+    };
+    let policy = AccessPolicy {
+        fleet,
+        robots: names("robots", &acl.robots)?,
+        operators: names("operators", &acl.operators)?,
+        observers: names("observers", &acl.observers)?,
+        localisers: names("localisers", &acl.localisers)?,
+    };
+    policy.validate().map_err(|e| {
+        let (role, reason) = e.split_once(": ").unwrap_or(("", e.as_str()));
+        invalid(&format!("mesh.acl.{role}"), reason)
+    })?;
+    if !policy.robots.contains(&id) {
+        return Err(invalid(
+            "mesh.acl.robots",
+            format!("this robot's id {:?} is not listed", id.as_str()),
+        ));
+    }
+    Ok(policy)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn lab() -> (Fleet, RobotId) {
+        (Fleet::new("lab").unwrap(), RobotId::new("r1").unwrap())
+    }
+
+    fn settings(c: &RobotConfig) -> Result<MeshSettings, ConfigError> {
+        let (fleet, id) = lab();
+        c.mesh_settings(fleet, id, &MeshOverrides::default())
+    }
 
     #[test]
     fn empty_file_gives_documented_defaults() {
@@ -261,7 +413,7 @@ mod tests {
         assert_eq!(ctl.period_s, 0.1);
         assert!((ctl.neighbour_timeout_s - 0.3).abs() < 1e-12);
         assert_eq!(ctl.max_range_m, None);
-        let m = c.mesh_settings(&[], &[]).unwrap();
+        let m = settings(&c).unwrap();
         assert_eq!(m, MeshSettings::robot());
     }
 
@@ -272,7 +424,7 @@ mod tests {
         let block = doc[at..].split("```toml").nth(1).unwrap().split("```").next().unwrap();
         let c: RobotConfig = toml::from_str(block).unwrap();
         c.controller().unwrap();
-        c.mesh_settings(&[], &[]).unwrap();
+        settings(&c).unwrap();
         let d = c.create_driver(None, None).unwrap();
         assert_eq!((d.port.as_str(), d.watchdog.as_millis()), ("/dev/ttyUSB0", 200));
     }
@@ -303,6 +455,83 @@ mod tests {
             .to_string();
         assert!(e.contains("create1"), "{e}");
         let c: RobotConfig = toml::from_str("[mesh]\nlisten = [\"bogus\"]").unwrap();
-        assert!(c.mesh_settings(&[], &[]).unwrap_err().to_string().starts_with("mesh:"));
+        assert!(settings(&c).unwrap_err().to_string().starts_with("mesh:"));
+    }
+
+    #[test]
+    fn no_multicast_on_the_command_line_wins() {
+        let (fleet, id) = lab();
+        let c = RobotConfig::default();
+        let cli = MeshOverrides {
+            no_multicast: true,
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            ..MeshOverrides::default()
+        };
+        let m = c.mesh_settings(fleet, id, &cli).unwrap();
+        assert!(!m.multicast_scouting);
+        assert_eq!(m.listen, ["tcp/127.0.0.1:7447"]);
+    }
+
+    const TLS: &str =
+        "[mesh.tls]\nca_file = \"certs/ca.crt\"\ncert_file = \"certs/r1.crt\"\nkey_file = \"certs/r1.key\"\n";
+    const ACL: &str = "[mesh.acl]\nrobots = [\"r1\", \"r2\"]\noperators = [\"operator\"]\n";
+
+    fn error(text: &str) -> String {
+        let c: RobotConfig = toml::from_str(text).unwrap();
+        settings(&c).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn tls_and_acl_errors_name_the_field() {
+        let e = toml::from_str::<RobotConfig>("[mesh.tls]\nca_file = \"ca.crt\"")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("cert_file"), "{e}");
+        let e = toml::from_str::<RobotConfig>("[mesh.acl]\nadmins = []")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("admins"), "{e}");
+        assert!(
+            error(TLS).starts_with("mesh.acl: a robot with TLS needs"),
+            "{}",
+            error(TLS)
+        );
+        assert!(error(ACL).starts_with("mesh.acl: names certificate"), "{}", error(ACL));
+        let e = error(&format!("{TLS}[mesh.acl]\noperators = [\"op\"]"));
+        assert!(e.starts_with("mesh.acl.robots: at least one"), "{e}");
+        let e = error(&format!("{TLS}[mesh.acl]\nrobots = [\"r1\"]"));
+        assert!(e.starts_with("mesh.acl.operators: at least one"), "{e}");
+        let e = error(&format!("{TLS}[mesh.acl]\nrobots = [\"r1\"]\noperators = [\"r1\"]"));
+        assert!(e.starts_with("mesh.acl.operators: \"r1\" is also in robots"), "{e}");
+        let e = error(&format!(
+            "{TLS}[mesh.acl]\nrobots = [\"r1\", \"r1\"]\noperators = [\"op\"]"
+        ));
+        assert!(e.starts_with("mesh.acl.robots: \"r1\" is listed twice"), "{e}");
+        let e = error(&format!(
+            "{TLS}[mesh.acl]\nrobots = [\"r1\"]\noperators = [\"op.example.com\"]"
+        ));
+        assert!(e.starts_with("mesh.acl.operators: an id uses only"), "{e}");
+        let e = error(&format!("{TLS}[mesh.acl]\nrobots = [\"r2\"]\noperators = [\"op\"]"));
+        assert!(
+            e.starts_with("mesh.acl.robots: this robot's id \"r1\" is not listed"),
+            "{e}"
+        );
+        let e = error(&format!("[mesh]\nlisten = [\"tcp/0.0.0.0:7447\"]\n{TLS}{ACL}"));
+        assert!(e.starts_with("mesh.listen: with TLS every endpoint is tls/"), "{e}");
+        let e = error(&format!("{TLS}{ACL}"));
+        assert!(e.starts_with("mesh.tls.ca_file: certs/ca.crt: cannot read"), "{e}");
+    }
+
+    #[test]
+    fn tls_paths_are_relative_to_the_file() {
+        let dir = std::env::temp_dir().join(format!("mesh-config-tls-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("robot.toml");
+        std::fs::write(&path, format!("{TLS}{ACL}")).unwrap();
+        let c = RobotConfig::load(&path).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        let tls = c.mesh.tls.unwrap();
+        assert_eq!(tls.ca_file, dir.join("certs/ca.crt"));
+        assert_eq!(tls.key_file, dir.join("certs/r1.key"));
     }
 }

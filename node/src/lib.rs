@@ -11,6 +11,7 @@
 //! ([`base::SimBase`]) and the iRobot Create ([`create_base::CreateBase`], over the
 //! `bridge-create` driver).
 
+pub mod access;
 pub mod base;
 pub mod clock;
 pub mod config;
@@ -26,6 +27,7 @@ pub mod neighbours;
 pub mod process;
 pub mod runtime;
 pub mod spatial;
+pub mod tls;
 pub mod wire;
 
 /// The control law, from its own crate ([`mesh_law`]), so a robot bridge can use its

@@ -7,7 +7,7 @@ use mesh_node::RobotId;
 use mesh_node::base::Base;
 use mesh_node::base::SimBase;
 use mesh_node::clock::MonotonicClock;
-use mesh_node::config::{CreateModel, RobotConfig};
+use mesh_node::config::{CreateModel, MeshOverrides, RobotConfig};
 use mesh_node::control::{DriveLimits, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::create_base::CreateBase;
@@ -15,6 +15,7 @@ use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::process::{init_logging, shutdown_signal};
 use mesh_node::runtime::{Node, NodeOptions};
+use mesh_node::tls::TlsIdentity;
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
 use serde::Deserialize;
@@ -44,6 +45,31 @@ struct MeshArgs {
     /// Turn multicast scouting off (then only --connect and gossip find peers).
     #[arg(long)]
     no_multicast: bool,
+    /// The fleet CA's certificate (PEM): mutual TLS with --tls-cert and --tls-key;
+    /// endpoints are then tls/HOST:PORT (for `run`: replaces [mesh.tls]).
+    #[arg(long, value_name = "FILE", requires_all = ["tls_cert", "tls_key"])]
+    tls_ca: Option<PathBuf>,
+    /// This node's certificate (PEM), issued by the fleet CA; its common name is who
+    /// this node is to the robots' access control.
+    #[arg(long, value_name = "FILE", requires_all = ["tls_ca", "tls_key"])]
+    tls_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM).
+    #[arg(long, value_name = "FILE", requires_all = ["tls_ca", "tls_cert"])]
+    tls_key: Option<PathBuf>,
+}
+
+impl MeshArgs {
+    /// The TLS identity of the --tls-* flags, if given.
+    fn tls(&self) -> Option<TlsIdentity> {
+        match (&self.tls_ca, &self.tls_cert, &self.tls_key) {
+            (Some(ca), Some(cert), Some(key)) => Some(TlsIdentity {
+                ca_file: ca.clone(),
+                cert_file: cert.clone(),
+                key_file: key.clone(),
+            }),
+            _ => None,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -147,13 +173,20 @@ fn fleet(mesh: &MeshArgs, from_config: Option<&str>) -> anyhow::Result<Fleet> {
     Fleet::new(name).with_context(|| format!("--fleet {name:?}"))
 }
 
-fn operator_settings(mesh: &MeshArgs) -> MeshSettings {
-    MeshSettings {
+/// An operator command's session: a robot's defaults, the flags' endpoints, and the
+/// flags' TLS identity (checked first, so a bad file is named before zenoh starts).
+fn operator_settings(mesh: &MeshArgs) -> anyhow::Result<MeshSettings> {
+    let tls = mesh.tls();
+    if let Some(tls) = &tls {
+        tls.check().map_err(|e| anyhow::anyhow!("{}: {e}", e.file.flag()))?;
+    }
+    Ok(MeshSettings {
         listen: mesh.listen.clone(),
         connect: mesh.connect.clone(),
         multicast_scouting: !mesh.no_multicast,
+        tls,
         ..MeshSettings::robot()
-    }
+    })
 }
 
 /// What `run` was asked for.
@@ -187,10 +220,13 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
         .or(cfg.id.as_deref())
         .context("--id is required (or `id` in the config)")?;
     let id = RobotId::new(id_text).with_context(|| format!("--id {id_text:?}"))?;
-    let mut settings = cfg.mesh_settings(&mesh.listen, &mesh.connect)?;
-    if mesh.no_multicast {
-        settings.multicast_scouting = false;
-    }
+    let overrides = MeshOverrides {
+        listen: mesh.listen.clone(),
+        connect: mesh.connect.clone(),
+        no_multicast: mesh.no_multicast,
+        tls: mesh.tls(),
+    };
+    let settings = cfg.mesh_settings(fleet, id, &overrides)?;
     let options = NodeOptions {
         controller: cfg.controller()?,
         external_pose_timeout_s: cfg.external_pose_timeout_s()?,
@@ -241,7 +277,7 @@ async fn run_on<B: Base + 'static>(
 
 async fn publish_for(mesh: &MeshArgs, key: String, bytes: Vec<u8>, for_s: f64) -> anyhow::Result<()> {
     anyhow::ensure!(for_s.is_finite() && for_s >= 0.0, "--for-s must be >= 0, got {for_s}");
-    let session = mesh::open(&operator_settings(mesh)).await?;
+    let session = mesh::open(&operator_settings(mesh)?).await?;
     let deadline = Instant::now() + Duration::from_secs_f64(for_s);
     loop {
         session
@@ -296,7 +332,7 @@ async fn list(mesh: &MeshArgs, wait_s: f64) -> anyhow::Result<()> {
         "--wait-s must be positive, got {wait_s}"
     );
     let fleet = fleet(mesh, None)?;
-    let session = mesh::open(&operator_settings(mesh)).await?;
+    let session = mesh::open(&operator_settings(mesh)?).await?;
     let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
     let tx2 = tx.clone();
     let f = fleet;

@@ -5,10 +5,17 @@
 //!
 //! Zenoh peers in 1.10 do not relay for each other: a robot hears exactly the peers it
 //! has a direct session with, which is what "reachable" means here.
+//!
+//! Optionally the session runs over mutual TLS against a fleet CA ([`TlsIdentity`]) and
+//! enforces zenoh access control by certificate common name ([`AccessPolicy`], in
+//! [`crate::access`]; the identity is in [`crate::tls`]);
+//! `docs/security.md` has the threat model and the rules.
 
 use crate::RobotId;
+use crate::access::{AccessPolicy, json_string};
 use crate::keys::Fleet;
-use std::path::PathBuf;
+use crate::tls::{TLS_PREFIX, TlsIdentity};
+use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -52,6 +59,10 @@ pub struct MeshSettings {
     pub gossip_autoconnect: bool,
     /// Link lease, ms: a peer that says nothing for this long is gone.
     pub lease_ms: u64,
+    /// Mutual TLS against a fleet CA; `None`: plain TCP, no authentication.
+    pub tls: Option<TlsIdentity>,
+    /// Zenoh access control by certificate common name (needs `tls`); `None`: none.
+    pub access: Option<AccessPolicy>,
 }
 
 impl MeshSettings {
@@ -65,6 +76,8 @@ impl MeshSettings {
             multicast_scouting: true,
             gossip_autoconnect: true,
             lease_ms: 1000,
+            tls: None,
+            access: None,
         }
     }
 
@@ -120,6 +133,47 @@ impl MeshSettings {
         }
         if !self.connect.is_empty() {
             set(&mut c, "connect/endpoints", list(&self.connect))?;
+        }
+        if let Some(tls) = &self.tls {
+            for (what, endpoints) in [("listen", &self.listen), ("connect", &self.connect)] {
+                if let Some(e) = endpoints.iter().find(|e| !e.starts_with(TLS_PREFIX)) {
+                    return Err(MeshError::Config(format!(
+                        "with TLS every endpoint is {TLS_PREFIX}HOST:PORT, {what} endpoint {e:?} is not"
+                    )));
+                }
+            }
+            if self.listen.is_empty() {
+                set(&mut c, "listen/endpoints", format!("[\"{TLS_PREFIX}[::]:0\"]"))?;
+            }
+            // Only TLS links, in and out: a plain TCP locator (from scouting, say) is
+            // never dialled, and a plain TCP listener never opened.
+            set(&mut c, "transport/link/protocols", "[\"tls\"]".into())?;
+            let path = |p: &Path| {
+                p.to_str()
+                    .map(json_string)
+                    .ok_or_else(|| MeshError::Config(format!("{}: the path is not UTF-8", p.display())))
+            };
+            let ca = path(&tls.ca_file)?;
+            let (cert, key) = (path(&tls.cert_file)?, path(&tls.key_file)?);
+            set(&mut c, "transport/link/tls/root_ca_certificate", ca)?;
+            set(&mut c, "transport/link/tls/listen_certificate", cert.clone())?;
+            set(&mut c, "transport/link/tls/listen_private_key", key.clone())?;
+            set(&mut c, "transport/link/tls/connect_certificate", cert)?;
+            set(&mut c, "transport/link/tls/connect_private_key", key)?;
+            set(&mut c, "transport/link/tls/enable_mtls", "true".into())?;
+            // The identity is the certificate's common name, which the access policy
+            // checks; which address a peer has does not matter (docs/security.md).
+            set(&mut c, "transport/link/tls/verify_name_on_connect", "false".into())?;
+            set(&mut c, "transport/link/tls/close_link_on_expiration", "true".into())?;
+        }
+        if let Some(access) = &self.access {
+            if self.tls.is_none() {
+                return Err(MeshError::Config(
+                    "an access policy names certificate common names: it needs TLS".into(),
+                ));
+            }
+            access.validate().map_err(MeshError::Config)?;
+            set(&mut c, "access_control", access.zenoh_json5())?;
         }
         Ok(c)
     }
@@ -415,6 +469,62 @@ mod tests {
             ..MeshSettings::robot()
         };
         assert!(matches!(missing.zenoh_config(), Err(MeshError::Config(_))));
+    }
+
+    fn secured(listen: Vec<String>, connect: Vec<String>) -> MeshSettings {
+        let ids = |names: &[&str]| names.iter().map(|n| RobotId::new(n).unwrap()).collect::<Vec<_>>();
+        MeshSettings {
+            tls: Some(TlsIdentity {
+                ca_file: "/certs/ca.crt".into(),
+                cert_file: "/certs/r1.crt".into(),
+                key_file: "/certs/r1.key".into(),
+            }),
+            access: Some(AccessPolicy {
+                fleet: Fleet::new("lab").unwrap(),
+                robots: ids(&["r1", "r2"]),
+                operators: ids(&["operator"]),
+                observers: ids(&["viz"]),
+                localisers: vec![],
+            }),
+            ..MeshSettings::explicit(listen, connect)
+        }
+    }
+
+    #[test]
+    fn tls_and_access_control_reach_the_zenoh_config() {
+        let c = secured(vec![], vec!["tls/127.0.0.1:7447".into()])
+            .zenoh_config()
+            .unwrap();
+        let json = format!("{c}");
+        for expected in [
+            "tls/[::]:0",
+            "\"protocols\":[\"tls\"]",
+            "\"enable_mtls\":true",
+            "\"verify_name_on_connect\":false",
+            "\"root_ca_certificate\":\"/certs/ca.crt\"",
+            "\"default_permission\":\"deny\"",
+            "\"cert_common_names\":[\"r1\",\"r2\"]",
+            "mesh/lab/state/r2",
+        ] {
+            assert!(json.contains(expected), "{expected} missing from {json}");
+        }
+    }
+
+    #[test]
+    fn tls_refuses_plain_endpoints_and_an_acl_needs_tls() {
+        let e = secured(vec!["tcp/127.0.0.1:0".into()], vec![])
+            .zenoh_config()
+            .unwrap_err();
+        assert!(e.to_string().contains("listen endpoint \"tcp/127.0.0.1:0\""), "{e}");
+        let e = secured(vec![], vec!["udp/127.0.0.1:1".into()])
+            .zenoh_config()
+            .unwrap_err();
+        assert!(e.to_string().contains("connect endpoint"), "{e}");
+        let no_tls = MeshSettings {
+            tls: None,
+            ..secured(vec![], vec![])
+        };
+        assert!(no_tls.zenoh_config().unwrap_err().to_string().contains("needs TLS"));
     }
 
     #[test]

@@ -4,6 +4,8 @@
 //! zenoh sessions on loopback) and check what a user would see: reports, exit codes,
 //! error messages. This library holds only helpers they share.
 
+pub mod netns;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -97,6 +99,38 @@ pub fn endpoint(port: u16) -> String {
     format!("tcp/127.0.0.1:{port}")
 }
 
+/// `tls/127.0.0.1:<port>`.
+pub fn tls_endpoint(port: u16) -> String {
+    format!("tls/127.0.0.1:{port}")
+}
+
+/// Issues certificates with `scripts/fleet-certs.sh` into `dir`: a fleet CA (unless `dir`
+/// already has one) and `<name>.crt`/`<name>.key` for every name. Panics on failure.
+pub fn fleet_certs(dir: &Path, names: &[&str]) {
+    let script = workspace_root().join("scripts").join("fleet-certs.sh");
+    let out = Command::new("bash")
+        .arg(&script)
+        .arg(dir)
+        .args(names)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run {}: {e}", script.display()));
+    assert!(
+        out.status.success(),
+        "{} failed: {}",
+        script.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The TLS identity `<dir>/ca.crt`, `<dir>/<name>.crt`, `<dir>/<name>.key`.
+pub fn tls_identity(dir: &Path, name: &str) -> mesh_node::tls::TlsIdentity {
+    mesh_node::tls::TlsIdentity {
+        ca_file: dir.join("ca.crt"),
+        cert_file: dir.join(format!("{name}.crt")),
+        key_file: dir.join(format!("{name}.key")),
+    }
+}
+
 /// A child process killed (SIGKILL, no goodbye) when dropped.
 pub struct Child {
     child: std::process::Child,
@@ -112,12 +146,18 @@ impl Child {
 
     /// As [`Child::spawn`], with stdout to the file `out` if given.
     pub fn spawn_to(name: &str, args: &[String], log: PathBuf, out: Option<&Path>) -> Self {
+        Self::spawn_env(name, args, &[], log, out)
+    }
+
+    /// As [`Child::spawn_to`], with environment variables `env` set for the child.
+    pub fn spawn_env(name: &str, args: &[String], env: &[(&str, &str)], log: PathBuf, out: Option<&Path>) -> Self {
         let create =
             |p: &Path| std::fs::File::create(p).unwrap_or_else(|e| panic!("cannot create {}: {e}", p.display()));
         let err = create(&log);
         let stdout = out.map_or_else(std::process::Stdio::null, |p| create(p).into());
         let child = Command::new(binary(name))
             .args(args)
+            .envs(env.iter().copied())
             .stdout(stdout)
             .stderr(err)
             .spawn()
@@ -192,7 +232,12 @@ impl Watcher {
     /// Connects to `connect` (loopback endpoints; multicast and gossip autoconnect off).
     pub async fn new(fleet: mesh_node::keys::Fleet, connect: Vec<String>) -> Self {
         let settings = mesh_node::mesh::MeshSettings::explicit(vec![endpoint(free_port())], connect);
-        let session = mesh_node::mesh::open(&settings)
+        Self::with_settings(fleet, &settings).await
+    }
+
+    /// Opens its session with `settings` (e.g. with a TLS identity).
+    pub async fn with_settings(fleet: mesh_node::keys::Fleet, settings: &mesh_node::mesh::MeshSettings) -> Self {
+        let session = mesh_node::mesh::open(settings)
             .await
             .unwrap_or_else(|e| panic!("watcher session: {e}"));
         let states: std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<String, mesh_node::wire::StateMsg>>> =

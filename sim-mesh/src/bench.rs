@@ -158,15 +158,26 @@ pub fn measure(
     })
 }
 
-/// This process's peak resident memory (VmHWM), MiB; 0 where /proc is not there.
-pub fn peak_rss_mib() -> f64 {
+/// A memory figure of this process from /proc/self/status (`VmHWM:`, `VmRSS:`), MiB;
+/// 0 where /proc is not there.
+fn status_mib(field: &str) -> f64 {
     std::fs::read_to_string("/proc/self/status")
         .ok()
         .and_then(|s| {
             s.lines()
-                .find_map(|l| l.strip_prefix("VmHWM:")?.split_whitespace().next()?.parse::<f64>().ok())
+                .find_map(|l| l.strip_prefix(field)?.split_whitespace().next()?.parse::<f64>().ok())
         })
         .map_or(0.0, |kib| kib / 1024.0)
+}
+
+/// This process's peak resident memory (VmHWM), MiB.
+pub fn peak_rss_mib() -> f64 {
+    status_mib("VmHWM:")
+}
+
+/// This process's resident memory now (VmRSS), MiB.
+pub fn rss_mib() -> f64 {
+    status_mib("VmRSS:")
 }
 
 /// The table printed for a set of rows.

@@ -18,6 +18,7 @@ pub mod observers;
 pub mod report;
 pub mod run;
 pub mod scenario;
+pub mod soak;
 pub mod trace;
 
 pub use report::Report;

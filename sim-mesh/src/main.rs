@@ -99,6 +99,41 @@ enum Cmd {
         #[arg(long, value_name = "DIR")]
         record_dir: Option<PathBuf>,
     },
+    /// Run real zenoh nodes for a long time under churn (robots leave and come back,
+    /// formations switch), recorded in segments, and check that nothing fails and that
+    /// memory stays flat. Exits 1 when it does not pass.
+    Soak {
+        /// Robots (on a lattice, each linked to its lattice neighbours).
+        #[arg(long, default_value_t = 50)]
+        robots: usize,
+        /// Length of the run, minutes.
+        #[arg(long, default_value_t = 10.0)]
+        minutes: f64,
+        /// One robot leaves and one comes back this often, s.
+        #[arg(long, default_value_t = 3.0)]
+        churn_period_s: f64,
+        /// The formation switches this often, s.
+        #[arg(long, default_value_t = 20.0)]
+        formation_period_s: f64,
+        /// Where the recording segments go (soak-000.rrd, ...).
+        #[arg(long, value_name = "DIR", default_value = "runs/soak")]
+        rrd_dir: PathBuf,
+        /// Do not record.
+        #[arg(long)]
+        no_rrd: bool,
+        /// Length of one recording segment, s.
+        #[arg(long, default_value_t = 60.0)]
+        segment_s: f64,
+        /// Memory may grow by at most this after the warm-up (the first fifth), MiB.
+        #[arg(long, default_value_t = 32.0)]
+        max_rss_growth_mib: f64,
+        /// Seed for who leaves.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write the report (with every memory sample) as JSON here.
+        #[arg(long, value_name = "FILE.json")]
+        report: Option<PathBuf>,
+    },
 }
 
 fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
@@ -219,6 +254,38 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
 fn main() -> anyhow::Result<ExitCode> {
     match Cli::parse().command {
         Cmd::Run(args) => run_scenario(args),
+        Cmd::Soak {
+            robots,
+            minutes,
+            churn_period_s,
+            formation_period_s,
+            rrd_dir,
+            no_rrd,
+            segment_s,
+            max_rss_growth_mib,
+            seed,
+            report,
+        } => {
+            let options = sim_mesh::soak::SoakOptions {
+                robots,
+                duration_s: minutes * 60.0,
+                churn_period_s,
+                formation_period_s,
+                record_dir: (!no_rrd).then_some(rrd_dir),
+                segment_s,
+                seed,
+                max_rss_growth_mib,
+            };
+            let r = tokio::runtime::Runtime::new()?
+                .block_on(sim_mesh::soak::soak(&options))
+                .map_err(|e| anyhow::anyhow!(e))?;
+            print!("{r}");
+            if let Some(path) = &report {
+                std::fs::write(path, serde_json::to_string_pretty(&r)? + "\n")
+                    .with_context(|| format!("cannot write {}", path.display()))?;
+            }
+            Ok(if r.passed { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+        }
         Cmd::Bench {
             robots,
             mesh: MeshKind::Zenoh,

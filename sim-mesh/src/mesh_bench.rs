@@ -15,6 +15,7 @@
 //!   (SIGKILL: the OS closes its sockets) and from freezing it (SIGSTOP: it goes silent,
 //!   so only the lease can tell) until no node counts it as a neighbour.
 
+use crate::bench::rss_mib;
 use crate::run::ObserverError;
 use mesh_node::base::SimBase;
 use mesh_node::clock::{Clock, MonotonicClock};
@@ -64,15 +65,6 @@ fn cpu_seconds() -> f64 {
     let fields: Vec<&str> = after.split_whitespace().collect();
     let ticks = |i: usize| fields.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
     (ticks(11) + ticks(12)) / 100.0
-}
-
-fn rss_mib() -> f64 {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.split_whitespace().next()?.parse::<f64>().ok())
-        .map_or(0.0, |kib| kib / 1024.0)
 }
 
 async fn wait_until(limit: Duration, mut condition: impl FnMut() -> bool) -> Option<f64> {

@@ -1,0 +1,263 @@
+//! A mesh across separate hosts: four `mesh-node --base sim` processes, each in its own
+//! network namespace on one bridge, with zero configuration (they find each other by
+//! multicast scouting), watched by `fleet-watch` from a fifth host. The network is then
+//! broken and healed: one host cut off, one pair of hosts cut from each other, 30 %
+//! packet loss everywhere. Neighbour sets must follow reachability, the formation must
+//! hold while the graph is connected and re-form after the partition heals, and the
+//! cut-off robot must not move on the stale states it last heard.
+//!
+//! Root only (skipped with a message otherwise); the namespaces, links and processes
+//! are removed at the end, also on failure. Addresses are 10.77.0.0/24 inside the
+//! namespaces the test makes; nothing leaves them.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use mesh_node::control::Pose;
+use mesh_node::metrics::{
+    CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD, formation_error_m, heading_spread_rad,
+};
+use mesh_tests::Scratch;
+use mesh_tests::netns::{Net, Seen, watch};
+use nalgebra::Vector2;
+use std::time::{Duration, Instant};
+
+const HOSTS: [&str; 4] = ["h0", "h1", "h2", "h3"];
+const OFFSETS: [(f64, f64); 4] = [(0.0, 0.0), (1.2, 0.0), (1.2, 1.2), (0.0, 1.2)];
+/// Start poses (x m, y m, heading deg). The headings span less than a half turn: spread
+/// evenly around the circle, three robots that all hear each other can settle in the
+/// twisted state of circular consensus (docs/control-law.md, known limits).
+const STARTS: [(f64, f64, f64); 4] = [
+    (-1.5, -1.0, 40.0),
+    (2.5, -1.5, 120.0),
+    (2.0, 2.5, 80.0),
+    (-1.0, 2.0, -20.0),
+];
+
+fn snapshot(seen: &Seen) -> std::collections::BTreeMap<String, serde_json::Value> {
+    seen.lock().map(|m| m.clone()).unwrap_or_default()
+}
+
+/// Polls `cond` every 50 ms until it holds or `timeout` passes; returns the time taken.
+fn wait_until(timeout: Duration, mut cond: impl FnMut() -> bool) -> Option<Duration> {
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if cond() {
+            return Some(start.elapsed());
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    None
+}
+
+fn neighbours(seen: &Seen) -> Vec<(String, u64)> {
+    snapshot(seen)
+        .iter()
+        .map(|(id, v)| (id.clone(), v["neighbours"].as_u64().unwrap_or(0)))
+        .collect()
+}
+
+/// Every host in `hosts` has a state newer than `after_s` saying `n` neighbours.
+fn counts(seen: &Seen, hosts: &[&str], n: u64, after_s: f64) -> bool {
+    let s = snapshot(seen);
+    hosts.iter().all(|h| {
+        s.get(*h)
+            .is_some_and(|v| v["neighbours"].as_u64() == Some(n) && v["at_s"].as_f64().unwrap_or(0.0) > after_s)
+    })
+}
+
+fn pose(v: &serde_json::Value) -> Pose {
+    Pose::new(
+        v["x_m"].as_f64().unwrap(),
+        v["y_m"].as_f64().unwrap(),
+        v["heading_rad"].as_f64().unwrap(),
+    )
+}
+
+/// Formation error (m) and heading spread (rad) of `hosts`, from their latest states.
+fn metrics(seen: &Seen, hosts: &[&str], rev: u64) -> Option<(f64, f64)> {
+    let s = snapshot(seen);
+    let mut poses = Vec::new();
+    let mut offsets = Vec::new();
+    for h in hosts {
+        let v = s.get(*h)?;
+        if v["rev"].as_u64() != Some(rev) {
+            return None;
+        }
+        poses.push(pose(v));
+        let k: usize = h[1..].parse().unwrap();
+        offsets.push(Vector2::new(OFFSETS[k].0, OFFSETS[k].1));
+    }
+    Some((formation_error_m(&poses, &offsets)?, heading_spread_rad(&poses)))
+}
+
+fn converged(seen: &Seen, hosts: &[&str], rev: u64) -> bool {
+    metrics(seen, hosts, rev).is_some_and(|(e, h)| e < CONVERGED_FORMATION_ERROR_M && h < CONVERGED_HEADING_SPREAD_RAD)
+}
+
+fn min_separation_m(seen: &Seen) -> f64 {
+    let s: Vec<Pose> = snapshot(seen).values().map(pose).collect();
+    let mut d = f64::INFINITY;
+    for (i, a) in s.iter().enumerate() {
+        for b in &s[i + 1..] {
+            d = d.min((a.position_m - b.position_m).norm());
+        }
+    }
+    d
+}
+
+fn latest_at_s(seen: &Seen) -> f64 {
+    snapshot(seen)
+        .values()
+        .filter_map(|v| v["at_s"].as_f64())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partition() {
+    let Some(net) = Net::up("nsm", HOSTS.len()) else { return };
+    let dir = Scratch::new("netns");
+    let fleet = "nsfleet";
+    let (_watcher, seen) = watch(&net, fleet, &dir.path("watch.log"));
+    let mut nodes = Vec::new();
+    for (k, h) in HOSTS.iter().enumerate() {
+        let (x, y, th) = STARTS[k];
+        let args: Vec<String> = ["run", "--fleet", fleet, "--id", h]
+            .iter()
+            .map(|s| s.to_string())
+            .chain(["--x-m".into(), x.to_string(), "--y-m".into(), y.to_string()])
+            .chain(["--heading-deg".into(), th.to_string()])
+            .collect();
+        nodes.push(net.spawn(h, "mesh-node", &args, &dir.path(&format!("{h}.log")), false));
+    }
+    let logs = || {
+        HOSTS
+            .iter()
+            .map(|h| {
+                format!(
+                    "--- {h}\n{}",
+                    std::fs::read_to_string(dir.path(&format!("{h}.log"))).unwrap_or_default()
+                )
+            })
+            .collect::<String>()
+    };
+
+    // Zero configuration: multicast scouting on the shared segment finds everyone.
+    let discovery = wait_until(Duration::from_secs(20), || counts(&seen, &HOSTS, 3, 0.0));
+    assert!(discovery.is_some(), "{:?}\n{}", neighbours(&seen), logs());
+
+    // A formation from the observer host, then h3 is cut off while the robots move.
+    let file = dir.path("square.toml");
+    let mut text = "rev = 3\n[offsets_m]\n".to_owned();
+    for (h, (x, y)) in HOSTS.iter().zip(OFFSETS) {
+        text += &format!("{h} = [{x}, {y}]\n");
+    }
+    std::fs::write(&file, text).unwrap();
+    let args: Vec<String> = ["formation", file.to_str().unwrap(), "--fleet", fleet, "--for-s", "0.3"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let status = net
+        .spawn("obs", "mesh-node", &args, &dir.path("formation.log"), false)
+        .wait()
+        .unwrap();
+    assert!(status.success());
+    let moving = wait_until(Duration::from_secs(10), || {
+        snapshot(&seen)
+            .get("h3")
+            .is_some_and(|v| v["rev"] == 3 && v["v_mps"].as_f64().unwrap_or(0.0).abs() > 0.05)
+    });
+    assert!(moving.is_some(), "h3 never drove: {:?}", snapshot(&seen).get("h3"));
+    net.must(&["cut", "h3"]);
+    let cut_at = latest_at_s(&seen);
+    let h3_at_cut = pose(&snapshot(&seen)["h3"]);
+    let noticed = wait_until(Duration::from_secs(5), || counts(&seen, &HOSTS[..3], 2, cut_at));
+    assert!(
+        noticed.is_some(),
+        "the cut host stayed a neighbour: {:?}",
+        neighbours(&seen)
+    );
+    // The three that still reach each other form their part of the square.
+    let partial = wait_until(Duration::from_secs(40), || converged(&seen, &HOSTS[..3], 3));
+    assert!(
+        partial.is_some(),
+        "h0-h2 did not converge: {:?}",
+        metrics(&seen, &HOSTS[..3], 3)
+    );
+
+    net.must(&["heal", "h3"]);
+    let healed_at = latest_at_s(&seen);
+    let rejoined = wait_until(Duration::from_secs(15), || counts(&seen, &HOSTS, 3, healed_at));
+    assert!(rejoined.is_some(), "{:?}\n{}", neighbours(&seen), logs());
+    // Alone, h3 had no fresh neighbour: it held still instead of driving on stale states.
+    let h3_back = pose(&snapshot(&seen)["h3"]);
+    let drift_m = (h3_back.position_m - h3_at_cut.position_m).norm();
+    assert!(drift_m < 0.3, "h3 moved {drift_m} m while cut off");
+    let reformed = wait_until(Duration::from_secs(40), || converged(&seen, &HOSTS, 3));
+    assert!(reformed.is_some(), "no re-formation: {:?}", metrics(&seen, &HOSTS, 3));
+
+    // h0 and h1 lose each other; the graph stays connected through h2 and h3.
+    net.must(&["cut-pair", "h0", "h1"]);
+    let pair_at = latest_at_s(&seen);
+    let pair_noticed = wait_until(Duration::from_secs(5), || {
+        counts(&seen, &HOSTS[..2], 2, pair_at) && counts(&seen, &HOSTS[2..], 3, pair_at)
+    });
+    assert!(pair_noticed.is_some(), "{:?}", neighbours(&seen));
+    let mut worst_m = 0.0f64;
+    let hold_until = Instant::now() + Duration::from_secs(3);
+    while Instant::now() < hold_until {
+        worst_m = worst_m.max(metrics(&seen, &HOSTS, 3).map_or(f64::INFINITY, |m| m.0));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(
+        worst_m < 2.0 * CONVERGED_FORMATION_ERROR_M,
+        "the formation broke with a pair cut: {worst_m} m"
+    );
+    net.must(&["heal-pair", "h0", "h1"]);
+    let pair_healed_at = latest_at_s(&seen);
+    let pair_back = wait_until(Duration::from_secs(15), || counts(&seen, &HOSTS, 3, pair_healed_at));
+    assert!(pair_back.is_some(), "{:?}", neighbours(&seen));
+
+    // 30 % of every host's packets dropped (and 50 ms of delay where the kernel has netem).
+    net.must(&["loss", "30"]);
+    let delay = net.run(&["delay", "50"]);
+    if let Err(e) = &delay {
+        eprintln!("delay not applied: {e}");
+    }
+    let (mut worst_loss_m, mut closest_m, mut fewest) = (0.0f64, f64::INFINITY, 3u64);
+    let lossy_until = Instant::now() + Duration::from_secs(8);
+    while Instant::now() < lossy_until {
+        if let Some((e, _)) = metrics(&seen, &HOSTS, 3) {
+            worst_loss_m = worst_loss_m.max(e);
+        }
+        closest_m = closest_m.min(min_separation_m(&seen));
+        fewest = fewest.min(neighbours(&seen).iter().map(|(_, n)| *n).min().unwrap_or(0));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert!(worst_loss_m < 0.15, "formation error under loss: {worst_loss_m} m");
+    assert!(closest_m > 0.34, "bodies overlapped under loss: {closest_m} m");
+    net.must(&["clear"]);
+    let cleared_at = latest_at_s(&seen);
+    let clean = wait_until(Duration::from_secs(15), || counts(&seen, &HOSTS, 3, cleared_at));
+    assert!(clean.is_some(), "{:?}", neighbours(&seen));
+
+    eprintln!(
+        "netns figures: discovery {:.2} s; cut host noticed {:.2} s; rejoined {:.2} s after heal, \
+         re-formed {:.2} s after heal; h3 drift while cut {drift_m:.3} m; pair cut noticed {:.2} s, \
+         worst formation error during it {worst_m:.3} m, back {:.2} s after heal; under 30 % loss{}: \
+         worst formation error {worst_loss_m:.3} m, closest {closest_m:.2} m, fewest neighbours seen {fewest}; \
+         full sets {:.2} s after clearing",
+        discovery.unwrap().as_secs_f64(),
+        noticed.unwrap().as_secs_f64(),
+        rejoined.unwrap().as_secs_f64(),
+        rejoined.unwrap().as_secs_f64() + reformed.unwrap().as_secs_f64(),
+        pair_noticed.unwrap().as_secs_f64(),
+        pair_back.unwrap().as_secs_f64(),
+        if delay.is_ok() {
+            " and 50 ms delay"
+        } else {
+            " (no delay: no netem)"
+        },
+        clean.unwrap().as_secs_f64(),
+    );
+    drop(nodes);
+}

@@ -1,11 +1,25 @@
 //! The wire decoder never panics and round-trips what the encoder writes.
+//!
+//! These are the proptest equivalents of the `wire_decode` fuzz target (`fuzz/`): any bytes,
+//! and CBOR maps with the right field names and random values, into every `decode_*`
+//! function (and the [`Inbox`]); whatever is accepted has finite numbers, coordinates in
+//! range, a wrapped heading, and re-encodes to an equal message.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
+use cbor4ii::core::Value;
+use cbor4ii::core::enc::Encode;
+use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
-use mesh_node::control::{Mode, Pose};
-use mesh_node::wire::{StateMsg, decode_formation, decode_pose_in, decode_state, decode_stop, encode_state};
+use mesh_node::control::{Mode, Objective, Pose};
+use mesh_node::controller::Formation;
+use mesh_node::inbox::Inbox;
+use mesh_node::wire::{
+    MAX_COORDINATE_M, MAX_PAYLOAD_BYTES, PoseInMsg, RejectReason, StateMsg, StopMsg, decode_formation, decode_pose_in,
+    decode_state, decode_stop, encode_formation, encode_pose_in, encode_state, encode_stop,
+};
 use proptest::prelude::*;
+use std::f64::consts::PI;
 
 fn mode() -> impl Strategy<Value = Mode> {
     prop_oneof![
@@ -17,13 +31,250 @@ fn mode() -> impl Strategy<Value = Mode> {
     ]
 }
 
+/// What the `wire_decode` fuzz target checks, for one input.
+fn check_every_decoder(bytes: &[u8]) {
+    check_state(bytes, "r1");
+    if let Some(id) = id_field(bytes) {
+        check_state(bytes, &id);
+    }
+    if let Ok(f) = decode_formation(bytes) {
+        for o in f.offsets_m.values() {
+            assert!(o.x.is_finite() && o.y.is_finite(), "{f:?}");
+            assert!(o.x.abs() <= MAX_COORDINATE_M && o.y.abs() <= MAX_COORDINATE_M, "{f:?}");
+        }
+        let again = encode_formation(&f);
+        match decode_formation(&again) {
+            Ok(g) => assert_eq!(g, f),
+            // The encoder writes every number as a 9-byte float, so a formation sent with
+            // small integers can grow past the limit.
+            Err(r) => assert!(
+                r.reason == RejectReason::Oversized && again.len() > MAX_PAYLOAD_BYTES,
+                "{r}"
+            ),
+        }
+    }
+    if let Ok(m) = decode_stop(bytes) {
+        assert_eq!(decode_stop(&encode_stop(&m)).unwrap(), m);
+    }
+    if let Ok(m) = decode_pose_in(bytes) {
+        assert!(m.t_s.is_finite(), "{m:?}");
+        check_pose(&m.pose);
+        assert_eq!(decode_pose_in(&encode_pose_in(&m)).unwrap(), m);
+    }
+}
+
+fn check_state(bytes: &[u8], key_id: &str) {
+    if let Ok(m) = decode_state(bytes, key_id) {
+        assert_eq!(m.id.as_str(), key_id);
+        assert!(
+            m.t_s.is_finite() && m.cmd_v_mps.is_finite() && m.cmd_w_radps.is_finite(),
+            "{m:?}"
+        );
+        check_pose(&m.pose);
+        assert_eq!(decode_state(&encode_state(&m), key_id).unwrap(), m);
+    }
+}
+
+fn check_pose(pose: &Pose) {
+    assert!(pose.is_finite(), "{pose:?}");
+    assert!(pose.position_m.x.abs() <= MAX_COORDINATE_M && pose.position_m.y.abs() <= MAX_COORDINATE_M);
+    assert!(pose.heading_rad > -PI && pose.heading_rad <= PI, "{pose:?}");
+}
+
+/// The text of the top-level `id` field, if `bytes` are a CBOR map that has one.
+fn id_field(bytes: &[u8]) -> Option<String> {
+    let mut reader = cbor4ii::core::utils::SliceReader::new(bytes);
+    let Ok(Value::Map(entries)) = <Value as cbor4ii::core::dec::Decode>::decode(&mut reader) else {
+        return None;
+    };
+    entries.into_iter().find_map(|(k, v)| match (k, v) {
+        (Value::Text(k), Value::Text(v)) if k == "id" => Some(v),
+        _ => None,
+    })
+}
+
+fn cbor(value: &Value) -> Vec<u8> {
+    let mut w = BufWriter::new(Vec::new());
+    value.encode(&mut w).unwrap();
+    w.into_inner()
+}
+
+/// A number as any CBOR client might write it, finite or not, in range or not.
+fn number() -> impl Strategy<Value = Value> + Clone {
+    prop_oneof![
+        12 => (-10.0..10.0f64).prop_map(Value::Float),
+        1 => (-2e6..2e6f64).prop_map(Value::Float),
+        1 => any::<f64>().prop_map(Value::Float),
+        1 => prop_oneof![Just(f64::NAN), Just(f64::INFINITY), Just(f64::NEG_INFINITY), Just(-0.0), Just(PI), Just(-PI)]
+            .prop_map(Value::Float),
+        2 => (-3_000_000i128..3_000_000).prop_map(Value::Integer),
+        1 => (-(1i128 << 64)..(1i128 << 64)).prop_map(Value::Integer),
+    ]
+}
+
+fn numbers(n: usize) -> impl Strategy<Value = Value> + Clone {
+    prop::collection::vec(number(), n).prop_map(Value::Array)
+}
+
+fn unsigned() -> impl Strategy<Value = Value> + Clone {
+    prop_oneof![
+        12 => any::<u64>().prop_map(|u| Value::Integer(u.into())),
+        1 => (-(1i128 << 64)..0).prop_map(Value::Integer),
+    ]
+}
+
+fn id_text() -> impl Strategy<Value = String> + Clone {
+    prop_oneof![4 => Just("r1".to_owned()), 2 => "[A-Za-z0-9_-]{1,32}", 1 => ".{0,40}"]
+}
+
+/// Any small CBOR value, nested a little.
+fn any_value() -> impl Strategy<Value = Value> + Clone {
+    let leaf = prop_oneof![
+        number(),
+        any::<bool>().prop_map(Value::Bool),
+        Just(Value::Null),
+        ".{0,8}".prop_map(Value::Text),
+        prop::collection::vec(any::<u8>(), 0..8).prop_map(Value::Bytes),
+    ];
+    leaf.prop_recursive(3, 16, 4, |inner| {
+        prop_oneof![
+            prop::collection::vec(inner.clone(), 0..4).prop_map(Value::Array),
+            prop::collection::vec((".{0,4}".prop_map(Value::Text), inner.clone()), 0..4).prop_map(Value::Map),
+            (any::<u64>(), inner).prop_map(|(t, v)| Value::Tag(t, Box::new(v))),
+        ]
+    })
+}
+
+/// A field that is mostly there with the right shape, sometimes absent or anything.
+fn field(
+    name: &'static str,
+    good: impl Strategy<Value = Value> + Clone + 'static,
+) -> BoxedStrategy<Option<(Value, Value)>> {
+    prop_oneof![
+        1 => Just(None),
+        30 => good.prop_map(move |v| Some((Value::Text(name.into()), v))),
+        1 => any_value().prop_map(move |v| Some((Value::Text(name.into()), v))),
+    ]
+    .boxed()
+}
+
+/// A CBOR map of `fields`, plus a version and a few unknown fields, in any order.
+fn message(fields: Vec<BoxedStrategy<Option<(Value, Value)>>>) -> impl Strategy<Value = Vec<u8>> {
+    let version = field("v", prop_oneof![9 => Just(Value::Integer(1)), 1 => unsigned()]);
+    let extra = prop::collection::vec(("[a-z]{1,3}".prop_map(Value::Text), any_value()), 0..2);
+    (version, fields, extra)
+        .prop_map(|(v, fields, extra)| v.into_iter().chain(fields.into_iter().flatten()).chain(extra).collect())
+        .prop_shuffle()
+        .prop_map(|entries: Vec<(Value, Value)>| cbor(&Value::Map(entries)))
+}
+
+fn state_map() -> impl Strategy<Value = Vec<u8>> {
+    let mode_name = prop_oneof![
+        Just("formation"),
+        Just("heading"),
+        Just("avoid"),
+        Just("hold"),
+        Just("stopped"),
+        Just("formation"),
+        Just("dance")
+    ];
+    message(vec![
+        field("id", id_text().prop_map(Value::Text)),
+        field("seq", unsigned()),
+        field("t", number()),
+        field("pose", numbers(3)),
+        field("cmd", numbers(2)),
+        field("mode", mode_name.prop_map(|m| Value::Text(m.into()))),
+        field("rev", unsigned()),
+        field("neighbours", unsigned()),
+        field("rejected", unsigned()),
+    ])
+}
+
+fn formation_map() -> impl Strategy<Value = Vec<u8>> {
+    let mode_name = prop_oneof![Just("formation"), Just("heading"), Just("avoid")];
+    let offsets = prop::collection::vec((id_text().prop_map(Value::Text), numbers(2)), 0..6).prop_map(Value::Map);
+    message(vec![
+        field("rev", unsigned()),
+        field("mode", mode_name.prop_map(|m| Value::Text(m.into()))),
+        field("offsets", offsets),
+    ])
+}
+
+fn stop_map() -> impl Strategy<Value = Vec<u8>> {
+    message(vec![
+        field("stop", any::<bool>().prop_map(Value::Bool)),
+        field("reason", ".{0,20}".prop_map(Value::Text)),
+    ])
+}
+
+fn pose_in_map() -> impl Strategy<Value = Vec<u8>> {
+    message(vec![field("t", number()), field("pose", numbers(3))])
+}
+
 proptest! {
     #[test]
     fn random_bytes_never_panic(bytes in prop::collection::vec(any::<u8>(), 0..600)) {
-        let _ = decode_state(&bytes, "r1");
-        let _ = decode_formation(&bytes);
-        let _ = decode_stop(&bytes);
-        let _ = decode_pose_in(&bytes);
+        check_every_decoder(&bytes);
+    }
+
+    #[test]
+    fn mutated_messages_of_every_kind_never_panic(
+        kind in 0..4usize,
+        flips in prop::collection::vec((any::<usize>(), any::<u8>()), 1..6),
+        cut in any::<usize>(),
+    ) {
+        let mut bytes = match kind {
+            0 => encode_state(&StateMsg {
+                id: RobotId::new("r1").unwrap(),
+                seq: 9,
+                t_s: 1.0,
+                pose: Pose::new(0.5, -0.5, 3.0),
+                cmd_v_mps: 0.1,
+                cmd_w_radps: 0.2,
+                mode: Mode::Avoid,
+                rev: 3,
+                neighbours: Some(4),
+                rejected: Some(1),
+            }),
+            1 => encode_formation(&Formation {
+                rev: 5,
+                objective: Objective::Formation,
+                offsets_m: [("r1", 0.0, 0.0), ("r2", 1.0, 0.0), ("r3", 0.5, 0.87)]
+                    .into_iter()
+                    .map(|(id, x, y)| (RobotId::new(id).unwrap(), nalgebra::Vector2::new(x, y)))
+                    .collect(),
+            }),
+            2 => encode_stop(&StopMsg { stop: true, reason: "operator".into() }),
+            _ => encode_pose_in(&PoseInMsg { t_s: 2.0, pose: Pose::new(1.0, 2.0, -1.0) }),
+        };
+        for (at, value) in flips {
+            let n = bytes.len();
+            bytes[at % n] = value;
+        }
+        bytes.truncate(bytes.len() - cut % 3);
+        check_every_decoder(&bytes);
+    }
+
+    #[test]
+    fn the_inbox_counts_each_rejection_once(
+        bytes in prop_oneof![prop::collection::vec(any::<u8>(), 0..200), state_map(), formation_map(), stop_map(), pose_in_map()],
+    ) {
+        let mut inbox = Inbox::new();
+        let mut rejected = 0;
+        match inbox.state("r1", &bytes, 0.0) {
+            Ok(m) => {
+                prop_assert_eq!(Ok(m), decode_state(&bytes, "r1"));
+                let replay = inbox.state("r1", &bytes, 0.1).unwrap_err();
+                prop_assert_eq!(replay.reject.reason, RejectReason::Replay);
+                rejected += 1;
+            }
+            Err(_) => rejected += 1,
+        }
+        rejected += u64::from(inbox.formation("formation", &bytes, 0.0).is_err());
+        rejected += u64::from(inbox.stop("stop", &bytes, 0.0).is_err());
+        rejected += u64::from(inbox.pose_in("pose_in", &bytes, 0.0).is_err());
+        prop_assert_eq!(RejectReason::ALL.iter().map(|r| inbox.total(*r)).sum::<u64>(), rejected);
     }
 
     #[test]
@@ -65,5 +316,17 @@ proptest! {
     ) {
         let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
+    }
+}
+
+proptest! {
+    // Accepted states are the rarest (about one state map in seven): more cases, more of them.
+    #![proptest_config(ProptestConfig::with_cases(1024))]
+
+    #[test]
+    fn random_maps_never_panic_and_what_is_accepted_is_finite_and_round_trips(
+        bytes in prop_oneof![state_map(), formation_map(), stop_map(), pose_in_map()],
+    ) {
+        check_every_decoder(&bytes);
     }
 }

@@ -269,7 +269,129 @@ mod tests {
         assert!(c.checksum_failures >= 1 && c.resyncs >= 2, "{c:?}");
     }
 
+    /// A packet or group the Open Interface defines, with random data of its size.
+    fn any_packet() -> impl Strategy<Value = (u8, Vec<u8>)> {
+        let ids: Vec<u8> = (0..=u8::MAX).filter(|id| packet::size(*id).is_some()).collect();
+        prop::sample::select(ids).prop_flat_map(|id| {
+            (
+                Just(id),
+                prop::collection::vec(any::<u8>(), packet::size(id).unwrap_or(0)),
+            )
+        })
+    }
+
+    /// A valid frame of one to three packets (at most 3 x 81 bytes, under the 255 of `n`).
+    fn any_frame() -> impl Strategy<Value = Vec<u8>> {
+        prop::collection::vec(any_packet(), 1..4).prop_map(|packets| {
+            let parts: Vec<(u8, &[u8])> = packets.iter().map(|(id, d)| (*id, d.as_slice())).collect();
+            encode_frame(&parts)
+        })
+    }
+
+    /// What a serial line carries: frames, damaged frames, cut frames, noise, stray headers
+    /// (at most 16 pieces of at most 248 bytes: under [`MAX_BUFFER`]).
+    fn line_bytes() -> impl Strategy<Value = Vec<u8>> {
+        let piece = prop_oneof![
+            4 => any_frame(),
+            1 => (any_frame(), any::<usize>(), 1..=u8::MAX).prop_map(|(mut f, at, x)| {
+                let n = f.len();
+                f[at % n] ^= x;
+                f
+            }),
+            1 => (any_frame(), any::<usize>()).prop_map(|(mut f, cut)| {
+                f.truncate(cut % f.len());
+                f
+            }),
+            1 => prop::collection::vec(any::<u8>(), 0..24),
+            1 => Just(vec![HEADER]),
+        ];
+        prop::collection::vec(piece, 0..16).prop_map(|pieces| pieces.concat())
+    }
+
+    /// The frames and counters of `bytes` pushed in chunks of the given sizes (cycled),
+    /// checking after every push and every frame that the counters only go up, count
+    /// exactly the frames returned, and account for no more bytes than were pushed.
+    fn run(bytes: &[u8], chunk_sizes: &[usize]) -> (Vec<Sensors>, StreamCounters) {
+        let mut p = StreamParser::new();
+        let mut frames = Vec::new();
+        let mut last = p.counters();
+        let mut pushed = 0u64;
+        let mut check = |now: StreamCounters, frames: usize, pushed: u64| {
+            assert!(now.frames >= last.frames && now.checksum_failures >= last.checksum_failures);
+            assert!(now.resyncs >= last.resyncs && now.dropped_bytes >= last.dropped_bytes);
+            assert_eq!(now.frames, frames as u64);
+            assert!(now.checksum_failures <= now.resyncs, "{now:?}");
+            // The smallest frame is 5 bytes: header, n, an id, a data byte, the checksum.
+            assert!(
+                now.dropped_bytes + 5 * now.frames <= pushed,
+                "{now:?} after {pushed} bytes"
+            );
+            last = now;
+        };
+        let mut rest = bytes;
+        for &size in chunk_sizes.iter().cycle() {
+            if rest.is_empty() {
+                break;
+            }
+            let (chunk, tail) = rest.split_at(size.clamp(1, rest.len()));
+            rest = tail;
+            p.push(chunk);
+            pushed += chunk.len() as u64;
+            check(p.counters(), frames.len(), pushed);
+            while let Some(s) = p.next_frame() {
+                frames.push(s);
+                check(p.counters(), frames.len(), pushed);
+            }
+        }
+        (frames, p.counters())
+    }
+
+    /// What `parse_frame` says about `buf` agrees with the frame layout.
+    fn check_parse_frame(buf: &[u8]) {
+        let sum = |b: &[u8]| b.iter().fold(0u8, |s, x| s.wrapping_add(*x));
+        match parse_frame(buf) {
+            Parse::Frame { sensors, consumed } => {
+                assert_eq!(buf[0], HEADER);
+                assert_eq!(consumed, usize::from(buf[1]) + 3);
+                assert!(consumed >= 5 && consumed <= buf.len());
+                let frame = &buf[..consumed];
+                assert!(sum(frame) == 0 || sum(&frame[1..]) == 0);
+                assert_eq!(parse_frame(frame), Parse::Frame { sensors, consumed });
+                assert_eq!(parse_frame(&frame[..consumed - 1]), Parse::Incomplete);
+            }
+            Parse::Incomplete => {
+                if let Some(&first) = buf.first() {
+                    assert_eq!(first, HEADER);
+                    assert!(buf.get(1).is_none_or(|&n| n > 0 && buf.len() < usize::from(n) + 3));
+                }
+            }
+            Parse::Invalid { reason, skip } => {
+                assert!(skip >= 1 && skip <= buf.len());
+                assert!(skip == buf.len() || buf[skip] == HEADER);
+                assert!(!buf[1..skip].contains(&HEADER));
+                assert_eq!(reason == Invalid::NoHeader, buf[0] != HEADER);
+            }
+        }
+    }
+
     proptest! {
+        // The proptest equivalent of the `oi_stream` fuzz target (`fuzz/`).
+        #[test]
+        fn random_bytes_in_random_chunks_never_panic_and_the_counters_add_up(
+            bytes in prop_oneof![line_bytes(), prop::collection::vec(any::<u8>(), 0..1200)],
+            chunk_sizes in prop::collection::vec(1..300usize, 1..8),
+        ) {
+            check_parse_frame(&bytes);
+            let (frames, counters) = run(&bytes, &chunk_sizes);
+            let (whole_frames, whole) = run(&bytes, &[bytes.len()]);
+            prop_assert!(bytes.len() <= MAX_BUFFER);
+            // Below the buffer cap, how the bytes arrive changes neither the frames nor
+            // what is dropped (only how many resyncs it took).
+            prop_assert_eq!(frames, whole_frames);
+            prop_assert_eq!(counters.checksum_failures, whole.checksum_failures);
+            prop_assert_eq!(counters.dropped_bytes, whole.dropped_bytes);
+        }
+
         #[test]
         fn random_bytes_never_panic_and_valid_frames_after_them_are_found(
             garbage in prop::collection::vec(any::<u8>(), 0..600),

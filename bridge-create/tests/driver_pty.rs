@@ -379,3 +379,23 @@ fn create_ctl_info_reports_and_stop_works_without_a_stream() {
         (Some("Passive"), &serde_json::json!([0, 0]))
     );
 }
+
+#[test]
+fn a_panic_while_driving_leaves_the_robot_stopped_in_passive() {
+    let emu = Emu::start(&["--model", "create1"]);
+    let path = emu.path.clone();
+    let outcome = std::thread::spawn(move || {
+        let driver = Driver::connect(DriverConfig::new(path, Model::Create1)).unwrap();
+        assert!(drive_until(&driver, 0.3, Duration::from_secs(2), |d| wheels_at(d, 300)));
+        panic!("a bug in the code that owns the driver");
+    })
+    .join();
+    assert!(outcome.is_err(), "the thread panicked");
+    let end = emu.finish();
+    assert!(end["pose"]["x_m"].as_f64().unwrap() > 0.0, "it drove: {end}");
+    assert_eq!(
+        (end["mode"].as_str(), &end["wheels_mm_s"]),
+        (Some("Passive"), &serde_json::json!([0, 0])),
+        "unwinding dropped the driver, which stopped the robot"
+    );
+}

@@ -259,9 +259,13 @@ impl<B: Base, C: Clock> Node<B, C> {
         );
     }
 
-    fn apply_formation(&mut self, f: crate::controller::Formation, at_s: f64) {
+    /// Applies a formation if it is newer; late joiners' queries are then answered with
+    /// `bytes`, the payload exactly as it arrived. Re-encoding it would not do: a sender
+    /// may write small numbers compactly (as integers or short floats) where this
+    /// encoder writes 9-byte floats, and a formation accepted under the size limit
+    /// could then be forwarded over it, refused by every late joiner.
+    fn apply_formation(&mut self, f: crate::controller::Formation, bytes: Vec<u8>, at_s: f64) {
         let rev = f.rev;
-        let bytes = wire::encode_formation(&f);
         if self.controller.apply_formation(f) {
             self.link.set_formation_reply(bytes);
             self.event(at_s, NodeEvent::FormationApplied { rev });
@@ -303,7 +307,7 @@ impl<B: Base, C: Clock> Node<B, C> {
                 }
             }
             Incoming::Formation { bytes } => match self.inbox.formation("formation", &bytes, now_s) {
-                Ok(f) => self.apply_formation(f, now_s),
+                Ok(f) => self.apply_formation(f, bytes, now_s),
                 Err(r) => self.rejected(now_s, r),
             },
             Incoming::Stop { bytes } => match self.inbox.stop("stop", &bytes, now_s) {

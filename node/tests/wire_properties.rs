@@ -330,3 +330,33 @@ proptest! {
         check_every_decoder(&bytes);
     }
 }
+
+/// A state whose numbers are all CBOR half floats (`f9`), as encoders that write the
+/// shortest exact float send it, is accepted.
+#[test]
+fn half_floats_are_accepted() {
+    use cbor4ii::core::Value;
+    let text = |s: &str| Value::Text(s.to_owned());
+    let half = |bits: u16| {
+        let mut v = vec![0xf9];
+        v.extend(bits.to_be_bytes());
+        v
+    };
+    // { "v": 1, "id": "r1", "seq": 1, "t": 1.5, "pose": [0.0, 1.5, 0.0], "cmd": [0.0, 0.0], "mode": "hold", "rev": 0 }
+    let mut bytes = vec![0xa8];
+    let mut put = |k: &str, v: Vec<u8>| {
+        bytes.extend(cbor4ii::serde::to_vec(Vec::new(), &text(k)).unwrap());
+        bytes.extend(v);
+    };
+    let int = |n: u8| vec![n];
+    put("v", int(1));
+    put("id", cbor4ii::serde::to_vec(Vec::new(), &text("r1")).unwrap());
+    put("seq", int(1));
+    put("t", half(0x3e00));
+    put("pose", [vec![0x83], half(0), half(0x3e00), half(0)].concat());
+    put("cmd", [vec![0x82], half(0), half(0)].concat());
+    put("mode", cbor4ii::serde::to_vec(Vec::new(), &text("hold")).unwrap());
+    put("rev", int(0));
+    let m = mesh_node::wire::decode_state(&bytes, "r1").unwrap();
+    assert_eq!((m.t_s, m.pose.position_m.y), (1.5, 1.5));
+}

@@ -364,3 +364,50 @@ async fn an_external_pose_replaces_the_bases_own() {
     );
     node.shut_down().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_late_joiner_gets_the_formation_as_it_was_sent() {
+    use cbor4ii::core::Value;
+    // 400 offsets written compactly, as small integers: 3.6 kB, under the 4 kB limit.
+    // Re-encoded with 9-byte floats it would be about 10 kB, refused by every receiver.
+    let text = |s: &str| Value::Text(s.to_owned());
+    let offsets = (0..400)
+        .map(|k: i128| {
+            (
+                Value::Text(format!("r{k}")),
+                Value::Array(vec![Value::Integer(k % 20), Value::Integer(k / 20)]),
+            )
+        })
+        .collect();
+    let msg = Value::Map(vec![
+        (text("v"), Value::Integer(1)),
+        (text("rev"), Value::Integer(77)),
+        (text("mode"), text("formation")),
+        (text("offsets"), Value::Map(offsets)),
+    ]);
+    let bytes = cbor4ii::serde::to_vec(Vec::new(), &msg).unwrap();
+    assert!(bytes.len() <= wire::MAX_PAYLOAD_BYTES, "{} bytes", bytes.len());
+    let sent = wire::decode_formation(&bytes).unwrap();
+    assert!(wire::encode_formation(&sent).len() > wire::MAX_PAYLOAD_BYTES);
+
+    let fleet = Fleet::new("compact").unwrap();
+    let mut node = start("compact", "r3", Pose::new(0.0, 0.0, 0.0), vec![]).await;
+    let operator = Watcher::new(fleet, vec![endpoint(node.port)]).await;
+    assert!(
+        command(&operator, fleet.formation(), bytes.clone(), || node
+            .status()
+            .formation_rev
+            == 77)
+        .await
+    );
+    // What a late joiner's query gets back: the bytes as the operator sent them.
+    let replies = operator.session.get(fleet.formation()).await.unwrap();
+    let reply = tokio::time::timeout(Duration::from_secs(5), replies.recv_async())
+        .await
+        .unwrap()
+        .unwrap();
+    let got = reply.result().unwrap().payload().to_bytes().into_owned();
+    assert_eq!(got, bytes);
+    assert_eq!(wire::decode_formation(&got).unwrap(), sent);
+    node.shut_down().await;
+}

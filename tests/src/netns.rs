@@ -87,9 +87,11 @@ impl Drop for Net {
 /// The latest state line `fleet-watch` printed for each robot.
 pub type Seen = Arc<Mutex<BTreeMap<String, serde_json::Value>>>;
 
-/// `fleet-watch` on `fleet` in the `obs` host; its lines land in the returned map.
-pub fn watch(net: &Net, fleet: &str, log: &Path) -> (std::process::Child, Seen) {
-    let args = vec!["--fleet".to_owned(), fleet.to_owned()];
+/// `fleet-watch` on `fleet` in the `obs` host (with `extra` arguments, e.g. TLS files);
+/// its lines land in the returned map.
+pub fn watch(net: &Net, fleet: &str, extra: &[String], log: &Path) -> (std::process::Child, Seen) {
+    let mut args = vec!["--fleet".to_owned(), fleet.to_owned()];
+    args.extend_from_slice(extra);
     let mut child = net.spawn("obs", "fleet-watch", &args, log, true);
     let seen: Seen = Arc::default();
     let (stdout, map) = (child.stdout.take(), seen.clone());

@@ -16,8 +16,8 @@ use mesh_node::control::Pose;
 use mesh_node::metrics::{
     CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD, formation_error_m, heading_spread_rad,
 };
-use mesh_tests::Scratch;
 use mesh_tests::netns::{Net, Seen, watch};
+use mesh_tests::{Scratch, fleet_certs};
 use nalgebra::Vector2;
 use std::time::{Duration, Instant};
 
@@ -117,7 +117,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
     let Some(net) = Net::up("nsm", HOSTS.len()) else { return };
     let dir = Scratch::new("netns");
     let fleet = "nsfleet";
-    let (_watcher, seen) = watch(&net, fleet, &dir.path("watch.log"));
+    let (_watcher, seen) = watch(&net, fleet, &[], &dir.path("watch.log"));
     let mut nodes = Vec::new();
     for (k, h) in HOSTS.iter().enumerate() {
         let (x, y, th) = STARTS[k];
@@ -265,6 +265,77 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
             None => " (skipped: no nft)",
         },
         clean.map_or(f64::NAN, |d| d.as_secs_f64()),
+    );
+    drop(nodes);
+}
+
+/// Mutual TLS with zero configuration: robots with fleet certificates find each other by
+/// multicast scouting (which then advertises `tls/` locators) and link over TLS; a host
+/// on the same segment running a robot without a certificate is never linked, and no
+/// robot counts it.
+#[test]
+fn robots_with_fleet_certificates_find_each_other_by_multicast_and_a_plain_robot_stays_out() {
+    let Some(net) = Net::up("nst", 4) else { return };
+    let dir = Scratch::new("netns-tls");
+    let certs = dir.path("certs");
+    fleet_certs(&certs, &["h0", "h1", "h2", "watch", "operator"]);
+    let fleet = "tlsfleet";
+    let tls = |name: &str| -> Vec<String> {
+        vec![
+            "--tls-ca".into(),
+            certs.join("ca.crt").to_string_lossy().into_owned(),
+            "--tls-cert".into(),
+            certs.join(format!("{name}.crt")).to_string_lossy().into_owned(),
+            "--tls-key".into(),
+            certs.join(format!("{name}.key")).to_string_lossy().into_owned(),
+        ]
+    };
+    let (_watcher, seen) = watch(&net, fleet, &tls("watch"), &dir.path("watch.log"));
+    let mut nodes = Vec::new();
+    for (k, h) in HOSTS[..3].iter().enumerate() {
+        let config = dir.path(&format!("{h}.toml"));
+        let toml = format!(
+            "fleet = \"{fleet}\"\nid = \"{h}\"\n\n[mesh.tls]\nca_file = \"certs/ca.crt\"\ncert_file = \"certs/{h}.crt\"\n\
+             key_file = \"certs/{h}.key\"\n\n[mesh.acl]\nrobots = [\"h0\", \"h1\", \"h2\"]\noperators = [\"operator\"]\n\
+             observers = [\"watch\"]\n\n[start]\nx_m = {}\n",
+            2.0 * k as f64
+        );
+        std::fs::write(&config, toml).unwrap();
+        let args = vec!["run".into(), "--config".into(), config.to_string_lossy().into_owned()];
+        nodes.push(net.spawn(h, "mesh-node", &args, &dir.path(&format!("{h}.log")), false));
+    }
+    // h3: the same fleet and id rules, no certificate, plain TCP.
+    let args: Vec<String> = ["run", "--fleet", fleet, "--id", "h3", "--y-m", "2"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    nodes.push(net.spawn("h3", "mesh-node", &args, &dir.path("h3.log"), false));
+    let logs = || {
+        HOSTS
+            .iter()
+            .map(|h| {
+                format!(
+                    "--- {h}\n{}",
+                    std::fs::read_to_string(dir.path(&format!("{h}.log"))).unwrap_or_default()
+                )
+            })
+            .collect::<String>()
+    };
+    let linked = wait_until(Duration::from_secs(20), || counts(&seen, &HOSTS[..3], 2, 0.0));
+    assert!(linked.is_some(), "{:?}\n{}", neighbours(&seen), logs());
+    // A few more seconds of scouting: the plain robot must stay out.
+    let since = latest_at_s(&seen);
+    std::thread::sleep(Duration::from_secs(3));
+    assert!(counts(&seen, &HOSTS[..3], 2, since + 2.0), "{:?}", neighbours(&seen));
+    assert!(
+        !snapshot(&seen).contains_key("h3"),
+        "the observer heard the plain robot"
+    );
+    let h3 = std::fs::read_to_string(dir.path("h3.log")).unwrap_or_default();
+    assert!(!h3.contains("neighbour gained"), "the plain robot linked: {h3}");
+    eprintln!(
+        "netns TLS figures: full neighbour sets over TLS by multicast in {:.2} s",
+        linked.unwrap().as_secs_f64()
     );
     drop(nodes);
 }

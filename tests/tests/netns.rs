@@ -21,6 +21,10 @@ use mesh_tests::{Scratch, fleet_certs};
 use nalgebra::Vector2;
 use std::time::{Duration, Instant};
 
+/// The two tests run one after the other: eight debug-built nodes at once on two cores
+/// would make this a test of the scheduler.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 const HOSTS: [&str; 4] = ["h0", "h1", "h2", "h3"];
 const OFFSETS: [(f64, f64); 4] = [(0.0, 0.0), (1.2, 0.0), (1.2, 1.2), (0.0, 1.2)];
 /// Start poses (x m, y m, heading deg). The headings span less than a half turn: spread
@@ -114,6 +118,7 @@ fn latest_at_s(seen: &Seen) -> f64 {
 
 #[test]
 fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partition() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(net) = Net::up("nsm", HOSTS.len()) else { return };
     let dir = Scratch::new("netns");
     let fleet = "nsfleet";
@@ -226,6 +231,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
         }
     };
     let (mut worst_loss_m, mut closest_m, mut fewest, mut clean) = (0.0f64, f64::INFINITY, 3u64, None);
+    let mut worst_at = String::new();
     if let Some(delay) = &lossy {
         if let Err(e) = delay {
             eprintln!("delay not applied: {e}");
@@ -233,13 +239,19 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
         let lossy_until = Instant::now() + Duration::from_secs(8);
         while Instant::now() < lossy_until {
             if let Some((e, _)) = metrics(&seen, &HOSTS, 3) {
+                if e > worst_loss_m {
+                    worst_at = format!("{:?}", snapshot(&seen));
+                }
                 worst_loss_m = worst_loss_m.max(e);
             }
             closest_m = closest_m.min(min_separation_m(&seen));
             fewest = fewest.min(neighbours(&seen).iter().map(|(_, n)| *n).min().unwrap_or(0));
             std::thread::sleep(Duration::from_millis(50));
         }
-        assert!(worst_loss_m < 0.15, "formation error under loss: {worst_loss_m} m");
+        assert!(
+            worst_loss_m < 0.15,
+            "formation error under loss: {worst_loss_m} m at {worst_at}"
+        );
         assert!(closest_m > 0.34, "bodies overlapped under loss: {closest_m} m");
         net.must(&["clear"]);
         let cleared_at = latest_at_s(&seen);
@@ -275,6 +287,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
 /// robot counts it.
 #[test]
 fn robots_with_fleet_certificates_find_each_other_by_multicast_and_a_plain_robot_stays_out() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let Some(net) = Net::up("nst", 4) else { return };
     let dir = Scratch::new("netns-tls");
     let certs = dir.path("certs");

@@ -5,7 +5,8 @@
 //! longest comes back as a fresh node on the same body, which learns the formation from
 //! its peers. An operator session switches the formation between a tight and a loose
 //! grid every formation period. The run is recorded in segments (one `.rrd` file per
-//! `segment_s`), and the process's resident memory is sampled every second.
+//! `segment_s`), and every second the process's resident memory and the zenoh peers the
+//! running sessions hold are sampled.
 //!
 //! It passes when no node task failed and the resident memory after the warm-up (the
 //! first fifth of the run) grew by at most the stated bound.
@@ -63,6 +64,9 @@ pub struct RssSample {
     pub rss_mib: f64,
     /// Robots whose node was running.
     pub up: usize,
+    /// Zenoh peers the running nodes' sessions hold, summed (each link counts at both
+    /// ends it has among the nodes).
+    pub peer_links: usize,
 }
 
 /// What the soak saw.
@@ -102,6 +106,7 @@ pub struct SoakReport {
 
 struct Up {
     status: StatusHandle,
+    session: zenoh::Session,
     endpoint: String,
     shutdown: oneshot::Sender<()>,
     task: tokio::task::JoinHandle<Result<(), mesh_node::mesh::MeshError>>,
@@ -173,12 +178,14 @@ impl World {
                 .collect()
         }));
         let status = node.status_handle();
+        let session = node.link().session().clone();
         let (tx, rx) = oneshot::channel();
         let task = tokio::spawn(node.run_until(async {
             let _ = rx.await;
         }));
         Ok(Up {
             status,
+            session,
             endpoint,
             shutdown: tx,
             task,
@@ -342,10 +349,15 @@ pub async fn soak(o: &SoakOptions) -> Result<SoakReport, ObserverError> {
         }
         if t_s >= next_rss_s {
             next_rss_s += 1.0;
+            let mut peer_links = 0;
+            for u in up.values() {
+                peer_links += u.session.info().peers_zid().await.count();
+            }
             rss.push(RssSample {
                 t_s,
                 rss_mib: rss_mib(),
                 up: up.len(),
+                peer_links,
             });
         }
         poses.clear();
@@ -447,10 +459,14 @@ pub async fn soak(o: &SoakOptions) -> Result<SoakReport, ObserverError> {
 
 impl std::fmt::Display for SoakReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(f, "   t s  RSS MiB  nodes up")?;
+        writeln!(f, "   t s  RSS MiB  nodes up  peer links")?;
         let every = (self.rss.len() / 20).max(1);
         for s in self.rss.iter().step_by(every) {
-            writeln!(f, "{:>6.0}  {:>7.1}  {:>8}", s.t_s, s.rss_mib, s.up)?;
+            writeln!(
+                f,
+                "{:>6.0}  {:>7.1}  {:>8}  {:>10}",
+                s.t_s, s.rss_mib, s.up, s.peer_links
+            )?;
         }
         writeln!(f, "robots                  {}", self.robots)?;
         writeln!(f, "duration                {:.0} s", self.duration_s)?;

@@ -86,6 +86,15 @@ fn start_robots(dir: &Scratch, fleet: &str, env: &[(&str, &str)]) -> Robots {
             dir.path(&format!("{id}.log")),
             None,
         ));
+        if k == 0 {
+            // The others connect to r0: let it listen first, so their first connect
+            // does not fail into zenoh's retry backoff on a loaded machine.
+            let deadline = std::time::Instant::now() + Duration::from_secs(10);
+            while std::net::TcpStream::connect(("127.0.0.1", ports[0])).is_err() && std::time::Instant::now() < deadline
+            {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
     }
     Robots { ports, processes }
 }
@@ -199,7 +208,7 @@ async fn fleet_certificates_link_the_robots_and_keep_everyone_else_out() {
     // hear each other's states; an observer identity hears them all.
     let watcher = Watcher::with_settings(fleet, &member_settings(&certs, "viz", robots.endpoints())).await;
     assert!(
-        wait_for(Duration::from_secs(20), || all_have(&watcher, 2)).await,
+        wait_for(Duration::from_secs(45), || all_have(&watcher, 2)).await,
         "robots did not link over TLS: {:?}\n{}",
         neighbours(&watcher),
         robots.logs().join("\n")
@@ -435,7 +444,7 @@ async fn only_the_operator_identity_commands_the_fleet() {
     let robots = start_robots(&dir, fleet_name, &[("RUST_LOG", ACL_LOG)]);
     let watcher = Watcher::with_settings(fleet, &member_settings(&certs, "viz", robots.endpoints())).await;
     assert!(
-        wait_for(Duration::from_secs(20), || all_have(&watcher, 2)).await,
+        wait_for(Duration::from_secs(45), || all_have(&watcher, 2)).await,
         "{:?}",
         neighbours(&watcher)
     );

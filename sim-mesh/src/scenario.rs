@@ -581,7 +581,10 @@ mod tests {
     #[test]
     fn shipped_scenarios_and_the_default_load() {
         Scenario::default_scenario().unwrap();
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+        // The checkout being tested (cargo sets this when it runs the test), not the one
+        // this was compiled in: a shared target dir may reuse another checkout's build.
+        let crate_dir = std::env::var_os("CARGO_MANIFEST_DIR").unwrap_or_else(|| env!("CARGO_MANIFEST_DIR").into());
+        let dir = Path::new(&crate_dir).join("../scenarios");
         let mut n = 0;
         for entry in std::fs::read_dir(dir).unwrap() {
             let path = entry.unwrap().path();

@@ -8,7 +8,10 @@ use sim_mesh::{NoObserver, Report, Scenario, run};
 use std::path::PathBuf;
 
 fn scenario(name: &str) -> Scenario {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+    // The checkout being tested, not the one compiled in (a shared target dir may reuse
+    // another checkout's build).
+    let path = std::env::var_os("CARGO_MANIFEST_DIR")
+        .map_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")), PathBuf::from)
         .join("../scenarios")
         .join(format!("{name}.toml"));
     Scenario::load(&path).unwrap_or_else(|e| panic!("{name}: {e}"))

@@ -196,11 +196,22 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
 
     net.must(&["heal", "h3"]);
     let healed_at = latest_at_s(&seen);
+    // h3's first state after the heal says where it stood while cut off (taken before it
+    // has had time to drive with its neighbours back).
+    let mut h3_back = None;
+    let heard = wait_until(Duration::from_secs(15), || {
+        let s = snapshot(&seen);
+        h3_back = s
+            .get("h3")
+            .filter(|v| v["at_s"].as_f64().unwrap_or(0.0) > healed_at)
+            .map(pose);
+        h3_back.is_some()
+    });
+    assert!(heard.is_some(), "h3 unheard after the heal\n{}", logs());
     let rejoined = wait_until(Duration::from_secs(15), || counts(&seen, &HOSTS, 3, healed_at));
     assert!(rejoined.is_some(), "{:?}\n{}", neighbours(&seen), logs());
     // Alone, h3 had no fresh neighbour: it held still instead of driving on stale states.
-    let h3_back = pose(&snapshot(&seen)["h3"]);
-    let drift_m = (h3_back.position_m - h3_at_cut.position_m).norm();
+    let drift_m = (h3_back.unwrap().position_m - h3_at_cut.position_m).norm();
     assert!(drift_m < 0.3, "h3 moved {drift_m} m while cut off");
     let reformed = wait_until(Duration::from_secs(40), || converged(&seen, &HOSTS, 3));
     assert!(reformed.is_some(), "no re-formation: {:?}", metrics(&seen, &HOSTS, 3));

@@ -6,12 +6,12 @@
 //!   per wheel revolution, 72 mm wheels. Counts wrap at 16 bits; the difference of two
 //!   readings is taken as a wrapping 16-bit difference, so a rollover is a small step.
 
-/// Which robot.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+/// Which robot (also the `--model` value of the bridge's binaries).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Model {
-    /// iRobot Create (57600 baud).
+    /// iRobot Create (57600 baud, wheel base 0.258 m, distance/angle odometry).
     Create1,
-    /// iRobot Create 2 (115200 baud).
+    /// iRobot Create 2 (115200 baud, wheel base 0.235 m, encoder odometry).
     Create2,
 }
 

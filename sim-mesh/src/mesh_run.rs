@@ -29,7 +29,7 @@ use mesh_node::control::{Command, Mode, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation};
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::MeshSettings;
-use mesh_node::runtime::{Node, NodeOptions, StatusHandle};
+use mesh_node::runtime::{Node, NodeOptions, RangeSensor, StatusHandle};
 use mesh_node::spatial::Grid;
 use mesh_node::{Pose, RobotId};
 use nalgebra::Vector2;
@@ -108,6 +108,23 @@ fn linked_now(graph: &Graph, i: usize, j: usize, t_s: f64) -> bool {
             graphs[slot].binary_search(&(i.min(j), i.max(j))).is_ok()
         }
     }
+}
+
+/// Robot `own`'s range sensor: the true poses (and speeds) of the other `bodies` within
+/// `sensing_m`, as lockstep gives them.
+pub(crate) fn true_range_sensor(bodies: Vec<SimBase<MonotonicClock>>, own: usize, sensing_m: f64) -> RangeSensor {
+    Box::new(move |pose| {
+        bodies
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| *j != own)
+            .filter_map(|(_, b)| {
+                let p = b.true_pose();
+                ((p.position_m - pose.position_m).norm() <= sensing_m)
+                    .then(|| Obstacle::robot_at(&p, b.held_command().0))
+            })
+            .collect()
+    })
 }
 
 struct Robot {
@@ -204,19 +221,7 @@ pub async fn run_on_mesh(
                 _ => true,
             }
         }));
-        let (others, sensing_m) = (bases.clone(), gains.sensing_radius_m);
-        node.set_range_sensor(Box::new(move |pose| {
-            others
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .filter_map(|(_, b)| {
-                    let p = b.true_pose();
-                    let d = (p.position_m - pose.position_m).norm();
-                    (d <= sensing_m).then(|| Obstacle::robot_at(&p, b.held_command().0))
-                })
-                .collect()
-        }));
+        node.set_range_sensor(true_range_sensor(bases.clone(), i, gains.sensing_radius_m));
         let status = node.status_handle();
         let (tx, rx) = oneshot::channel();
         let task = tokio::spawn(node.run_until(async {

@@ -12,10 +12,11 @@
 //! first fifth of the run) grew by at most the stated bound.
 
 use crate::bench::rss_mib;
+use crate::mesh_run::true_range_sensor;
 use crate::run::ObserverError;
 use mesh_node::base::SimBase;
 use mesh_node::clock::MonotonicClock;
-use mesh_node::control::{Command, Mode, Objective, Obstacle};
+use mesh_node::control::{Command, Mode, Objective};
 use mesh_node::controller::{ControllerConfig, Formation};
 use mesh_node::fleet::FleetView;
 use mesh_node::keys::Fleet;
@@ -164,19 +165,11 @@ impl World {
             .into_iter()
             .next()
             .ok_or("a robot listens nowhere")?;
-        let (others, sensing_m) = (self.bases.clone(), self.controller.gains.sensing_radius_m);
-        node.set_range_sensor(Box::new(move |pose| {
-            others
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .filter_map(|(_, b)| {
-                    let p = b.true_pose();
-                    ((p.position_m - pose.position_m).norm() <= sensing_m)
-                        .then(|| Obstacle::robot_at(&p, b.held_command().0))
-                })
-                .collect()
-        }));
+        node.set_range_sensor(true_range_sensor(
+            self.bases.clone(),
+            i,
+            self.controller.gains.sensing_radius_m,
+        ));
         let status = node.status_handle();
         let session = node.link().session().clone();
         let (tx, rx) = oneshot::channel();

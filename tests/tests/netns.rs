@@ -42,6 +42,19 @@ const STARTS: [(f64, f64, f64); 4] = [
     (-1.0, 2.0, -20.0),
 ];
 
+/// Every host's node log, for a failure message.
+fn host_logs(dir: &Scratch) -> String {
+    HOSTS
+        .iter()
+        .map(|h| {
+            format!(
+                "--- {h}\n{}",
+                std::fs::read_to_string(dir.path(&format!("{h}.log"))).unwrap_or_default()
+            )
+        })
+        .collect()
+}
+
 fn snapshot(seen: &Seen) -> std::collections::BTreeMap<String, serde_json::Value> {
     seen.lock().map(|m| m.clone()).unwrap_or_default()
 }
@@ -139,17 +152,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
             .collect();
         nodes.push(net.spawn(h, "mesh-node", &args, &dir.path(&format!("{h}.log")), false));
     }
-    let logs = || {
-        HOSTS
-            .iter()
-            .map(|h| {
-                format!(
-                    "--- {h}\n{}",
-                    std::fs::read_to_string(dir.path(&format!("{h}.log"))).unwrap_or_default()
-                )
-            })
-            .collect::<String>()
-    };
+    let logs = || host_logs(&dir);
 
     // Zero configuration: multicast scouting on the shared segment finds everyone.
     let discovery = wait_until(Duration::from_secs(20), || counts(&seen, &HOSTS, 3, 0.0));
@@ -348,17 +351,7 @@ fn robots_with_fleet_certificates_find_each_other_by_multicast_and_a_plain_robot
         .map(|s| s.to_string())
         .collect();
     nodes.push(net.spawn("h3", "mesh-node", &args, &dir.path("h3.log"), false));
-    let logs = || {
-        HOSTS
-            .iter()
-            .map(|h| {
-                format!(
-                    "--- {h}\n{}",
-                    std::fs::read_to_string(dir.path(&format!("{h}.log"))).unwrap_or_default()
-                )
-            })
-            .collect::<String>()
-    };
+    let logs = || host_logs(&dir);
     let linked = wait_until(Duration::from_secs(20), || counts(&seen, &HOSTS[..3], 2, 0.0));
     assert!(linked.is_some(), "{:?}\n{}", neighbours(&seen), logs());
     // A few more seconds of scouting: the plain robot must stay out.

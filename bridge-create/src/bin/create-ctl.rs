@@ -9,19 +9,11 @@ use anyhow::Context;
 use bridge_create::driver::{Driver, DriverConfig, DriverStatus, shutdown_bytes};
 use bridge_create::odometry::Model;
 use bridge_create::square::SquarePilot;
-use clap::{Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand};
 use std::io::Write;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
-
-#[derive(Clone, Copy, ValueEnum)]
-enum ModelArg {
-    /// iRobot Create (57600 baud).
-    Create1,
-    /// iRobot Create 2 (115200 baud).
-    Create2,
-}
 
 /// Drive and inspect one iRobot Create over its serial cable.
 #[derive(Parser)]
@@ -32,7 +24,7 @@ struct Cli {
     port: String,
     /// Which robot.
     #[arg(long, value_enum, default_value = "create2")]
-    model: ModelArg,
+    model: Model,
     #[command(subcommand)]
     command: Cmd,
 }
@@ -123,10 +115,7 @@ fn drive_loop(
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
-    let model = match cli.model {
-        ModelArg::Create1 => Model::Create1,
-        ModelArg::Create2 => Model::Create2,
-    };
+    let model = cli.model;
     if let Cmd::Stop = cli.command {
         let mut port = serialport::new(cli.port.as_str(), model.baud())
             .timeout(Duration::from_millis(200))

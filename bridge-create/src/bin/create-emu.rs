@@ -10,7 +10,7 @@
 use anyhow::Context;
 use bridge_create::emu::Emulator;
 use bridge_create::odometry::Model;
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use nix::fcntl::{FcntlArg, OFlag, fcntl};
 use nix::poll::{PollFd, PollFlags, PollTimeout, poll};
 use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
@@ -22,21 +22,13 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-#[derive(Clone, Copy, ValueEnum)]
-enum ModelArg {
-    /// iRobot Create (wheel base 0.258 m).
-    Create1,
-    /// iRobot Create 2 (wheel base 0.235 m, encoders).
-    Create2,
-}
-
 /// An emulated iRobot Create on a pseudo-terminal.
 #[derive(Parser)]
 #[command(version, about)]
 struct Cli {
     /// Which robot to behave like.
     #[arg(long, value_enum, default_value = "create2")]
-    model: ModelArg,
+    model: Model,
     /// Also make PATH a symbolic link to the pty (replaced if it exists, removed on
     /// exit), like a /dev/serial/by-id/ link, so a host can reopen the same path.
     #[arg(long)]
@@ -160,10 +152,7 @@ fn main() -> anyhow::Result<()> {
     ] {
         anyhow::ensure!((0.0..=1.0).contains(&p), "{name} must be within 0..=1, got {p}");
     }
-    let model = match cli.model {
-        ModelArg::Create1 => Model::Create1,
-        ModelArg::Create2 => Model::Create2,
-    };
+    let model = cli.model;
     let quit = Arc::new(AtomicBool::new(false));
     let q = quit.clone();
     ctrlc::set_handler(move || q.store(true, Ordering::SeqCst)).context("cannot install the signal handler")?;

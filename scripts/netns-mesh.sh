@@ -14,8 +14,12 @@
 #                                 both still reach everyone else
 #   netns-mesh.sh heal-pair A B   undo cut-pair
 #   netns-mesh.sh loss PCT        every host drops PCT % of the packets it sends (nftables)
-#   netns-mesh.sh delay MS        every host delays what it sends by MS ms (tc netem; needs
-#                                 a kernel with CONFIG_NET_SCH_NETEM)
+#   netns-mesh.sh delay MS        every host delays what it sends by MS ms: tc netem, or
+#                                 where the kernel has no netem, an NFQUEUE rule and the
+#                                 net-delay program in each host ($NET_DELAY, or
+#                                 net-delay on PATH; `cargo build -p mesh-tests`), which
+#                                 on `clear` writes what it held to
+#                                 $NET_DELAY_REPORTS/HOST.json if that is set
 #   netns-mesh.sh clear           remove loss and delay everywhere
 #   netns-mesh.sh addr HOST       print HOST's address
 #   netns-mesh.sh down            kill every process in PREFIX-* namespaces, delete them
@@ -49,6 +53,20 @@ add_host() {
     ip -n "$n" route replace 224.0.0.0/4 dev eth0
     ip -n "$sw" link set "$h" master br0
     ip -n "$sw" link set "$h" up
+}
+
+# Undoes the NFQUEUE delay in namespace $1: the rule first (new packets pass), then
+# net-delay, which lets the packets it holds go when it stops (waited for, up to 2 s, so
+# its report is written when this returns).
+stop_delay() {
+    local n="$1" pid i
+    while ip netns exec "$n" iptables -D OUTPUT -o eth0 -j NFQUEUE --queue-num 0 2>/dev/null; do :; done
+    for pid in $(ip netns pids "$n" 2>/dev/null || true); do
+        if [ "$(cat "/proc/$pid/comm" 2>/dev/null)" = net-delay ]; then
+            kill "$pid" 2>/dev/null || true
+            for i in $(seq 20); do [ -e "/proc/$pid" ] || break; sleep 0.1; done
+        fi
+    done
 }
 
 case "${1:-}" in
@@ -103,15 +121,31 @@ NFT
     delay)
         ms="${2:?delay MS}"
         for h in $(hosts); do
-            if ! tc -n "$(ns "$h")" qdisc replace dev eth0 root netem delay "${ms}ms" 2>/dev/null; then
-                echo "delay needs tc netem, which this kernel lacks (CONFIG_NET_SCH_NETEM)" >&2
+            n="$(ns "$h")"
+            if tc -n "$n" qdisc replace dev eth0 root netem delay "${ms}ms" 2>/dev/null; then
+                continue
+            fi
+            # No netem: every packet out of eth0 goes to queue 0, where net-delay holds it.
+            delayer="${NET_DELAY:-$(command -v net-delay || true)}"
+            if [ -z "$delayer" ] || [ ! -x "$delayer" ]; then
+                echo "delay needs tc netem (CONFIG_NET_SCH_NETEM) or the net-delay program (set NET_DELAY)" >&2
                 exit 3
             fi
+            command -v iptables >/dev/null || { echo "delay without netem needs iptables" >&2; exit 3; }
+            stop_delay "$n"
+            report=()
+            if [ -n "${NET_DELAY_REPORTS:-}" ]; then
+                mkdir -p "$NET_DELAY_REPORTS"
+                report=(--report "$NET_DELAY_REPORTS/$h.json")
+            fi
+            ip netns exec "$n" "$delayer" --queue 0 --delay-ms "$ms" "${report[@]}" >/dev/null 2>&1 &
+            ip netns exec "$n" iptables -A OUTPUT -o eth0 -j NFQUEUE --queue-num 0
         done
         ;;
     clear)
         for h in $(hosts); do
             tc -n "$(ns "$h")" qdisc del dev eth0 root 2>/dev/null || true
+            stop_delay "$(ns "$h")"
             ip netns exec "$(ns "$h")" nft delete table inet rmesh_loss 2>/dev/null || true
         done
         ;;
@@ -126,7 +160,7 @@ NFT
         done
         ;;
     *)
-        sed -n '2,24p' "$0" | sed 's/^# \{0,1\}//'
+        sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'
         exit 2
         ;;
 esac

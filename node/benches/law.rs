@@ -17,6 +17,7 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
                 pose: Pose::new(3.0 * a.cos(), 3.0 * a.sin(), a),
                 offset_m: Vector2::new((k % 3) as f64, (k / 3) as f64),
                 commanded_speed_mps: 0.2,
+                own_speed_when_heard_mps: 0.2,
             }
         })
         .collect()
@@ -37,7 +38,6 @@ fn bench(c: &mut Criterion) {
             let input = LawInput {
                 pose: Pose::new(0.0, 0.0, 0.1),
                 offset_m: Vector2::new(0.5, 0.5),
-                commanded_speed_mps: 0.2,
                 neighbours: &ns,
                 obstacles: &obstacles,
                 objective: Objective::Formation,

@@ -2,6 +2,7 @@
 //! neighbour table and the formation, build the law's inputs, run the law, saturate
 //! for the drive, remember the command.
 
+use crate::base::integrate_unicycle;
 use crate::control::{
     Command, DriveLimits, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command, wheels,
 };
@@ -88,6 +89,7 @@ pub struct Controller {
     table: NeighbourTable,
     law_state: LawState,
     last: Command,
+    own_speeds: SpeedHistory,
     stopped: bool,
     static_obstacles: Vec<Obstacle>,
     sensed_robots: Vec<Obstacle>,
@@ -106,6 +108,7 @@ impl Controller {
             formation: SharedFormation::default(),
             law_state: LawState::default(),
             last: Command::still(Mode::Hold),
+            own_speeds: SpeedHistory::default(),
             stopped: false,
             static_obstacles: Vec::new(),
             sensed_robots: Vec::new(),
@@ -201,21 +204,40 @@ impl Controller {
 
     /// One control tick at `now_s` with the robot's pose: returns the command to hold
     /// for one period, already saturated for the drive.
+    ///
+    /// **Decision (beyond the design page):** a neighbour's pose enters the law carried
+    /// forward from when its state was heard to now, at the speeds that state says it
+    /// commanded (they hold until its next tick). Taken as heard, states are on average
+    /// half a control period old; at the feed-forward peak (0.37 m/s) that puts the
+    /// reference about 2 cm behind, as large as `ε_tol`, and a fleet in real time (the
+    /// zenoh mesh, not lockstep) never settled: it drove on at the peak for as long as it
+    /// ran. And a neighbour's speed is compared with this robot's own when the state was
+    /// heard (`mesh_node::control::Neighbour::own_speed_when_heard_mps`).
     pub fn step(&mut self, now_s: f64, pose: Pose) -> Command {
         self.table.prune(now_s);
         let gains = &self.config.gains;
         self.neighbours.clear();
         self.obstacles.clear();
-        for (id, s) in self.table.neighbours(now_s, pose.position_m) {
+        self.own_speeds.forget_before(now_s - self.config.neighbour_timeout_s);
+        for (id, s, heard_at_s) in self.table.neighbours(now_s, pose.position_m) {
             let offset_m = match self.formation.formation().objective {
                 Objective::Heading => Some(Vector2::zeros()),
                 Objective::Formation => self.formation.offset_m(&id),
             };
             if let Some(offset_m) = offset_m {
+                // Carried forward to now at the speeds it commanded (see `step`).
+                let mut pose_now = s.pose;
+                integrate_unicycle(
+                    &mut pose_now,
+                    s.commanded_speed_mps,
+                    s.commanded_turn_radps,
+                    (now_s - heard_at_s).max(0.0),
+                );
                 self.neighbours.push(Neighbour {
-                    pose: s.pose,
+                    pose: pose_now,
                     offset_m,
                     commanded_speed_mps: s.commanded_speed_mps,
+                    own_speed_when_heard_mps: self.own_speeds.at(heard_at_s).unwrap_or(self.last.v_mps),
                 });
             }
         }
@@ -243,7 +265,6 @@ impl Controller {
                 let input = LawInput {
                     pose,
                     offset_m,
-                    commanded_speed_mps: self.last.v_mps,
                     neighbours: &self.neighbours,
                     obstacles: &self.obstacles,
                     objective: self.formation.formation().objective,
@@ -254,7 +275,35 @@ impl Controller {
             }
         };
         self.last = cmd;
+        self.own_speeds.push(now_s, cmd.v_mps);
         cmd
+    }
+}
+
+/// The linear speeds this robot commanded over the last neighbour timeout, each with the
+/// time it was issued, so a neighbour's speed is compared with the robot's own at the
+/// time the neighbour's state was heard ([`crate::control::Neighbour`]).
+#[derive(Debug, Clone, Default)]
+struct SpeedHistory {
+    issued: std::collections::VecDeque<(f64, f64)>,
+}
+
+impl SpeedHistory {
+    fn push(&mut self, t_s: f64, v_mps: f64) {
+        self.issued.push_back((t_s, v_mps));
+    }
+
+    /// Drops what no state heard since `t_s` can need: every command but the last one
+    /// issued at or before `t_s`.
+    fn forget_before(&mut self, t_s: f64) {
+        while self.issued.get(1).is_some_and(|(t, _)| *t <= t_s) {
+            self.issued.pop_front();
+        }
+    }
+
+    /// The speed in force at `t_s`: the last one issued at or before it.
+    fn at(&self, t_s: f64) -> Option<f64> {
+        self.issued.iter().rev().find(|(t, _)| *t <= t_s).map(|(_, v)| *v)
     }
 }
 
@@ -338,5 +387,21 @@ mod tests {
         let mut c = Controller::new(id("z"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));
         assert_eq!(c.step(0.0, Pose::new(0.0, 0.0, 0.0)), Command::still(Mode::Hold));
+    }
+
+    #[test]
+    fn a_neighbour_speed_is_read_against_the_speed_in_force_when_it_was_heard() {
+        let mut h = SpeedHistory::default();
+        assert_eq!(h.at(1.0), None);
+        for (t, v) in [(0.0, 0.3), (0.1, 0.2), (0.2, 0.1), (0.3, 0.0)] {
+            h.push(t, v);
+        }
+        assert_eq!(h.at(0.15), Some(0.2));
+        assert_eq!(h.at(0.2), Some(0.1), "issued at that instant");
+        assert_eq!(h.at(5.0), Some(0.0));
+        h.forget_before(0.25);
+        assert_eq!(h.at(0.25), Some(0.1), "the command in force at the cut is kept");
+        assert_eq!(h.at(0.05), None);
+        assert_eq!(h.issued.len(), 2);
     }
 }

@@ -15,7 +15,7 @@ use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::process::{init_logging, shutdown_signal};
 use mesh_node::runtime::{Node, NodeOptions};
-use mesh_node::tls::TlsIdentity;
+use mesh_node::tls::TlsArgs;
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
 use serde::Deserialize;
@@ -31,6 +31,11 @@ struct Cli {
     command: Cmd,
 }
 
+// jemalloc hands back what a departed peer's zenoh state used; glibc's per-thread
+// arenas keep much of it (the soak in docs/reliability.md).
+#[global_allocator]
+static ALLOCATOR: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
+
 #[derive(Args, Clone)]
 struct MeshArgs {
     /// Fleet name ([A-Za-z0-9_-]{1,32}); all keys live under mesh/<fleet>/.
@@ -45,31 +50,9 @@ struct MeshArgs {
     /// Turn multicast scouting off (then only --connect and gossip find peers).
     #[arg(long)]
     no_multicast: bool,
-    /// The fleet CA's certificate (PEM): mutual TLS with --tls-cert and --tls-key;
-    /// endpoints are then tls/HOST:PORT (for `run`: replaces [mesh.tls]).
-    #[arg(long, value_name = "FILE", requires_all = ["tls_cert", "tls_key"])]
-    tls_ca: Option<PathBuf>,
-    /// This node's certificate (PEM), issued by the fleet CA; its common name is who
-    /// this node is to the robots' access control.
-    #[arg(long, value_name = "FILE", requires_all = ["tls_ca", "tls_key"])]
-    tls_cert: Option<PathBuf>,
-    /// The certificate's private key (PEM).
-    #[arg(long, value_name = "FILE", requires_all = ["tls_ca", "tls_cert"])]
-    tls_key: Option<PathBuf>,
-}
-
-impl MeshArgs {
-    /// The TLS identity of the --tls-* flags, if given.
-    fn tls(&self) -> Option<TlsIdentity> {
-        match (&self.tls_ca, &self.tls_cert, &self.tls_key) {
-            (Some(ca), Some(cert), Some(key)) => Some(TlsIdentity {
-                ca_file: ca.clone(),
-                cert_file: cert.clone(),
-                key_file: key.clone(),
-            }),
-            _ => None,
-        }
-    }
+    // For `run`, the --tls-* flags replace [mesh.tls].
+    #[command(flatten)]
+    tls: TlsArgs,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -176,7 +159,7 @@ fn fleet(mesh: &MeshArgs, from_config: Option<&str>) -> anyhow::Result<Fleet> {
 /// An operator command's session: a robot's defaults, the flags' endpoints, and the
 /// flags' TLS identity (checked first, so a bad file is named before zenoh starts).
 fn operator_settings(mesh: &MeshArgs) -> anyhow::Result<MeshSettings> {
-    let tls = mesh.tls();
+    let tls = mesh.tls.identity();
     if let Some(tls) = &tls {
         tls.check().map_err(|e| anyhow::anyhow!("{}: {e}", e.file.flag()))?;
     }
@@ -224,7 +207,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
         listen: mesh.listen.clone(),
         connect: mesh.connect.clone(),
         no_multicast: mesh.no_multicast,
-        tls: mesh.tls(),
+        tls: mesh.tls.identity(),
     };
     let settings = cfg.mesh_settings(fleet, id, &overrides)?;
     let options = NodeOptions {

@@ -136,14 +136,19 @@ impl NeighbourTable {
         e.state.is_some() && now_s - e.heard_at_s <= self.timeout_s
     }
 
-    /// The neighbours at `now_s` for a robot at `own_position_m`, in id order.
-    pub fn neighbours(&self, now_s: f64, own_position_m: Vector2<f64>) -> impl Iterator<Item = (RobotId, &PeerState)> {
+    /// The neighbours at `now_s` for a robot at `own_position_m`, in id order, each with
+    /// the time its state was heard, s.
+    pub fn neighbours(
+        &self,
+        now_s: f64,
+        own_position_m: Vector2<f64>,
+    ) -> impl Iterator<Item = (RobotId, &PeerState, f64)> {
         self.entries.iter().filter_map(move |e| {
             let state = e.state.as_ref()?;
             let in_range = self
                 .max_range_m
                 .is_none_or(|range| (state.pose.position_m - own_position_m).norm() <= range);
-            (e.reachable && in_range && self.fresh(e, now_s)).then_some((e.id, state))
+            (e.reachable && in_range && self.fresh(e, now_s)).then_some((e.id, state, e.heard_at_s))
         })
     }
 
@@ -256,7 +261,7 @@ mod tests {
         t.set_reachable_exactly(&[id("r2"), id("r1"), id("r3")]);
         let order: Vec<String> = t
             .neighbours(0.0, Vector2::zeros())
-            .map(|(i, _)| i.to_string())
+            .map(|(i, _, _)| i.to_string())
             .collect();
         assert_eq!(order, ["r1", "r2", "r3"]);
         t.set_reachable_exactly(&[id("r2")]);

@@ -398,7 +398,7 @@ impl<B: Base, C: Clock> Node<B, C> {
             .controller
             .table()
             .neighbours(now_s, pose.position_m)
-            .map(|(id, _)| id)
+            .map(|(id, _, _)| id)
             .collect();
         let gained: Vec<RobotId> = now
             .iter()

@@ -21,6 +21,37 @@ pub struct TlsIdentity {
     pub key_file: PathBuf,
 }
 
+/// The `--tls-ca`, `--tls-cert` and `--tls-key` flags every mesh command takes: all
+/// three or none.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct TlsArgs {
+    /// The fleet CA's certificate (PEM): mutual TLS with --tls-cert and --tls-key;
+    /// endpoints are then tls/HOST:PORT.
+    #[arg(long, value_name = "FILE", requires_all = ["tls_cert", "tls_key"])]
+    pub tls_ca: Option<PathBuf>,
+    /// This peer's certificate (PEM), issued by the fleet CA; its common name is who it
+    /// is to the robots' access control (a robot's id, an operator's or observer's name).
+    #[arg(long, value_name = "FILE", requires_all = ["tls_ca", "tls_key"])]
+    pub tls_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM).
+    #[arg(long, value_name = "FILE", requires_all = ["tls_ca", "tls_cert"])]
+    pub tls_key: Option<PathBuf>,
+}
+
+impl TlsArgs {
+    /// The identity the flags name, if they were given.
+    pub fn identity(&self) -> Option<TlsIdentity> {
+        match (&self.tls_ca, &self.tls_cert, &self.tls_key) {
+            (Some(ca), Some(cert), Some(key)) => Some(TlsIdentity {
+                ca_file: ca.clone(),
+                cert_file: cert.clone(),
+                key_file: key.clone(),
+            }),
+            _ => None,
+        }
+    }
+}
+
 /// Which file of a [`TlsIdentity`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TlsFile {

@@ -16,10 +16,11 @@ fn pose() -> impl Strategy<Value = Pose> {
 }
 
 fn neighbour() -> impl Strategy<Value = Neighbour> {
-    (pose(), -5.0..5.0f64, -5.0..5.0f64, -1.0..1.0f64).prop_map(|(pose, ox, oy, v)| Neighbour {
+    (pose(), -5.0..5.0f64, -5.0..5.0f64, -1.0..1.0f64, -1.0..1.0f64).prop_map(|(pose, ox, oy, v, own)| Neighbour {
         pose,
         offset_m: Vector2::new(ox, oy),
         commanded_speed_mps: v,
+        own_speed_when_heard_mps: own,
     })
 }
 
@@ -42,14 +43,12 @@ fn run(
     neighbours: &[Neighbour],
     obstacles: &[Obstacle],
     objective: Objective,
-    own_speed: f64,
     t_s: f64,
     state: &mut LawState,
 ) -> Command {
     let input = LawInput {
         pose: me,
         offset_m: Vector2::new(0.5, -0.5),
-        commanded_speed_mps: own_speed,
         neighbours,
         obstacles,
         objective,
@@ -70,12 +69,11 @@ proptest! {
         neighbours in prop::collection::vec(neighbour(), 0..8),
         obstacles in prop::collection::vec(obstacle(), 0..8),
         objective in objective(),
-        own_speed in -1.0..1.0f64,
         t_s in 0.0..1000.0f64,
         latched in any::<bool>(),
     ) {
         let mut state = LawState { avoiding: latched, ..LawState::default() };
-        let c = run(me, &neighbours, &obstacles, objective, own_speed, t_s, &mut state);
+        let c = run(me, &neighbours, &obstacles, objective, t_s, &mut state);
         prop_assert!(c.v_mps.is_finite() && c.w_radps.is_finite(), "{c:?}");
     }
 
@@ -83,10 +81,9 @@ proptest! {
     fn no_neighbours_and_nothing_around_gives_hold(
         me in pose(),
         objective in objective(),
-        own_speed in -1.0..1.0f64,
         t_s in 0.0..1000.0f64,
     ) {
-        let c = run(me, &[], &[], objective, own_speed, t_s, &mut LawState::default());
+        let c = run(me, &[], &[], objective, t_s, &mut LawState::default());
         prop_assert_eq!(c, Command::still(Mode::Hold));
     }
 
@@ -96,18 +93,17 @@ proptest! {
         neighbours in prop::collection::vec(neighbour(), 1..8),
         obstacles in prop::collection::vec(obstacle(), 0..8),
         objective in objective(),
-        own_speed in -1.0..1.0f64,
         t_s in 0.0..1000.0f64,
         rotate in 0usize..8,
     ) {
-        let a = run(me, &neighbours, &obstacles, objective, own_speed, t_s, &mut LawState::default());
+        let a = run(me, &neighbours, &obstacles, objective, t_s, &mut LawState::default());
         let mut n2 = neighbours.clone();
         n2.reverse();
         let k = rotate % n2.len();
         n2.rotate_left(k);
         let mut o2 = obstacles.clone();
         o2.reverse();
-        let b = run(me, &n2, &o2, objective, own_speed, t_s, &mut LawState::default());
+        let b = run(me, &n2, &o2, objective, t_s, &mut LawState::default());
         prop_assert_eq!(a.mode, b.mode);
         // Sums of floats differ in the last bits with their order; nothing more may.
         prop_assert!(close(a.v_mps, b.v_mps) && close(a.w_radps, b.w_radps), "{a:?} vs {b:?}");

@@ -9,6 +9,7 @@
 //! each size also runs while recording into an `.rrd` file there; the difference in the
 //! medians, per robot per tick, is the cost of recording.
 
+use crate::memory::peak_rss_mib;
 use crate::run::{NoObserver, run};
 use crate::scenario::{FormationChange, Graph, Robot, Scenario};
 use mesh_node::RobotId;
@@ -156,28 +157,6 @@ pub fn measure(
         recording_bytes,
         peak_rss_mib: peak_rss_mib(),
     })
-}
-
-/// A memory figure of this process from /proc/self/status (`VmHWM:`, `VmRSS:`), MiB;
-/// 0 where /proc is not there.
-fn status_mib(field: &str) -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find_map(|l| l.strip_prefix(field)?.split_whitespace().next()?.parse::<f64>().ok())
-        })
-        .map_or(0.0, |kib| kib / 1024.0)
-}
-
-/// This process's peak resident memory (VmHWM), MiB.
-pub fn peak_rss_mib() -> f64 {
-    status_mib("VmHWM:")
-}
-
-/// This process's resident memory now (VmRSS), MiB.
-pub fn rss_mib() -> f64 {
-    status_mib("VmRSS:")
 }
 
 /// The table printed for a set of rows.

@@ -11,6 +11,7 @@
 
 pub mod bench;
 pub mod graph;
+pub mod memory;
 pub mod mesh_bench;
 pub mod mesh_run;
 pub mod metrics;

@@ -15,7 +15,7 @@
 //!   (SIGKILL: the OS closes its sockets) and from freezing it (SIGSTOP: it goes silent,
 //!   so only the lease can tell) until no node counts it as a neighbour.
 
-use crate::bench::rss_mib;
+use crate::memory::rss_mib;
 use crate::run::ObserverError;
 use mesh_node::base::SimBase;
 use mesh_node::clock::{Clock, MonotonicClock};

@@ -11,7 +11,7 @@
 //! It passes when no node task failed and the resident memory after the warm-up (the
 //! first fifth of the run) grew by at most the stated bound.
 
-use crate::bench::rss_mib;
+use crate::memory::{heap_in_use_mib, rss_mib};
 use crate::mesh_run::true_range_sensor;
 use crate::run::ObserverError;
 use mesh_node::base::SimBase;
@@ -63,6 +63,8 @@ pub struct RssSample {
     pub t_s: f64,
     /// Resident memory, MiB.
     pub rss_mib: f64,
+    /// Bytes in live allocations, MiB (`None` if the allocator cannot say).
+    pub heap_mib: Option<f64>,
     /// Robots whose node was running.
     pub up: usize,
     /// Zenoh peers the running nodes' sessions hold, summed (each link counts at both
@@ -93,6 +95,9 @@ pub struct SoakReport {
     pub rss_growth_mib: f64,
     /// The bound it is held to, MiB.
     pub max_rss_growth_mib: f64,
+    /// Growth of the heap in use after the warm-up (highest minus first), MiB: what
+    /// live objects hold, without what the allocator keeps for later.
+    pub heap_growth_mib: Option<f64>,
     /// Closest approach of two robots, m.
     pub min_separation_m: f64,
     /// Formation error at the end (robots up then), m.
@@ -349,6 +354,7 @@ pub async fn soak(o: &SoakOptions) -> Result<SoakReport, ObserverError> {
             rss.push(RssSample {
                 t_s,
                 rss_mib: rss_mib(),
+                heap_mib: heap_in_use_mib(),
                 up: up.len(),
                 peer_links,
             });
@@ -431,6 +437,11 @@ pub async fn soak(o: &SoakOptions) -> Result<SoakReport, ObserverError> {
     let rss_after_warmup_mib = after.first().map_or(0.0, |s| s.rss_mib);
     let rss_max_mib = after.iter().map(|s| s.rss_mib).fold(rss_after_warmup_mib, f64::max);
     let rss_growth_mib = rss_max_mib - rss_after_warmup_mib;
+    let heap: Option<Vec<f64>> = after.iter().map(|s| s.heap_mib).collect();
+    let heap_growth_mib = heap.filter(|h| !h.is_empty()).map(|h| {
+        let max = h.iter().copied().fold(f64::MIN, f64::max);
+        max - h[0]
+    });
     Ok(SoakReport {
         robots: n,
         duration_s: o.duration_s,
@@ -442,6 +453,7 @@ pub async fn soak(o: &SoakOptions) -> Result<SoakReport, ObserverError> {
         rss_max_mib,
         rss_growth_mib,
         max_rss_growth_mib: o.max_rss_growth_mib,
+        heap_growth_mib,
         min_separation_m,
         final_formation_error_m,
         recordings,
@@ -452,13 +464,17 @@ pub async fn soak(o: &SoakOptions) -> Result<SoakReport, ObserverError> {
 
 impl std::fmt::Display for SoakReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        writeln!(f, "   t s  RSS MiB  nodes up  peer links")?;
+        writeln!(f, "   t s  RSS MiB  heap MiB  nodes up  peer links")?;
         let every = (self.rss.len() / 20).max(1);
         for s in self.rss.iter().step_by(every) {
             writeln!(
                 f,
-                "{:>6.0}  {:>7.1}  {:>8}  {:>10}",
-                s.t_s, s.rss_mib, s.up, s.peer_links
+                "{:>6.0}  {:>7.1}  {:>8}  {:>8}  {:>10}",
+                s.t_s,
+                s.rss_mib,
+                s.heap_mib.map_or("-".to_owned(), |h| format!("{h:.1}")),
+                s.up,
+                s.peer_links
             )?;
         }
         writeln!(f, "robots                  {}", self.robots)?;
@@ -471,6 +487,9 @@ impl std::fmt::Display for SoakReport {
             "RSS after warm-up       {:.1} MiB, max {:.1} MiB, growth {:.1} MiB (bound {:.1} MiB)",
             self.rss_after_warmup_mib, self.rss_max_mib, self.rss_growth_mib, self.max_rss_growth_mib
         )?;
+        if let Some(g) = self.heap_growth_mib {
+            writeln!(f, "heap in use             growth {g:.1} MiB after the warm-up")?;
+        }
         writeln!(f, "closest approach        {:.3} m", self.min_separation_m)?;
         if let Some(e) = self.final_formation_error_m {
             writeln!(f, "final formation error   {e:.3} m")?;

@@ -171,3 +171,72 @@ fn radio_range_graph_with_loss_converges() {
     let r = run(&sc, &mut NoObserver).unwrap();
     assert_converged_without_collisions(&r);
 }
+
+/// The fastest any robot was commanded to drive on each tick.
+#[derive(Default)]
+struct SpeedWatch {
+    fastest_mps: Vec<(f64, f64)>,
+}
+
+impl TickObserver for SpeedWatch {
+    fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
+        let fastest = view.commands.iter().map(|c| c.v_mps.abs()).fold(0.0, f64::max);
+        self.fastest_mps.push((view.t_s, fastest));
+        Ok(())
+    }
+}
+
+/// Under state loss a neighbour's state is up to a neighbour timeout old. A formed
+/// fleet must still come to rest: read against the robot's speed and reference now, the
+/// age of a state looked like disagreement and kept the fleet driving at the
+/// feed-forward peak for ever (docs/control-law.md, feed-forward).
+#[test]
+fn a_formed_fleet_comes_to_rest_under_state_loss() {
+    let text = r#"
+        duration_s = 60.0
+        seed = 3
+        [graph]
+        kind = "radio"
+        range_m = 50.0
+        loss_probability = 0.3
+        [[robots]]
+        id = "r0"
+        x_m = -1.5
+        y_m = -1.0
+        heading_deg = 40
+        [[robots]]
+        id = "r1"
+        x_m = 2.5
+        y_m = -1.5
+        heading_deg = 120
+        [[robots]]
+        id = "r2"
+        x_m = 2.0
+        y_m = 2.5
+        heading_deg = 80
+        [[robots]]
+        id = "r3"
+        x_m = -1.0
+        y_m = 2.0
+        heading_deg = -20
+        [[formations]]
+        at_s = 0.0
+        offsets_m = { r0 = [0.0, 0.0], r1 = [1.2, 0.0], r2 = [1.2, 1.2], r3 = [0.0, 1.2] }
+    "#;
+    let sc = Scenario::parse(text, "loss").unwrap();
+    let mut watch = SpeedWatch::default();
+    let r = run(&sc, &mut watch).unwrap();
+    assert_converged_without_collisions(&r);
+    let last_moving_s = watch
+        .fastest_mps
+        .iter()
+        .filter(|(_, v)| *v > 1e-3)
+        .map(|(t, _)| *t)
+        .fold(0.0, f64::max);
+    assert!(
+        last_moving_s < sc.duration_s - 20.0,
+        "converged at {:?} s and still driving at {last_moving_s} s of {} s",
+        r.converged_at_s,
+        sc.duration_s
+    );
+}

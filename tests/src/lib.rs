@@ -52,7 +52,8 @@ pub fn run(name: &str, args: &[&str]) -> Output {
         .unwrap_or_else(|e| panic!("cannot start {name}: {e}"))
 }
 
-/// A fresh, empty scratch folder for one test, removed when dropped.
+/// A fresh, empty scratch folder for one test, removed when dropped (kept, and named on
+/// stderr, when `MESH_TESTS_KEEP` is set: the logs of a failed run to read).
 pub struct Scratch(PathBuf);
 
 impl Scratch {
@@ -72,7 +73,11 @@ impl Scratch {
 
 impl Drop for Scratch {
     fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
+        if std::env::var_os("MESH_TESTS_KEEP").is_some() {
+            eprintln!("kept {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
     }
 }
 

@@ -5,7 +5,7 @@
 //! is removed when the [`Net`] is dropped, also when a test fails.
 
 use std::collections::BTreeMap;
-use std::io::BufRead;
+use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -42,11 +42,14 @@ impl Net {
         Some(net)
     }
 
-    /// Runs `netns-mesh.sh ARGS`; the error carries its stderr.
+    /// Runs `netns-mesh.sh ARGS` (with this workspace's `net-delay` for `delay` on a
+    /// kernel without netem); the error carries its stderr.
     pub fn run(&self, args: &[&str]) -> Result<(), String> {
         let out = Command::new(&self.script)
             .args(args)
             .env("PREFIX", &self.prefix)
+            .env("NET_DELAY", crate::binary("net-delay"))
+            .env("NET_DELAY_REPORTS", self.delay_reports_dir())
             .output()
             .map_err(|e| format!("{}: {e}", self.script.display()))?;
         if out.status.success() {
@@ -54,6 +57,25 @@ impl Net {
         } else {
             Err(String::from_utf8_lossy(&out.stderr).trim().to_owned())
         }
+    }
+
+    fn delay_reports_dir(&self) -> PathBuf {
+        std::env::temp_dir().join(format!("{}-net-delay", self.prefix))
+    }
+
+    /// What each host's `net-delay` held, by host, once `clear` has stopped them (empty
+    /// where tc netem did the delaying): its JSON exit line.
+    pub fn delay_reports(&self) -> BTreeMap<String, serde_json::Value> {
+        let Ok(dir) = std::fs::read_dir(self.delay_reports_dir()) else {
+            return BTreeMap::new();
+        };
+        dir.filter_map(Result::ok)
+            .filter_map(|e| {
+                let host = e.path().file_stem()?.to_str()?.to_owned();
+                let text = std::fs::read_to_string(e.path()).ok()?;
+                Some((host, serde_json::from_str(&text).ok()?))
+            })
+            .collect()
     }
 
     /// Runs `netns-mesh.sh ARGS`, panicking on failure.
@@ -81,6 +103,7 @@ impl Net {
 impl Drop for Net {
     fn drop(&mut self) {
         let _ = self.run(&["down"]);
+        let _ = std::fs::remove_dir_all(self.delay_reports_dir());
     }
 }
 
@@ -88,16 +111,21 @@ impl Drop for Net {
 pub type Seen = Arc<Mutex<BTreeMap<String, serde_json::Value>>>;
 
 /// `fleet-watch` on `fleet` in the `obs` host (with `extra` arguments, e.g. TLS files);
-/// its lines land in the returned map.
+/// its lines land in the returned map, and all of them in `log` with the extension
+/// `jsonl` (its stderr goes to `log`).
 pub fn watch(net: &Net, fleet: &str, extra: &[String], log: &Path) -> (std::process::Child, Seen) {
     let mut args = vec!["--fleet".to_owned(), fleet.to_owned()];
     args.extend_from_slice(extra);
     let mut child = net.spawn("obs", "fleet-watch", &args, log, true);
     let seen: Seen = Arc::default();
     let (stdout, map) = (child.stdout.take(), seen.clone());
+    let mut lines_file = std::fs::File::create(log.with_extension("jsonl")).ok();
     std::thread::spawn(move || {
         let Some(stdout) = stdout else { return };
         for line in std::io::BufReader::new(stdout).lines().map_while(Result::ok) {
+            if let Some(f) = &mut lines_file {
+                let _ = writeln!(f, "{line}");
+            }
             if let Ok(v) = serde_json::from_str::<serde_json::Value>(&line)
                 && v["kind"] == "state"
                 && let (Some(id), Ok(mut m)) = (v["id"].as_str().map(str::to_owned), map.lock())

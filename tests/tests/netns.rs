@@ -250,7 +250,8 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
     let pair_back = wait_until(Duration::from_secs(15), || counts(&seen, &HOSTS, 3, pair_healed_at));
     assert!(pair_back.is_some(), "{:?}", neighbours(&seen));
 
-    // 30 % of every host's packets dropped (and 50 ms of delay where the kernel has netem).
+    // 30 % of every host's packets dropped and 50 ms of delay on all they send (tc netem,
+    // or NFQUEUE and net-delay where the kernel has no netem).
     let lossy = match net.run(&["loss", "30"]) {
         Ok(()) => Some(net.run(&["delay", "50"])),
         Err(e) => {
@@ -259,6 +260,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
         }
     };
     let (mut worst_loss_m, mut closest_m, mut fewest, mut clean) = (0.0f64, f64::INFINITY, 3u64, None);
+    let mut delay_note = String::new();
     let mut worst_at = String::new();
     if let Some(delay) = &lossy {
         if let Err(e) = delay {
@@ -285,6 +287,25 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
         let cleared_at = latest_at_s(&seen);
         clean = wait_until(Duration::from_secs(15), || counts(&seen, &HOSTS, 3, cleared_at));
         assert!(clean.is_some(), "{:?}", neighbours(&seen));
+        // Without netem the delay is net-delay's: every host's traffic must have gone
+        // through it, each packet held the full 50 ms.
+        let reports = net.delay_reports();
+        if matches!(delay, Ok(())) && !reports.is_empty() {
+            for h in HOSTS.iter().chain(&["obs"]) {
+                let r = &reports
+                    .get(*h)
+                    .unwrap_or_else(|| panic!("no net-delay report from {h}: {reports:?}"));
+                let passed = r["passed"].as_u64().unwrap_or(0);
+                let mean_ms = r["held_ms_mean"].as_f64().unwrap_or(0.0);
+                assert!(passed > 0 && mean_ms >= 50.0, "{h}: {r}");
+            }
+            let passed: u64 = reports.values().filter_map(|r| r["passed"].as_u64()).sum();
+            let max_ms = reports
+                .values()
+                .filter_map(|r| r["held_ms_max"].as_f64())
+                .fold(0.0, f64::max);
+            delay_note = format!(" (net-delay: {passed} packets held, the longest {max_ms:.1} ms)");
+        }
     }
 
     eprintln!(
@@ -292,7 +313,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
          re-formed {:.2} s after heal; h3 drift while cut {drift_m:.3} m; pair cut noticed {:.2} s, \
          worst formation error during it {worst_m:.3} m, back {:.2} s after heal; under 30 % loss{}: \
          worst formation error {worst_loss_m:.3} m, closest {closest_m:.2} m, fewest neighbours seen {fewest}; \
-         full sets {:.2} s after clearing",
+         full sets {:.2} s after clearing{delay_note}",
         discovery.unwrap().as_secs_f64(),
         noticed.unwrap().as_secs_f64(),
         rejoined.unwrap().as_secs_f64(),
@@ -301,7 +322,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
         pair_back.unwrap().as_secs_f64(),
         match &lossy {
             Some(Ok(())) => " and 50 ms delay",
-            Some(Err(_)) => " (no delay: no netem)",
+            Some(Err(_)) => " (delay not applied)",
             None => " (skipped: no nft)",
         },
         clean.map_or(f64::NAN, |d| d.as_secs_f64()),

@@ -5,7 +5,7 @@ use clap::Parser;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::process::{init_logging, shutdown_signal};
-use mesh_node::tls::TlsIdentity;
+use mesh_node::tls::TlsArgs;
 use mesh_viz::MeshLogger;
 use mesh_viz::logger::DrawOptions;
 use mesh_viz::observer::{Heard, Observer};
@@ -32,17 +32,8 @@ struct Cli {
     /// Turn multicast scouting off.
     #[arg(long)]
     no_multicast: bool,
-    /// The fleet CA's certificate (PEM): mutual TLS with --tls-cert and --tls-key;
-    /// endpoints are then tls/HOST:PORT.
-    #[arg(long, value_name = "FILE", requires_all = ["tls_cert", "tls_key"])]
-    tls_ca: Option<PathBuf>,
-    /// This observer's certificate (PEM), issued by the fleet CA; the robots must list
-    /// its common name among their observers or operators.
-    #[arg(long, value_name = "FILE", requires_all = ["tls_ca", "tls_key"])]
-    tls_cert: Option<PathBuf>,
-    /// The certificate's private key (PEM).
-    #[arg(long, value_name = "FILE", requires_all = ["tls_ca", "tls_cert"])]
-    tls_key: Option<PathBuf>,
+    #[command(flatten)]
+    tls: TlsArgs,
     /// Record into this .rrd file.
     #[arg(long, value_name = "FILE.rrd")]
     rrd: Option<PathBuf>,
@@ -90,18 +81,10 @@ async fn main() -> anyhow::Result<()> {
             ..DrawOptions::default()
         },
     );
-    let tls = match (&cli.tls_ca, &cli.tls_cert, &cli.tls_key) {
-        (Some(ca), Some(cert), Some(key)) => {
-            let tls = TlsIdentity {
-                ca_file: ca.clone(),
-                cert_file: cert.clone(),
-                key_file: key.clone(),
-            };
-            tls.check().map_err(|e| anyhow::anyhow!("{}: {e}", e.file.flag()))?;
-            Some(tls)
-        }
-        _ => None,
-    };
+    let tls = cli.tls.identity();
+    if let Some(tls) = &tls {
+        tls.check().map_err(|e| anyhow::anyhow!("{}: {e}", e.file.flag()))?;
+    }
     let settings = MeshSettings {
         listen: cli.listen.clone(),
         connect: cli.connect.clone(),

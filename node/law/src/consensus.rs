@@ -75,6 +75,7 @@ mod tests {
             pose: Pose::new(x, y, 0.0),
             offset_m: Vector2::new(offset.0, offset.1),
             commanded_speed_mps: 0.0,
+            own_speed_when_heard_mps: 0.0,
         }
     }
 

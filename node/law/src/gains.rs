@@ -30,6 +30,10 @@ pub struct Gains {
     /// `ε_tol`, m: the robot's own position error `‖p_id − p_i*‖` below which it may
     /// start the bump (see [`super::feed_forward`]). Default 0.02 m.
     pub formed_tolerance_m: f64,
+    /// `ε_reform`, m: once the bump has started, a position error at least this large
+    /// sends the robot back to the feed-forward peak to form again (see
+    /// [`super::feed_forward`]). Default 0.1 m; not below `formed_tolerance_m`.
+    pub reform_tolerance_m: f64,
     /// `R`, m: sensing radius; only obstacles this close are avoided. Paper: 2.0 m in
     /// simulation, 0.95 m in the experiment.
     pub sensing_radius_m: f64,
@@ -59,6 +63,7 @@ impl Default for Gains {
             kappa_mps: 0.05,
             bump_duration_s: 4.0,
             formed_tolerance_m: 0.02,
+            reform_tolerance_m: 0.1,
             sensing_radius_m: 2.0,
             avoidance_radius_m: 0.5,
             avoidance_vector_length_m: 0.75,
@@ -112,12 +117,22 @@ impl Gains {
         positive("kappa_mps", self.kappa_mps)?;
         positive("bump_duration_s", self.bump_duration_s)?;
         positive("formed_tolerance_m", self.formed_tolerance_m)?;
+        positive("reform_tolerance_m", self.reform_tolerance_m)?;
         positive("sensing_radius_m", self.sensing_radius_m)?;
         positive("avoidance_radius_m", self.avoidance_radius_m)?;
         positive("avoidance_vector_length_m", self.avoidance_vector_length_m)?;
         non_negative("body_radius_m", self.body_radius_m)?;
         non_negative("safety_margin_m", self.safety_margin_m)?;
         positive("max_decel_mps2", self.max_decel_mps2)?;
+        if self.reform_tolerance_m < self.formed_tolerance_m {
+            return Err(GainsError {
+                field: "reform_tolerance_m",
+                reason: format!(
+                    "must not be below formed_tolerance_m ({}), got {}",
+                    self.formed_tolerance_m, self.reform_tolerance_m
+                ),
+            });
+        }
         if self.avoidance_radius_m > self.sensing_radius_m {
             return Err(GainsError {
                 field: "avoidance_radius_m",
@@ -199,6 +214,11 @@ mod tests {
             ..Gains::default()
         };
         assert_eq!(g.validate().unwrap_err().field, "avoidance_vector_length_m");
+        let g = Gains {
+            reform_tolerance_m: 0.01,
+            ..Gains::default()
+        };
+        assert_eq!(g.validate().unwrap_err().field, "reform_tolerance_m");
         let d = DriveLimits {
             wheel_base_m: 0.0,
             ..DriveLimits::default()

@@ -4,6 +4,7 @@
 use super::angle::wrap;
 use super::avoidance::avoidance_goal;
 use super::consensus::{reference, reference_heading, virtual_position};
+use super::feed_forward::Progress;
 use super::gains::Gains;
 use super::regulation::{pose_error, regulate};
 use super::safety::limit_speed;
@@ -18,8 +19,6 @@ pub struct LawInput<'a> {
     pub pose: Pose,
     /// The robot's formation offset `o_i`, m, world frame.
     pub offset_m: Vector2<f64>,
-    /// The robot's own last commanded linear speed, m/s.
-    pub commanded_speed_mps: f64,
     /// The graph neighbours `N_i` with their offsets and commanded speeds.
     pub neighbours: &'a [Neighbour],
     /// Every robot heard and every static obstacle (any order).
@@ -74,12 +73,15 @@ fn formation(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Comma
     };
     let target = reference(me, input.neighbours);
     let attractive_m = target.map_or(Vector2::zeros(), |r| r.virtual_position_m - virtual_me.position_m);
-    let speeds_agree = input
-        .neighbours
-        .iter()
-        .all(|n| (n.commanded_speed_mps - input.commanded_speed_mps).abs() < gains.kappa_mps);
-    let settled = target.is_some() && speeds_agree && attractive_m.norm() < gains.formed_tolerance_m;
-    let v_d = state.feed_forward.speed_mps(settled, input.t_s, gains);
+    let progress = target.map(|_| Progress {
+        position_error_m: attractive_m.norm(),
+        speed_gap_mps: input
+            .neighbours
+            .iter()
+            .map(|n| (n.commanded_speed_mps - n.own_speed_when_heard_mps).abs())
+            .fold(0.0, f64::max),
+    });
+    let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
 
     let formation_command = target.map(|r| {
         regulate(
@@ -119,6 +121,7 @@ mod tests {
             pose: Pose::new(x, y, heading_rad),
             offset_m: Vector2::zeros(),
             commanded_speed_mps: 0.0,
+            own_speed_when_heard_mps: 0.0,
         }
     }
 
@@ -131,7 +134,6 @@ mod tests {
         LawInput {
             pose,
             offset_m: Vector2::zeros(),
-            commanded_speed_mps: 0.0,
             neighbours,
             obstacles,
             objective,

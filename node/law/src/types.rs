@@ -103,6 +103,10 @@ pub struct Neighbour {
     pub offset_m: Vector2<f64>,
     /// The neighbour's last commanded linear speed, m/s.
     pub commanded_speed_mps: f64,
+    /// This robot's own commanded linear speed when the neighbour's state was heard,
+    /// m/s: what (31) compares the neighbour's speed with. Compared with the robot's
+    /// speed now instead, a state's age alone reads as disagreement while speeds change.
+    pub own_speed_when_heard_mps: f64,
 }
 
 /// Where an obstacle comes from; it decides the clearance the safety layer keeps.

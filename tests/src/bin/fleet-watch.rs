@@ -22,15 +22,8 @@ struct Cli {
     /// Stop after this long, s.
     #[arg(long, default_value_t = 600.0)]
     for_s: f64,
-    /// The fleet CA (PEM), for a fleet with mutual TLS (with --tls-cert, --tls-key).
-    #[arg(long, requires_all = ["tls_cert", "tls_key"])]
-    tls_ca: Option<std::path::PathBuf>,
-    /// This observer's certificate (PEM).
-    #[arg(long, requires_all = ["tls_ca", "tls_key"])]
-    tls_cert: Option<std::path::PathBuf>,
-    /// Its private key (PEM).
-    #[arg(long, requires_all = ["tls_ca", "tls_cert"])]
-    tls_key: Option<std::path::PathBuf>,
+    #[command(flatten)]
+    tls: mesh_node::tls::TlsArgs,
 }
 
 enum Seen {
@@ -43,14 +36,7 @@ async fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     anyhow::ensure!(cli.for_s.is_finite() && cli.for_s > 0.0, "--for-s must be positive");
     let fleet = Fleet::new(&cli.fleet)?;
-    let tls = match (cli.tls_ca, cli.tls_cert, cli.tls_key) {
-        (Some(ca_file), Some(cert_file), Some(key_file)) => Some(mesh_node::tls::TlsIdentity {
-            ca_file,
-            cert_file,
-            key_file,
-        }),
-        _ => None,
-    };
+    let tls = cli.tls.identity();
     let settings = MeshSettings {
         connect: cli.connect.clone(),
         tls,

@@ -2,10 +2,10 @@
 //! network namespace on one bridge, with zero configuration (they find each other by
 //! multicast scouting), watched by `fleet-watch` from a fifth host. The network is then
 //! broken and healed: one host cut off, one pair of hosts cut from each other, 30 %
-//! packet loss everywhere. Neighbour sets must follow reachability, the formation must
-//! stay together while the graph is connected (within 1.5 m, no overlap; exactly in most
-//! runs, see `DISTURBED_M`) and re-form after the partition heals, and the cut-off robot
-//! must not move on the stale states it last heard.
+//! packet loss and 50 ms of delay everywhere. Neighbour sets must follow reachability, a
+//! formed fleet must come to rest and stay formed while the graph is connected (no
+//! overlap), re-form after the partition heals, and the cut-off robot must not move on
+//! the stale states it last heard.
 //!
 //! Root only (skipped with a message otherwise); the namespaces, links and processes
 //! are removed at the end, also on failure. Addresses are 10.77.0.0/24 inside the
@@ -13,6 +13,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
+use mesh_node::base::integrate_unicycle;
 use mesh_node::control::Pose;
 use mesh_node::metrics::{
     CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD, formation_error_m, heading_spread_rad,
@@ -21,10 +22,6 @@ use mesh_tests::netns::{Net, Seen, watch};
 use mesh_tests::{Scratch, fleet_certs};
 use nalgebra::Vector2;
 use std::time::{Duration, Instant};
-
-/// The most a converged formation may be disturbed by a topology change, m (see the
-/// pair cut below).
-const DISTURBED_M: f64 = 1.5;
 
 /// The two tests run one after the other: eight debug-built nodes at once on two cores
 /// would make this a test of the scheduler.
@@ -95,9 +92,26 @@ fn pose(v: &serde_json::Value) -> Pose {
     )
 }
 
+/// Every robot's latest state, carried forward at the speeds it commanded to the moment
+/// of the newest one (as the robots carry their neighbours forward): under loss and delay
+/// the observer hears the robots at moments a second or more apart.
+fn poses_now(s: &std::collections::BTreeMap<String, serde_json::Value>) -> std::collections::BTreeMap<String, Pose> {
+    let newest_s = s.values().filter_map(|v| v["at_s"].as_f64()).fold(0.0, f64::max);
+    s.iter()
+        .map(|(id, v)| {
+            let mut p = pose(v);
+            let age_s = newest_s - v["at_s"].as_f64().unwrap_or(newest_s);
+            let (v_mps, w_radps) = (v["v_mps"].as_f64().unwrap_or(0.0), v["w_radps"].as_f64().unwrap_or(0.0));
+            integrate_unicycle(&mut p, v_mps, w_radps, age_s);
+            (id.clone(), p)
+        })
+        .collect()
+}
+
 /// Formation error (m) and heading spread (rad) of `hosts`, from their latest states.
 fn metrics(seen: &Seen, hosts: &[&str], rev: u64) -> Option<(f64, f64)> {
     let s = snapshot(seen);
+    let now = poses_now(&s);
     let mut poses = Vec::new();
     let mut offsets = Vec::new();
     for h in hosts {
@@ -105,7 +119,7 @@ fn metrics(seen: &Seen, hosts: &[&str], rev: u64) -> Option<(f64, f64)> {
         if v["rev"].as_u64() != Some(rev) {
             return None;
         }
-        poses.push(pose(v));
+        poses.push(now[*h]);
         let k: usize = h[1..].parse().unwrap();
         offsets.push(Vector2::new(OFFSETS[k].0, OFFSETS[k].1));
     }
@@ -116,8 +130,18 @@ fn converged(seen: &Seen, hosts: &[&str], rev: u64) -> bool {
     metrics(seen, hosts, rev).is_some_and(|(e, h)| e < CONVERGED_FORMATION_ERROR_M && h < CONVERGED_HEADING_SPREAD_RAD)
 }
 
+/// Every robot in `hosts` was last heard commanding no motion, after `after_s`.
+fn at_rest(seen: &Seen, hosts: &[&str], after_s: f64) -> bool {
+    let s = snapshot(seen);
+    hosts.iter().all(|h| {
+        s.get(*h).is_some_and(|v| {
+            v["at_s"].as_f64().unwrap_or(0.0) > after_s && v["v_mps"].as_f64().is_some_and(|x| x.abs() < 0.01)
+        })
+    })
+}
+
 fn min_separation_m(seen: &Seen) -> f64 {
-    let s: Vec<Pose> = snapshot(seen).values().map(pose).collect();
+    let s: Vec<Pose> = poses_now(&snapshot(seen)).into_values().collect();
     let mut d = f64::INFINITY;
     for (i, a) in s.iter().enumerate() {
         for b in &s[i + 1..] {
@@ -218,6 +242,15 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
     assert!(drift_m < 0.3, "h3 moved {drift_m} m while cut off");
     let reformed = wait_until(Duration::from_secs(40), || converged(&seen, &HOSTS, 3));
     assert!(reformed.is_some(), "no re-formation: {:?}", metrics(&seen, &HOSTS, 3));
+    // Formed, the fleet comes to rest (the feed-forward bump runs out) and stays formed.
+    let reformed_at = latest_at_s(&seen);
+    let rested = wait_until(Duration::from_secs(45), || at_rest(&seen, &HOSTS, reformed_at));
+    assert!(
+        rested.is_some(),
+        "the formed fleet never came to rest: {:?}",
+        snapshot(&seen)
+    );
+    assert!(converged(&seen, &HOSTS, 3), "{:?}", metrics(&seen, &HOSTS, 3));
 
     // h0 and h1 lose each other; the graph stays connected through h2 and h3.
     net.must(&["cut-pair", "h0", "h1"]);
@@ -237,12 +270,8 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
         pair_closest_m > 0.34,
         "bodies overlapped with a pair cut: {pair_closest_m} m"
     );
-    // Held within a few centimetres in most runs (0.03-0.04 m); two runs in eight saw a
-    // converged formation disturbed by the topology change (0.25 m here, 0.81 m under
-    // loss), an open finding (docs/reliability.md). What is asserted is that it stays
-    // together, not that it stays exact.
     assert!(
-        worst_m < DISTURBED_M,
+        worst_m < CONVERGED_FORMATION_ERROR_M,
         "the formation broke with a pair cut: {worst_m} m"
     );
     net.must(&["heal-pair", "h0", "h1"]);
@@ -279,7 +308,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
             std::thread::sleep(Duration::from_millis(50));
         }
         assert!(
-            worst_loss_m < 0.15,
+            worst_loss_m < CONVERGED_FORMATION_ERROR_M,
             "formation error under loss: {worst_loss_m} m at {worst_at}"
         );
         assert!(closest_m > 0.34, "bodies overlapped under loss: {closest_m} m");
@@ -310,7 +339,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
 
     eprintln!(
         "netns figures: discovery {:.2} s; cut host noticed {:.2} s; rejoined {:.2} s after heal, \
-         re-formed {:.2} s after heal; h3 drift while cut {drift_m:.3} m; pair cut noticed {:.2} s, \
+         re-formed {:.2} s after heal, at rest {:.2} s later; h3 drift while cut {drift_m:.3} m; pair cut noticed {:.2} s, \
          worst formation error during it {worst_m:.3} m, back {:.2} s after heal; under 30 % loss{}: \
          worst formation error {worst_loss_m:.3} m, closest {closest_m:.2} m, fewest neighbours seen {fewest}; \
          full sets {:.2} s after clearing{delay_note}",
@@ -318,6 +347,7 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
         noticed.unwrap().as_secs_f64(),
         rejoined.unwrap().as_secs_f64(),
         rejoined.unwrap().as_secs_f64() + reformed.unwrap().as_secs_f64(),
+        rested.unwrap().as_secs_f64(),
         pair_noticed.unwrap().as_secs_f64(),
         pair_back.unwrap().as_secs_f64(),
         match &lossy {

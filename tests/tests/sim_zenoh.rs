@@ -6,10 +6,14 @@
 use mesh_tests::{Child, Scratch, endpoint, free_port, run, scenario};
 use std::time::{Duration, Instant};
 
+/// Long enough for fig12 to converge (about 10 s) and come to rest (about 23 s here).
+const ZENOH_RUN_S: f64 = 35.0;
+
 #[test]
-fn fig12_on_zenoh_converges_and_outside_clients_can_join() {
+fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
     let dir = Scratch::new("simzenoh");
     let report = dir.path("zenoh.json");
+    let trace = dir.path("zenoh.csv");
     let port = free_port();
     let fig12 = scenario("paper-fig12.toml");
     let args: Vec<String> = [
@@ -19,11 +23,13 @@ fn fig12_on_zenoh_converges_and_outside_clients_can_join() {
         "zenoh",
         "--no-rrd",
         "--duration-s",
-        "25",
+        &ZENOH_RUN_S.to_string(),
         "--listen",
         &endpoint(port),
         "--report",
         report.to_str().unwrap(),
+        "--trace",
+        trace.to_str().unwrap(),
     ]
     .iter()
     .map(|s| s.to_string())
@@ -63,7 +69,7 @@ fn fig12_on_zenoh_converges_and_outside_clients_can_join() {
         "{listed}"
     );
 
-    let finish = Instant::now() + Duration::from_secs(60);
+    let finish = Instant::now() + Duration::from_secs(70);
     while !report.exists() && Instant::now() < finish {
         std::thread::sleep(Duration::from_millis(200));
     }
@@ -75,6 +81,22 @@ fn fig12_on_zenoh_converges_and_outside_clients_can_join() {
     assert!(json["converged_at_s"].is_number(), "{json}");
     assert_eq!(json["collisions"], 0);
     assert_eq!(json["robots"], 4);
+    // Formed, the fleet comes to rest: on a real mesh, neighbour states taken as heard
+    // (half a period old on average) once kept it driving at the feed-forward peak.
+    let last_moving_s = std::fs::read_to_string(&trace)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .filter_map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let (t, v) = (f.first()?.parse::<f64>().ok()?, f.get(5)?.parse::<f64>().ok()?);
+            (v.abs() > 1e-3).then_some(t)
+        })
+        .fold(0.0, f64::max);
+    assert!(
+        last_moving_s < ZENOH_RUN_S - 5.0,
+        "still driving at {last_moving_s} s of {ZENOH_RUN_S} s: {json}"
+    );
     // Same fields as a lockstep report.
     let lockstep = dir.path("lockstep.json");
     let out = run(

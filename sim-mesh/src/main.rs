@@ -67,6 +67,12 @@ struct RunArgs {
     /// join the simulated mesh.
     #[arg(long, value_name = "ENDPOINT")]
     listen: Option<String>,
+    /// With --mesh zenoh: link every session over mutual TLS with the certificates in
+    /// DIR (ca.crt, <robot id>.crt/.key for every robot, operator.crt/.key), as
+    /// `scripts/fleet-certs.sh DIR <ids...> operator` issues them; --listen is then a
+    /// tls/ endpoint.
+    #[arg(long, value_name = "DIR")]
+    tls_dir: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -152,6 +158,10 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         args.listen.is_none() || args.mesh == MeshKind::Zenoh,
         "--listen needs --mesh zenoh"
     );
+    anyhow::ensure!(
+        args.tls_dir.is_none() || args.mesh == MeshKind::Zenoh,
+        "--tls-dir needs --mesh zenoh"
+    );
     let rrd = match (&args.rrd, args.no_rrd) {
         (_, true) => None,
         (Some(path), false) => Some(path.clone()),
@@ -206,6 +216,7 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         MeshKind::Zenoh => tokio::runtime::Runtime::new()?.block_on(sim_mesh::mesh_run::run_on_mesh(
             &sc,
             args.listen.clone(),
+            args.tls_dir.as_deref(),
             &mut all,
         )),
         MeshKind::Lockstep => run(&sc, &mut all),

@@ -15,6 +15,9 @@
 //! - Formations are commanded on the mesh, as `mesh-node formation` does, by an operator
 //!   session that also listens on `--listen` for outside clients (which reach the
 //!   robots themselves through gossip).
+//! - With a TLS folder (`--tls-dir`, as `scripts/fleet-certs.sh DIR r1 r2 ... operator`
+//!   writes it) every session links over mutual TLS against `DIR/ca.crt`, each robot
+//!   with `DIR/<id>.crt` and `.key`, the operator with `DIR/operator.crt` and `.key`.
 //! - The metrics are sampled from the true poses every integration step (separation)
 //!   and every control period (convergence, modes), with the same accumulator as the
 //!   lockstep runner, so both modes report the same fields.
@@ -31,12 +34,14 @@ use mesh_node::keys::Fleet;
 use mesh_node::mesh::MeshSettings;
 use mesh_node::runtime::{Node, NodeOptions, RangeSensor, StatusHandle};
 use mesh_node::spatial::Grid;
+use mesh_node::tls::TlsIdentity;
 use mesh_node::{Pose, RobotId};
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::collections::{BTreeMap, BTreeSet};
+use std::path::Path;
 use std::time::Duration;
 use tokio::sync::oneshot;
 
@@ -66,8 +71,24 @@ impl Base for NoisyBase {
     }
 }
 
-fn endpoint(port: u16) -> String {
-    format!("tcp/127.0.0.1:{port}")
+fn endpoint(port: u16, tls: bool) -> String {
+    let scheme = if tls { "tls" } else { "tcp" };
+    format!("{scheme}/127.0.0.1:{port}")
+}
+
+/// The name of the operator session's certificate in a TLS folder.
+pub const OPERATOR_CERT_NAME: &str = "operator";
+
+/// `DIR/ca.crt`, `DIR/<name>.crt` and `DIR/<name>.key`, checked (a missing or wrong file
+/// is named in the error).
+fn identity(dir: &Path, name: &str) -> Result<TlsIdentity, ObserverError> {
+    let tls = TlsIdentity {
+        ca_file: dir.join("ca.crt"),
+        cert_file: dir.join(format!("{name}.crt")),
+        key_file: dir.join(format!("{name}.key")),
+    };
+    tls.check().map_err(|e| format!("--tls-dir: {e}"))?;
+    Ok(tls)
 }
 
 /// A fleet name for the scenario: its name's allowed characters, at most 32.
@@ -135,10 +156,12 @@ struct Robot {
 }
 
 /// Runs `scenario` on real zenoh sessions in real time. `listen` is an extra endpoint
-/// for outside clients (a viewer, a script).
+/// for outside clients (a viewer, a script); with `tls_dir`, every link is mutual TLS
+/// (see the module docs).
 pub async fn run_on_mesh(
     scenario: &Scenario,
     listen: Option<String>,
+    tls_dir: Option<&Path>,
     observer: &mut dyn TickObserver,
 ) -> Result<Report, ObserverError> {
     let n = scenario.robots.len();
@@ -176,7 +199,10 @@ pub async fn run_on_mesh(
             .filter(|(a, b)| *b == i && *a < i)
             .map(|(a, _)| endpoints[*a].clone())
             .collect();
-        let settings = MeshSettings::explicit(vec![endpoint(0)], connect);
+        let settings = MeshSettings {
+            tls: tls_dir.map(|d| identity(d, id.as_str())).transpose()?,
+            ..MeshSettings::explicit(vec![endpoint(0, tls_dir.is_some())], connect)
+        };
         let base = NoisyBase {
             inner: bases[i].clone(),
             rng: ChaCha8Rng::seed_from_u64(scenario.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)),
@@ -235,8 +261,11 @@ pub async fn run_on_mesh(
         });
     }
 
-    let operator_listen = listen.unwrap_or_else(|| endpoint(0));
-    let operator_settings = MeshSettings::explicit(vec![operator_listen], endpoints.clone());
+    let operator_listen = listen.unwrap_or_else(|| endpoint(0, tls_dir.is_some()));
+    let operator_settings = MeshSettings {
+        tls: tls_dir.map(|d| identity(d, OPERATOR_CERT_NAME)).transpose()?,
+        ..MeshSettings::explicit(vec![operator_listen], endpoints.clone())
+    };
     let operator = mesh_node::mesh::open(&operator_settings).await?;
 
     let mut metrics = RunMetrics::new(2.0 * gains.body_radius_m);

@@ -39,35 +39,11 @@ fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
     // An operator tool joins through --listen and finds every robot (gossip tells it
     // where they are; peers do not relay).
     let deadline = Instant::now() + Duration::from_secs(20);
-    let listed = loop {
-        let out = run(
-            "mesh-node",
-            &[
-                "list",
-                "--fleet",
-                "paper-fig12",
-                "--no-multicast",
-                "--connect",
-                &endpoint(port),
-                "--wait-s",
-                "1.5",
-            ],
-        );
-        let text = String::from_utf8_lossy(&out.stdout).into_owned();
-        let robots = ["r1", "r2", "r3", "r4"]
-            .iter()
-            .filter(|id| text.lines().any(|l| l.starts_with(**id) && l.contains("yes")))
-            .count();
-        if robots == 4 || Instant::now() > deadline {
-            break text;
-        }
-    };
-    assert!(
-        ["r1", "r2", "r3", "r4"]
-            .iter()
-            .all(|id| listed.lines().any(|l| l.starts_with(id))),
-        "{listed}"
-    );
+    let mut listed = 0;
+    while listed < 4 && Instant::now() < deadline {
+        listed = listed_robots(&endpoint(port), &[]);
+    }
+    assert_eq!(listed, 4, "an outside client lists every robot");
 
     let finish = Instant::now() + Duration::from_secs(70);
     while !report.exists() && Instant::now() < finish {
@@ -119,4 +95,88 @@ fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
             .unwrap_or_default()
     };
     assert_eq!(keys(&json), keys(&lock));
+}
+
+/// `mesh-node list` through `port`, with `extra` flags; the robots it lists as reachable.
+fn listed_robots(port_endpoint: &str, extra: &[&str]) -> usize {
+    let mut args = vec![
+        "list",
+        "--fleet",
+        "paper-fig12",
+        "--no-multicast",
+        "--connect",
+        port_endpoint,
+        "--wait-s",
+        "1.5",
+    ];
+    args.extend_from_slice(extra);
+    let out = run("mesh-node", &args);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    ["r1", "r2", "r3", "r4"]
+        .iter()
+        .filter(|id| text.lines().any(|l| l.starts_with(**id) && l.contains("yes")))
+        .count()
+}
+
+#[test]
+fn fig12_on_zenoh_over_mutual_tls_converges_and_only_fleet_certificates_join() {
+    let dir = Scratch::new("simzenohtls");
+    let certs = dir.path("certs");
+    mesh_tests::fleet_certs(&certs, &["r1", "r2", "r3", "r4", "operator", "viewer"]);
+    let report = dir.path("tls.json");
+    let port = free_port();
+    let listen = format!("tls/127.0.0.1:{port}");
+    let fig12 = scenario("paper-fig12.toml");
+    let args: Vec<String> = [
+        "run",
+        fig12.to_str().unwrap(),
+        "--mesh",
+        "zenoh",
+        "--tls-dir",
+        certs.to_str().unwrap(),
+        "--listen",
+        &listen,
+        "--no-rrd",
+        "--duration-s",
+        "20",
+        "--report",
+        report.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut sim = Child::spawn("sim-mesh", &args, dir.path("sim.log"));
+    let (ca, cert, key) = (certs.join("ca.crt"), certs.join("viewer.crt"), certs.join("viewer.key"));
+    let tls = [
+        "--tls-ca",
+        ca.to_str().unwrap(),
+        "--tls-cert",
+        cert.to_str().unwrap(),
+        "--tls-key",
+        key.to_str().unwrap(),
+    ];
+    let deadline = Instant::now() + Duration::from_secs(15);
+    let mut with_certificate = 0;
+    while with_certificate < 4 && Instant::now() < deadline {
+        with_certificate = listed_robots(&listen, &tls);
+    }
+    assert_eq!(with_certificate, 4, "a fleet certificate lists every robot");
+    let plain = format!("tcp/127.0.0.1:{port}");
+    assert_eq!(
+        listed_robots(&plain, &[]),
+        0,
+        "plain TCP to a TLS listener reaches no robot"
+    );
+
+    let finish = Instant::now() + Duration::from_secs(50);
+    while !report.exists() && Instant::now() < finish {
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    assert!(
+        sim.terminate(Duration::from_secs(30)) || report.exists(),
+        "sim-mesh did not finish"
+    );
+    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).expect("report written")).unwrap();
+    assert!(json["converged_at_s"].is_number(), "{json}");
+    assert_eq!(json["collisions"], 0);
 }

@@ -6,12 +6,15 @@
 //!   per wheel revolution, 72 mm wheels. Counts wrap at 16 bits; the difference of two
 //!   readings is taken as a wrapping 16-bit difference, so a rollover is a small step.
 
-/// Which robot (also the `--model` value of the bridge's binaries).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+/// Which robot: the `--model` value of the bridge's binaries and of `mesh-node run`, and
+/// `[create] model` in robot.toml (`create1`, `create2`; default `create2`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Model {
     /// iRobot Create (57600 baud, wheel base 0.258 m, distance/angle odometry).
     Create1,
     /// iRobot Create 2 (115200 baud, wheel base 0.235 m, encoder odometry).
+    #[default]
     Create2,
 }
 

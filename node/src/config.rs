@@ -134,25 +134,7 @@ pub struct StartConfig {
 }
 
 /// Which Create.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
-pub enum CreateModel {
-    /// iRobot Create (57600 baud, wheel base 0.258 m, distance/angle odometry).
-    Create1,
-    /// iRobot Create 2 (115200 baud, wheel base 0.235 m, encoder odometry).
-    #[default]
-    Create2,
-}
-
-impl CreateModel {
-    /// The bridge's model.
-    pub fn model(self) -> bridge_create::odometry::Model {
-        match self {
-            Self::Create1 => bridge_create::odometry::Model::Create1,
-            Self::Create2 => bridge_create::odometry::Model::Create2,
-        }
-    }
-}
+pub use bridge_create::odometry::Model as CreateModel;
 
 /// `[create]`: the iRobot Create on a serial port; `--port` and `--model` replace them.
 #[derive(Debug, Clone, Deserialize)]
@@ -286,7 +268,7 @@ impl RobotConfig {
                 format!("must be within 20..=1000, got {}", self.create.watchdog_ms),
             ));
         }
-        let mut driver = bridge_create::driver::DriverConfig::new(port, model.unwrap_or(self.create.model).model());
+        let mut driver = bridge_create::driver::DriverConfig::new(port, model.unwrap_or(self.create.model));
         driver.watchdog = std::time::Duration::from_millis(self.create.watchdog_ms);
         Ok(driver)
     }

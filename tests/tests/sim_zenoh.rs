@@ -45,15 +45,7 @@ fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
     }
     assert_eq!(listed, 4, "an outside client lists every robot");
 
-    let finish = Instant::now() + Duration::from_secs(70);
-    while !report.exists() && Instant::now() < finish {
-        std::thread::sleep(Duration::from_millis(200));
-    }
-    assert!(
-        sim.terminate(Duration::from_secs(30)) || report.exists(),
-        "sim-mesh did not finish"
-    );
-    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).expect("report written")).unwrap();
+    let json = finished_report(&mut sim, &report, Duration::from_secs(70));
     assert!(json["converged_at_s"].is_number(), "{json}");
     assert_eq!(json["collisions"], 0);
     assert_eq!(json["robots"], 4);
@@ -95,6 +87,19 @@ fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
             .unwrap_or_default()
     };
     assert_eq!(keys(&json), keys(&lock));
+}
+
+/// The report `sim` writes at `report` when it finishes, waiting at most `within`.
+fn finished_report(sim: &mut Child, report: &std::path::Path, within: Duration) -> serde_json::Value {
+    let finish = Instant::now() + within;
+    while !report.exists() && Instant::now() < finish {
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    assert!(
+        sim.terminate(Duration::from_secs(30)) || report.exists(),
+        "sim-mesh did not finish"
+    );
+    serde_json::from_slice(&std::fs::read(report).expect("report written")).unwrap()
 }
 
 /// `mesh-node list` through `port`, with `extra` flags; the robots it lists as reachable.
@@ -168,15 +173,7 @@ fn fig12_on_zenoh_over_mutual_tls_converges_and_only_fleet_certificates_join() {
         "plain TCP to a TLS listener reaches no robot"
     );
 
-    let finish = Instant::now() + Duration::from_secs(50);
-    while !report.exists() && Instant::now() < finish {
-        std::thread::sleep(Duration::from_millis(200));
-    }
-    assert!(
-        sim.terminate(Duration::from_secs(30)) || report.exists(),
-        "sim-mesh did not finish"
-    );
-    let json: serde_json::Value = serde_json::from_slice(&std::fs::read(&report).expect("report written")).unwrap();
+    let json = finished_report(&mut sim, &report, Duration::from_secs(50));
     assert!(json["converged_at_s"].is_number(), "{json}");
     assert_eq!(json["collisions"], 0);
 }

@@ -28,12 +28,14 @@
 //! bump, the robot's jump back to the peak unsettled its neighbours, and the fleet never
 //! stopped: 4 robots under 30 % state loss drove on at 0.37 m/s, formed, for the whole
 //! of an 80 s lockstep run. A robot that lost every neighbour for a moment (a cut link)
-//! also came back to a fresh bump from the peak and drove off, pulling its formed
-//! neighbours after it. So a neighbour's speed is compared with the robot's own speed
-//! when that state was heard ([`super::types::Neighbour::own_speed_when_heard_mps`]), a
-//! robot without neighbours keeps its timer, and a started bump is cancelled by position
-//! only at `ε_reform` (0.1 m by default). With these, the same run stops 10 s after it
-//! formed, and the paper's scenarios converge as before.
+//! also had its timer reset, so it came back to a fresh bump from the peak, at 0.37 m/s
+//! among formed neighbours. So a neighbour's speed is compared with the robot's own
+//! speed when that state was heard
+//! ([`super::types::Neighbour::own_speed_when_heard_mps`]), a robot without neighbours
+//! keeps its timer, and a started bump is cancelled by position only at `ε_reform`
+//! (0.1 m by default). With these, the same run comes to rest about 13 s after it
+//! converged, and the paper's scenarios still converge (fig4, fig7, fig12 at 35.2,
+//! 28.2 and 10.7 s).
 
 use super::gains::Gains;
 

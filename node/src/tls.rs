@@ -105,6 +105,17 @@ pub struct CertificateInfo {
 }
 
 impl TlsIdentity {
+    /// `name`'s identity in a folder laid out as `scripts/fleet-certs.sh` writes it:
+    /// `dir/ca.crt`, `dir/<name>.crt`, `dir/<name>.key` (not read here; see
+    /// [`TlsIdentity::check`]).
+    pub fn in_dir(dir: &Path, name: &str) -> Self {
+        Self {
+            ca_file: dir.join("ca.crt"),
+            cert_file: dir.join(format!("{name}.crt")),
+            key_file: dir.join(format!("{name}.key")),
+        }
+    }
+
     /// Reads the three files and checks what zenoh would otherwise find out only at a
     /// handshake, or never: each is PEM; the CA file holds CA certificates; the
     /// certificate has a common name, is valid now and was issued by a CA of the CA

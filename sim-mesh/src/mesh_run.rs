@@ -79,14 +79,9 @@ fn endpoint(port: u16, tls: bool) -> String {
 /// The name of the operator session's certificate in a TLS folder.
 pub const OPERATOR_CERT_NAME: &str = "operator";
 
-/// `DIR/ca.crt`, `DIR/<name>.crt` and `DIR/<name>.key`, checked (a missing or wrong file
-/// is named in the error).
+/// `name`'s identity in `dir`, checked (a missing or wrong file is named in the error).
 fn identity(dir: &Path, name: &str) -> Result<TlsIdentity, ObserverError> {
-    let tls = TlsIdentity {
-        ca_file: dir.join("ca.crt"),
-        cert_file: dir.join(format!("{name}.crt")),
-        key_file: dir.join(format!("{name}.key")),
-    };
+    let tls = TlsIdentity::in_dir(dir, name);
     tls.check().map_err(|e| format!("--tls-dir: {e}"))?;
     Ok(tls)
 }

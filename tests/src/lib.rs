@@ -130,15 +130,6 @@ pub fn fleet_certs(dir: &Path, names: &[&str]) {
     );
 }
 
-/// The TLS identity `<dir>/ca.crt`, `<dir>/<name>.crt`, `<dir>/<name>.key`.
-pub fn tls_identity(dir: &Path, name: &str) -> mesh_node::tls::TlsIdentity {
-    mesh_node::tls::TlsIdentity {
-        ca_file: dir.join("ca.crt"),
-        cert_file: dir.join(format!("{name}.crt")),
-        key_file: dir.join(format!("{name}.key")),
-    }
-}
-
 /// A child process killed (SIGKILL, no goodbye) when dropped.
 pub struct Child {
     child: std::process::Child,

@@ -13,8 +13,9 @@ use mesh_node::RobotId;
 use mesh_node::control::{Mode, Pose};
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
+use mesh_node::tls::TlsIdentity;
 use mesh_node::wire::{self, PoseInMsg, StateMsg, StopMsg};
-use mesh_tests::{Child, Scratch, Watcher, fleet_certs, free_port, run, tls_endpoint, tls_identity, wait_for};
+use mesh_tests::{Child, Scratch, Watcher, fleet_certs, free_port, run, tls_endpoint, wait_for};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
@@ -102,7 +103,7 @@ fn start_robots(dir: &Scratch, fleet: &str, env: &[(&str, &str)]) -> Robots {
 /// A session with `name`'s certificate from `certs`, connected to `connect`.
 fn member_settings(certs: &Path, name: &str, connect: Vec<String>) -> MeshSettings {
     MeshSettings {
-        tls: Some(tls_identity(certs, name)),
+        tls: Some(TlsIdentity::in_dir(certs, name)),
         ..MeshSettings::explicit(vec![tls_endpoint(free_port())], connect)
     }
 }
@@ -262,9 +263,9 @@ async fn fleet_certificates_link_the_robots_and_keep_everyone_else_out() {
     };
     // Another CA's certificate for "r0", presented by a peer that trusts the fleet CA.
     let impostor = MeshSettings {
-        tls: Some(mesh_node::tls::TlsIdentity {
+        tls: Some(TlsIdentity {
             ca_file: certs.join("ca.crt"),
-            ..tls_identity(&other, "r0")
+            ..TlsIdentity::in_dir(&other, "r0")
         }),
         ..MeshSettings::explicit(vec![tls_endpoint(free_port())], robots.endpoints())
     };

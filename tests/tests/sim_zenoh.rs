@@ -3,38 +3,32 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
+use mesh_node::tls::TlsIdentity;
 use mesh_tests::{Child, Scratch, endpoint, free_port, run, scenario};
+use std::path::Path;
 use std::time::{Duration, Instant};
+
+/// The tests run one after the other: two real-time fleets at once on two cores would
+/// make the time to come to rest a measure of the scheduler.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// Long enough for fig12 to converge (about 10 s) and come to rest (about 23 s here).
 const ZENOH_RUN_S: f64 = 35.0;
 
 #[test]
 fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let dir = Scratch::new("simzenoh");
     let report = dir.path("zenoh.json");
     let trace = dir.path("zenoh.csv");
     let port = free_port();
-    let fig12 = scenario("paper-fig12.toml");
-    let args: Vec<String> = [
-        "run",
-        fig12.to_str().unwrap(),
-        "--mesh",
-        "zenoh",
-        "--no-rrd",
-        "--duration-s",
-        &ZENOH_RUN_S.to_string(),
-        "--listen",
+    let mut sim = start_fig12_on_zenoh(
+        &dir,
+        ZENOH_RUN_S,
         &endpoint(port),
-        "--report",
-        report.to_str().unwrap(),
-        "--trace",
-        trace.to_str().unwrap(),
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let mut sim = Child::spawn("sim-mesh", &args, dir.path("sim.log"));
+        &report,
+        &["--trace", trace.to_str().unwrap()],
+    );
 
     // An operator tool joins through --listen and finds every robot (gossip tells it
     // where they are; peers do not relay).
@@ -66,6 +60,7 @@ fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
         "still driving at {last_moving_s} s of {ZENOH_RUN_S} s: {json}"
     );
     // Same fields as a lockstep report.
+    let fig12 = scenario("paper-fig12.toml");
     let lockstep = dir.path("lockstep.json");
     let out = run(
         "sim-mesh",
@@ -89,8 +84,32 @@ fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
     assert_eq!(keys(&json), keys(&lock));
 }
 
+/// `sim-mesh run paper-fig12 --mesh zenoh` for `duration_s`, listening on `listen`,
+/// reporting to `report`, with `extra` arguments; its log in `dir`.
+fn start_fig12_on_zenoh(dir: &Scratch, duration_s: f64, listen: &str, report: &Path, extra: &[&str]) -> Child {
+    let fig12 = scenario("paper-fig12.toml");
+    let mut args: Vec<String> = [
+        "run",
+        fig12.to_str().unwrap(),
+        "--mesh",
+        "zenoh",
+        "--no-rrd",
+        "--duration-s",
+        &duration_s.to_string(),
+        "--listen",
+        listen,
+        "--report",
+        report.to_str().unwrap(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    args.extend(extra.iter().map(|s| s.to_string()));
+    Child::spawn("sim-mesh", &args, dir.path("sim.log"))
+}
+
 /// The report `sim` writes at `report` when it finishes, waiting at most `within`.
-fn finished_report(sim: &mut Child, report: &std::path::Path, within: Duration) -> serde_json::Value {
+fn finished_report(sim: &mut Child, report: &Path, within: Duration) -> serde_json::Value {
     let finish = Instant::now() + within;
     while !report.exists() && Instant::now() < finish {
         std::thread::sleep(Duration::from_millis(200));
@@ -125,40 +144,22 @@ fn listed_robots(port_endpoint: &str, extra: &[&str]) -> usize {
 
 #[test]
 fn fig12_on_zenoh_over_mutual_tls_converges_and_only_fleet_certificates_join() {
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner());
     let dir = Scratch::new("simzenohtls");
     let certs = dir.path("certs");
     mesh_tests::fleet_certs(&certs, &["r1", "r2", "r3", "r4", "operator", "viewer"]);
     let report = dir.path("tls.json");
     let port = free_port();
     let listen = format!("tls/127.0.0.1:{port}");
-    let fig12 = scenario("paper-fig12.toml");
-    let args: Vec<String> = [
-        "run",
-        fig12.to_str().unwrap(),
-        "--mesh",
-        "zenoh",
-        "--tls-dir",
-        certs.to_str().unwrap(),
-        "--listen",
-        &listen,
-        "--no-rrd",
-        "--duration-s",
-        "20",
-        "--report",
-        report.to_str().unwrap(),
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .collect();
-    let mut sim = Child::spawn("sim-mesh", &args, dir.path("sim.log"));
-    let (ca, cert, key) = (certs.join("ca.crt"), certs.join("viewer.crt"), certs.join("viewer.key"));
+    let mut sim = start_fig12_on_zenoh(&dir, 20.0, &listen, &report, &["--tls-dir", certs.to_str().unwrap()]);
+    let viewer = TlsIdentity::in_dir(&certs, "viewer");
     let tls = [
         "--tls-ca",
-        ca.to_str().unwrap(),
+        viewer.ca_file.to_str().unwrap(),
         "--tls-cert",
-        cert.to_str().unwrap(),
+        viewer.cert_file.to_str().unwrap(),
         "--tls-key",
-        key.to_str().unwrap(),
+        viewer.key_file.to_str().unwrap(),
     ];
     let deadline = Instant::now() + Duration::from_secs(15);
     let mut with_certificate = 0;

@@ -101,6 +101,7 @@ fn state(mode: Mode) -> StateMsg {
         rev: 7,
         neighbours: Some(3),
         rejected: Some(0),
+        bump_s: Some(1.5),
     }
 }
 
@@ -219,6 +220,7 @@ fn wire_seeds() -> Seeds {
     let bare = StateMsg {
         neighbours: None,
         rejected: None,
+        bump_s: None,
         ..state(Mode::Hold)
     };
     s.push(("state-no-optional-fields.cbor".into(), wire::encode_state(&bare)));
@@ -233,6 +235,7 @@ fn wire_seeds() -> Seeds {
         rev: u64::MAX,
         neighbours: Some(u32::MAX),
         rejected: Some(u64::MAX),
+        bump_s: Some(f64::MAX),
     };
     s.push(("state-limits.cbor".into(), wire::encode_state(&limits)));
     s.push(("state-integers.cbor".into(), cbor(&state_value(None))));

@@ -62,6 +62,7 @@ fn check_state(data: &[u8], key_id: &str) {
         m.t_s.is_finite() && m.cmd_v_mps.is_finite() && m.cmd_w_radps.is_finite(),
         "{m:?}"
     );
+    assert!(m.bump_s.is_none_or(|b| b.is_finite() && b >= 0.0), "{m:?}");
     check_pose(&m.pose);
     let again = decode_state(&encode_state(&m), key_id).expect("a re-encoded state decodes");
     assert_eq!(again, m);

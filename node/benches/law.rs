@@ -18,6 +18,7 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
                 offset_m: Vector2::new((k % 3) as f64, (k / 3) as f64),
                 commanded_speed_mps: 0.2,
                 own_speed_when_heard_mps: 0.2,
+                bump_started_s: Some(1.0),
             }
         })
         .collect()

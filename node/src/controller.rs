@@ -197,6 +197,13 @@ impl Controller {
         self.last
     }
 
+    /// How far into its feed-forward bump this robot is at `now_s`, s (0 at the peak),
+    /// for its state's `bump` field: while the last command regulated to the formation
+    /// (`formation` or `avoid` mode), else `None`.
+    pub fn bump_s(&self, now_s: f64) -> Option<f64> {
+        matches!(self.last.mode, Mode::Formation | Mode::Avoid).then(|| self.law_state.feed_forward.bump_s(now_s))
+    }
+
     /// How many neighbours the last tick used.
     pub fn neighbour_count(&self) -> usize {
         self.neighbours.len()
@@ -238,6 +245,7 @@ impl Controller {
                     offset_m,
                     commanded_speed_mps: s.commanded_speed_mps,
                     own_speed_when_heard_mps: self.own_speeds.at(heard_at_s).unwrap_or(self.last.v_mps),
+                    bump_started_s: s.bump_s.map(|b| heard_at_s - b),
                 });
             }
         }
@@ -358,6 +366,7 @@ mod tests {
             commanded_turn_radps: 0.0,
             mode: Mode::Formation,
             formation_rev: 1,
+            bump_s: None,
         };
         c.table_mut().record(id("b"), peer, 0.0);
         c.table_mut().set_reachable(id("b"), true);
@@ -387,6 +396,40 @@ mod tests {
         let mut c = Controller::new(id("z"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));
         assert_eq!(c.step(0.0, Pose::new(0.0, 0.0, 0.0)), Command::still(Mode::Hold));
+    }
+
+    #[test]
+    fn the_bump_says_where_it_is_and_follows_a_neighbour_that_started_later() {
+        let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
+        c.apply_formation(formation(1));
+        c.table_mut().set_reachable(id("b"), true);
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let b = |bump_s| PeerState {
+            pose: Pose::new(1.0, 0.0, 0.0),
+            commanded_speed_mps: 0.0,
+            commanded_turn_radps: 0.0,
+            mode: Mode::Formation,
+            formation_rev: 1,
+            bump_s,
+        };
+        assert_eq!(c.bump_s(0.0), None, "nothing commanded yet");
+        c.table_mut().record(id("b"), b(None), 0.0);
+        c.step(0.0, me);
+        assert_eq!(c.bump_s(0.0), Some(0.0), "formed and agreeing: the bump starts");
+        c.table_mut().record(id("b"), b(None), 1.0);
+        c.step(1.0, me);
+        assert_eq!(c.bump_s(1.0), Some(1.0), "a neighbour that does not say holds nothing");
+        c.table_mut().record(id("b"), b(Some(0.2)), 1.5);
+        c.step(1.5, me);
+        let started_s = 1.5 - c.bump_s(1.5).unwrap();
+        assert!((started_s - 1.3).abs() < 1e-12, "heard at 1.5 s, 0.2 s into its bump: {started_s}");
+        c.table_mut().record(id("b"), b(Some(0.0)), 2.0);
+        c.step(2.0, me);
+        let started_s = 2.1 - c.bump_s(2.1).unwrap();
+        assert!((started_s - 2.0).abs() < 1e-12, "one at the peak holds this robot at the peak: {started_s}");
+        c.set_stopped(true);
+        c.step(2.1, me);
+        assert_eq!(c.bump_s(2.1), None, "stopped: not regulating to the formation");
     }
 
     #[test]

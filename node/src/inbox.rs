@@ -126,6 +126,7 @@ mod tests {
             rev: 0,
             neighbours: None,
             rejected: None,
+            bump_s: None,
         })
     }
 

@@ -24,6 +24,8 @@ pub struct PeerState {
     pub mode: Mode,
     /// The formation revision it holds.
     pub formation_rev: u64,
+    /// How far into its feed-forward bump it was, s (0: at the peak), if it said.
+    pub bump_s: Option<f64>,
 }
 
 /// Where a peer stands with this robot now.
@@ -224,6 +226,7 @@ mod tests {
             commanded_turn_radps: 0.0,
             mode: Mode::Formation,
             formation_rev: 1,
+            bump_s: None,
         }
     }
 

@@ -291,6 +291,7 @@ impl<B: Base, C: Clock> Node<B, C> {
                         commanded_turn_radps: m.cmd_w_radps,
                         mode: m.mode,
                         formation_rev: m.rev,
+                        bump_s: m.bump_s,
                     };
                     self.controller.table_mut().record(m.id, state, now_s);
                 }
@@ -389,6 +390,7 @@ impl<B: Base, C: Clock> Node<B, C> {
             rev: self.controller.formation().rev,
             neighbours: Some(self.neighbours.len() as u32),
             rejected: Some(rejected),
+            bump_s: self.controller.bump_s(now_s),
         };
         self.link.publish_state(wire::encode_state(&state)).await
     }

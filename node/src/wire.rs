@@ -42,7 +42,7 @@ pub enum RejectReason {
     IdMismatch,
     /// A number is NaN or infinite.
     NonFinite,
-    /// A coordinate is beyond [`MAX_COORDINATE_M`].
+    /// A coordinate is beyond [`MAX_COORDINATE_M`], or a state's `bump` is negative.
     OutOfRange,
     /// `seq` is not above the last one from that sender (replay or reorder).
     Replay,
@@ -123,6 +123,9 @@ pub struct StateMsg {
     pub neighbours: Option<u32>,
     /// How many messages the robot has rejected so far (optional on the wire).
     pub rejected: Option<u64>,
+    /// How far into its feed-forward bump the robot is, s: 0 while it drives at the
+    /// peak (optional on the wire; sent while the robot regulates to the formation).
+    pub bump_s: Option<f64>,
 }
 
 /// Stop all robots, or resume, as published on `mesh/<fleet>/stop`.
@@ -157,6 +160,8 @@ struct StateWire<'a> {
     neighbours: Option<u32>,
     #[serde(skip_serializing_if = "Option::is_none")]
     rejected: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bump: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -200,6 +205,7 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         rev: m.rev,
         neighbours: m.neighbours,
         rejected: m.rejected,
+        bump: m.bump_s,
     })
 }
 
@@ -313,6 +319,13 @@ impl Fields {
         number(self.get(name)?, name)
     }
 
+    fn optional_number(&self, name: &str) -> Result<Option<f64>, Reject> {
+        match self.get(name) {
+            Ok(v) => number(v, name).map(Some),
+            Err(_) => Ok(None),
+        }
+    }
+
     fn numbers<const N: usize>(&self, name: &str) -> Result<[f64; N], Reject> {
         numbers(self.get(name)?, name)
     }
@@ -355,6 +368,17 @@ fn coordinate(x: f64, name: &str) -> Result<f64, Reject> {
         Err(reject(
             RejectReason::OutOfRange,
             format!("{name:?} coordinate {x} beyond {MAX_COORDINATE_M} m"),
+        ))
+    }
+}
+
+fn bump_s(s: f64) -> Result<f64, Reject> {
+    if s >= 0.0 {
+        Ok(s)
+    } else {
+        Err(reject(
+            RejectReason::OutOfRange,
+            format!("\"bump\" = {s} s is negative"),
         ))
     }
 }
@@ -403,6 +427,7 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         rev: f.u64("rev")?,
         neighbours: f.optional_u64("neighbours")?.map(|n| n.min(u64::from(u32::MAX)) as u32),
         rejected: f.optional_u64("rejected")?,
+        bump_s: f.optional_number("bump")?.map(bump_s).transpose()?,
     })
 }
 
@@ -477,6 +502,7 @@ mod tests {
             rev: 7,
             neighbours: Some(3),
             rejected: Some(0),
+            bump_s: Some(1.25),
         }
     }
 
@@ -485,7 +511,7 @@ mod tests {
         to_cbor(&value)
     }
 
-    fn state_value(skip: &str, replace: Option<(&str, Value)>) -> Vec<u8> {
+    fn state_value(skip: &str, set: Option<(&str, Value)>) -> Vec<u8> {
         let mut entries = vec![
             ("v", Value::Integer(1)),
             ("id", Value::Text("r3".into())),
@@ -500,11 +526,10 @@ mod tests {
             ("rev", Value::Integer(2)),
         ];
         entries.retain(|(k, _)| *k != skip);
-        if let Some((name, v)) = replace {
-            for e in &mut entries {
-                if e.0 == name {
-                    e.1 = v.clone();
-                }
+        if let Some((name, v)) = set {
+            match entries.iter_mut().find(|e| e.0 == name) {
+                Some(e) => e.1 = v,
+                None => entries.push((name, v)),
             }
         }
         map(entries)
@@ -536,6 +561,16 @@ mod tests {
             pose: Pose::new(1.0, 2.0, -1.0),
         };
         assert_eq!(decode_pose_in(&encode_pose_in(&p)).unwrap(), p);
+    }
+
+    #[test]
+    fn the_bump_field_is_optional_and_never_negative() {
+        assert_eq!(decode_state(&state_value("", None), "r3").unwrap().bump_s, None);
+        let at = |v: Value| decode_state(&state_value("", Some(("bump", v))), "r3");
+        assert_eq!(at(Value::Integer(0)).unwrap().bump_s, Some(0.0));
+        assert_eq!(at(Value::Float(-0.5)).unwrap_err().reason, RejectReason::OutOfRange);
+        assert_eq!(at(Value::Float(f64::NAN)).unwrap_err().reason, RejectReason::NonFinite);
+        assert_eq!(at(Value::Text("x".into())).unwrap_err().reason, RejectReason::WrongType);
     }
 
     #[test]

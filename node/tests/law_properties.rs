@@ -16,12 +16,19 @@ fn pose() -> impl Strategy<Value = Pose> {
 }
 
 fn neighbour() -> impl Strategy<Value = Neighbour> {
-    (pose(), -5.0..5.0f64, -5.0..5.0f64, -1.0..1.0f64, -1.0..1.0f64).prop_map(|(pose, ox, oy, v, own)| Neighbour {
-        pose,
-        offset_m: Vector2::new(ox, oy),
-        commanded_speed_mps: v,
-        own_speed_when_heard_mps: own,
-    })
+    (
+        pose(),
+        (-5.0..5.0f64, -5.0..5.0f64),
+        (-1.0..1.0f64, -1.0..1.0f64),
+        proptest::option::of(-10.0..10.0f64),
+    )
+        .prop_map(|(pose, (ox, oy), (v, own), bump_started_s)| Neighbour {
+            pose,
+            offset_m: Vector2::new(ox, oy),
+            commanded_speed_mps: v,
+            own_speed_when_heard_mps: own,
+            bump_started_s,
+        })
 }
 
 fn obstacle() -> impl Strategy<Value = Obstacle> {

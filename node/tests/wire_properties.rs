@@ -70,6 +70,7 @@ fn check_state(bytes: &[u8], key_id: &str) {
             m.t_s.is_finite() && m.cmd_v_mps.is_finite() && m.cmd_w_radps.is_finite(),
             "{m:?}"
         );
+        assert!(m.bump_s.is_none_or(|b| b.is_finite() && b >= 0.0), "{m:?}");
         check_pose(&m.pose);
         assert_eq!(decode_state(&encode_state(&m), key_id).unwrap(), m);
     }
@@ -188,6 +189,10 @@ fn state_map() -> impl Strategy<Value = Vec<u8>> {
         field("rev", unsigned()),
         field("neighbours", unsigned()),
         field("rejected", unsigned()),
+        field(
+            "bump",
+            prop_oneof![8 => (0.0..10.0f64).prop_map(Value::Float), 1 => number()],
+        ),
     ])
 }
 
@@ -236,6 +241,7 @@ proptest! {
                 rev: 3,
                 neighbours: Some(4),
                 rejected: Some(1),
+                bump_s: Some(0.5),
             }),
             1 => encode_formation(&Formation {
                 rev: 5,
@@ -290,6 +296,7 @@ proptest! {
             rev: 1,
             neighbours: None,
             rejected: None,
+            bump_s: Some(2.0),
         };
         let mut bytes = encode_state(&m);
         for (at, value) in flips {
@@ -298,6 +305,7 @@ proptest! {
         }
         if let Ok(decoded) = decode_state(&bytes, "r1") {
             prop_assert!(decoded.pose.is_finite() && decoded.cmd_v_mps.is_finite() && decoded.cmd_w_radps.is_finite());
+            prop_assert!(decoded.bump_s.is_none_or(|b| b.is_finite() && b >= 0.0));
         }
     }
 
@@ -313,8 +321,9 @@ proptest! {
         w in -10.0..10.0f64,
         mode in mode(),
         rev in any::<u64>(),
+        bump_s in proptest::option::of(0.0..1e9f64),
     ) {
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None };
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

@@ -144,13 +144,20 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 }
             }
             published.clear();
-            published.extend(measured.iter().zip(&commands).map(|(pose, cmd)| PeerState {
-                pose: *pose,
-                commanded_speed_mps: cmd.v_mps,
-                commanded_turn_radps: cmd.w_radps,
-                mode: cmd.mode,
-                formation_rev: metrics.formation_count() as u64,
-            }));
+            published.extend(
+                measured
+                    .iter()
+                    .zip(&commands)
+                    .zip(&controllers)
+                    .map(|((pose, cmd), c)| PeerState {
+                        pose: *pose,
+                        commanded_speed_mps: cmd.v_mps,
+                        commanded_turn_radps: cmd.w_radps,
+                        mode: cmd.mode,
+                        formation_rev: metrics.formation_count() as u64,
+                        bump_s: c.bump_s(t_s),
+                    }),
+            );
             // `grid` is still built over `positions`: the last integration step rebuilt it.
             for (i, c) in controllers.iter_mut().enumerate() {
                 link_ids.clear();

@@ -29,8 +29,8 @@ fn assert_converged_without_collisions(r: &Report) {
 }
 
 #[test]
-fn fig4_converges_after_avoiding() {
-    let r = run(&scenario("paper-fig4"), &mut NoObserver).unwrap();
+fn fig4_converges_after_avoiding_and_comes_to_rest() {
+    let r = assert_comes_to_rest(&scenario("paper-fig4"), 10.0);
     assert_converged_without_collisions(&r);
     assert!(
         r.avoidance_time_fraction > 0.0,
@@ -40,8 +40,8 @@ fn fig4_converges_after_avoiding() {
 }
 
 #[test]
-fn fig7_converges_to_the_pentagon_then_again_to_the_line() {
-    let r = run(&scenario("paper-fig7"), &mut NoObserver).unwrap();
+fn fig7_converges_to_the_pentagon_then_again_to_the_line_and_comes_to_rest() {
+    let r = assert_comes_to_rest(&scenario("paper-fig7"), 5.0);
     assert_converged_without_collisions(&r);
     assert_eq!(r.formations.len(), 2, "{r}");
     let (pentagon, line) = (&r.formations[0], &r.formations[1]);
@@ -54,8 +54,8 @@ fn fig7_converges_to_the_pentagon_then_again_to_the_line() {
 }
 
 #[test]
-fn fig12_converges_with_create_bodies() {
-    let r = run(&scenario("paper-fig12"), &mut NoObserver).unwrap();
+fn fig12_converges_with_create_bodies_and_comes_to_rest() {
+    let r = assert_comes_to_rest(&scenario("paper-fig12"), 20.0);
     assert_converged_without_collisions(&r);
     assert_eq!(r.robots, 4);
 }
@@ -178,6 +178,35 @@ struct SpeedWatch {
     fastest_mps: Vec<(f64, f64)>,
 }
 
+impl SpeedWatch {
+    /// The last time any robot was commanded to drive, s (0 if none ever was).
+    fn last_moving_s(&self) -> f64 {
+        self.fastest_mps
+            .iter()
+            .filter(|(_, v)| *v > 1e-3)
+            .map(|(t, _)| *t)
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Runs `sc` and checks that its fleet, once formed, comes to rest at least `still_s`
+/// before the end: the bumps of robots that settle on different ticks must fall
+/// together (docs/control-law.md, feed-forward), or the first to stop goes back to the
+/// peak and the fleet drives on, formed, for ever.
+fn assert_comes_to_rest(sc: &Scenario, still_s: f64) -> Report {
+    let mut watch = SpeedWatch::default();
+    let r = run(sc, &mut watch).unwrap();
+    let last_moving_s = watch.last_moving_s();
+    assert!(
+        last_moving_s < sc.duration_s - still_s,
+        "{}: converged at {:?} s and still driving at {last_moving_s} s of {} s",
+        sc.name,
+        r.converged_at_s,
+        sc.duration_s
+    );
+    r
+}
+
 impl TickObserver for SpeedWatch {
     fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
         let fastest = view.commands.iter().map(|c| c.v_mps.abs()).fold(0.0, f64::max);
@@ -224,19 +253,6 @@ fn a_formed_fleet_comes_to_rest_under_state_loss() {
         offsets_m = { r0 = [0.0, 0.0], r1 = [1.2, 0.0], r2 = [1.2, 1.2], r3 = [0.0, 1.2] }
     "#;
     let sc = Scenario::parse(text, "loss").unwrap();
-    let mut watch = SpeedWatch::default();
-    let r = run(&sc, &mut watch).unwrap();
+    let r = assert_comes_to_rest(&sc, 20.0);
     assert_converged_without_collisions(&r);
-    let last_moving_s = watch
-        .fastest_mps
-        .iter()
-        .filter(|(_, v)| *v > 1e-3)
-        .map(|(t, _)| *t)
-        .fold(0.0, f64::max);
-    assert!(
-        last_moving_s < sc.duration_s - 20.0,
-        "converged at {:?} s and still driving at {last_moving_s} s of {} s",
-        r.converged_at_s,
-        sc.duration_s
-    );
 }

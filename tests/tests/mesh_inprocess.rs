@@ -154,6 +154,7 @@ async fn a_rogue_session_changes_nothing_and_every_rejection_is_counted() {
         rev: 3,
         neighbours: None,
         rejected: None,
+        bump_s: None,
     };
     let nan = wire::encode_state(&valid(ghost, 1, f64::NAN));
     let mismatch = wire::encode_state(&valid(real, 1_000_000, 0.5));

@@ -135,6 +135,7 @@ fn state(id: RobotId, seq: u64, x: f64) -> StateMsg {
         rev: 0,
         neighbours: None,
         rejected: None,
+        bump_s: None,
     }
 }
 

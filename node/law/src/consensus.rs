@@ -76,6 +76,7 @@ mod tests {
             offset_m: Vector2::new(offset.0, offset.1),
             commanded_speed_mps: 0.0,
             own_speed_when_heard_mps: 0.0,
+            bump_started_s: None,
         }
     }
 

@@ -10,9 +10,11 @@
 //! - Settled from `t_0` on: `v_d = k_0 σ(t)`, `σ(t) = exp(−τ / (1 − ((t − t_0)/n)²))`
 //!   for `t_0 ≤ t < t_0 + n`, else 0: `v_d` falls smoothly from the peak to 0 in `n`
 //!   seconds.
-//! - Once the bump has started, a neighbour's speed apart by `κ` again, or a position
-//!   error of at least `ε_reform` ([`Gains::reform_tolerance_m`], above `ε_tol`), sends
-//!   the robot back to the peak; a later settling starts a new bump.
+//! - Once the bump has started, a neighbour whose own bump started more than
+//!   [`Gains::bump_sync_s`] later (one at the peak: when its state was heard) moves this
+//!   robot's start to its start; a position error of at least `ε_reform`
+//!   ([`Gains::reform_tolerance_m`], above `ε_tol`) sends the robot back to the peak,
+//!   and a later settling starts a new bump.
 //! - No neighbours: the timer is left as it is (the robot holds; see [`super::law`]).
 //!
 //! Why the tolerance: with `v_d = 0` the law cannot remove lateral error (no smooth
@@ -22,20 +24,34 @@
 //!
 //! **Decision (a fleet that stops, beyond the design page, which compared speeds with
 //! the robot's own speed now and cancelled the bump at `ε_tol`):** a neighbour's state
-//! is up to a neighbour timeout old. While the bump falls (up to 0.2 m/s per second
-//! with the defaults) an old speed differs from the robot's speed now by more than `κ`,
-//! and an old position moves the reference by more than `ε_tol`; either cancelled the
-//! bump, the robot's jump back to the peak unsettled its neighbours, and the fleet never
-//! stopped: 4 robots under 30 % state loss drove on at 0.37 m/s, formed, for the whole
-//! of an 80 s lockstep run. A robot that lost every neighbour for a moment (a cut link)
-//! also had its timer reset, so it came back to a fresh bump from the peak, at 0.37 m/s
-//! among formed neighbours. So a neighbour's speed is compared with the robot's own
-//! speed when that state was heard
+//! is up to a neighbour timeout old; compared with the robot's speed and position now,
+//! its age read as disagreement while the bump fell. So a neighbour's speed is compared
+//! with the robot's own speed when that state was heard
 //! ([`super::types::Neighbour::own_speed_when_heard_mps`]), a robot without neighbours
-//! keeps its timer, and a started bump is cancelled by position only at `ε_reform`
-//! (0.1 m by default). With these, the same run comes to rest about 13 s after it
-//! converged, and the paper's scenarios still converge (fig4, fig7, fig12 at 35.2,
-//! 28.2 and 10.7 s).
+//! keeps its timer (one that lost every neighbour for a moment otherwise came back to a
+//! fresh bump, at the peak among formed neighbours), and a started bump is cancelled by
+//! position only at `ε_reform` (0.1 m by default).
+//!
+//! **Decision (bumps fall together; beyond the design page, where speeds apart by `κ`
+//! once the bump had started sent the robot back to the peak):** (31) needs one `v_d`
+//! for the whole group, but each robot settles, and so starts its bump, on its own
+//! tick. Starts some ticks apart are speeds `κ` apart where the bump falls fastest
+//! (0.2 m/s per second with the defaults: 0.25 s apart is `κ`); the robot ahead went
+//! back to the peak, its jump unsettled the others, and a formed fleet went through
+//! stop after false stop: paper-fig12 on the zenoh mesh came to rest 19 to 35 s into
+//! four runs, and paper-fig4 and paper-fig7 in lockstep never came to rest.
+//! Nor can a neighbour's commanded speed say where its bump is: it carries the
+//! neighbour's own feedback, and the bump is flat at both ends. So each robot says
+//! where its bump is (the state's optional `bump` field, seconds since it started, 0 at
+//! the peak; [`super::types::Neighbour::bump_started_s`]) and takes the latest start
+//! among its neighbours, a max-consensus: a fleet falls from the peak together, and
+//! not before its last robot has settled. Starts within [`Gains::bump_sync_s`] of each
+//! other are left alone, so a state's delay on the way (which makes every start look
+//! that much later) cannot move the starts later and later around a cycle of the
+//! graph. A neighbour that does not say where its bump is (a client of the wire
+//! contract without the field) does not hold this robot's bump. With this, fig4, fig7
+//! and fig12 in lockstep come to rest 10, 11 and 5 s after they converge, and fig12 on
+//! zenoh 6 to 9 s after.
 
 use super::gains::Gains;
 
@@ -63,6 +79,9 @@ pub struct Progress {
     /// The largest difference between a neighbour's last commanded linear speed and
     /// the robot's own when that state was heard, m/s.
     pub speed_gap_mps: f64,
+    /// The latest bump start among the neighbours that say where their bump is, s on
+    /// the law's clock (a neighbour at the peak: when its state was heard).
+    pub latest_neighbour_start_s: Option<f64>,
 }
 
 impl FeedForward {
@@ -70,10 +89,13 @@ impl FeedForward {
     /// neighbours, the timer is kept).
     pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, gains: &Gains) -> f64 {
         match (progress, self.bump_started_s) {
-            (Some(p), Some(_))
-                if p.speed_gap_mps >= gains.kappa_mps || p.position_error_m >= gains.reform_tolerance_m =>
-            {
-                self.bump_started_s = None
+            (Some(p), Some(_)) if p.position_error_m >= gains.reform_tolerance_m => self.bump_started_s = None,
+            (Some(p), Some(t0)) => {
+                if let Some(latest) = p.latest_neighbour_start_s.filter(|s| s.is_finite())
+                    && latest > t0 + gains.bump_sync_s
+                {
+                    self.bump_started_s = Some(latest.min(t_s));
+                }
             }
             (Some(p), None) if p.speed_gap_mps < gains.kappa_mps && p.position_error_m < gains.formed_tolerance_m => {
                 self.bump_started_s = Some(t_s)
@@ -90,6 +112,12 @@ impl FeedForward {
     pub fn bump_started_s(&self) -> Option<f64> {
         self.bump_started_s
     }
+
+    /// How far into its bump the robot is at `t_s`, s: 0 while it drives at the peak
+    /// (what the state's `bump` field says).
+    pub fn bump_s(&self, t_s: f64) -> f64 {
+        self.bump_started_s.map_or(0.0, |t0| (t_s - t0).max(0.0))
+    }
 }
 
 #[cfg(test)]
@@ -100,6 +128,16 @@ mod tests {
         Some(Progress {
             position_error_m,
             speed_gap_mps: if speeds_agree { 0.0 } else { 1.0 },
+            latest_neighbour_start_s: None,
+        })
+    }
+
+    /// Formed, with speeds apart, and the latest neighbour bump started at `start_s`.
+    fn neighbour_started(start_s: f64) -> Option<Progress> {
+        Some(Progress {
+            position_error_m: 0.0,
+            speed_gap_mps: 1.0,
+            latest_neighbour_start_s: Some(start_s),
         })
     }
 
@@ -149,10 +187,56 @@ mod tests {
             "disturbed"
         );
         assert_eq!(ff.bump_started_s(), None);
+        assert_eq!(
+            ff.speed_mps(progress(0.01, false), 10.5, &g),
+            peak,
+            "speeds apart: no start"
+        );
+        assert_eq!(ff.bump_started_s(), None);
         assert_eq!(ff.speed_mps(progress(0.01, true), 11.0, &g), peak, "a new bump starts");
         assert_eq!(ff.bump_started_s(), Some(11.0));
-        assert_eq!(ff.speed_mps(progress(0.0, false), 12.0, &g), peak, "speeds apart again");
-        assert_eq!(ff.bump_started_s(), None);
+        assert_eq!(
+            ff.speed_mps(progress(0.0, false), 12.0, &g),
+            g.k_0_mps * bump(1.0, &g),
+            "speeds apart once it has started: it goes on"
+        );
+    }
+
+    #[test]
+    fn a_later_neighbour_start_moves_the_bump_but_not_earlier_close_or_future_ones() {
+        let g = Gains::default();
+        let mut ff = FeedForward::default();
+        ff.speed_mps(progress(0.0, true), 0.0, &g);
+        assert_eq!(ff.bump_s(2.0), 2.0);
+        let later = 1.5;
+        assert_eq!(
+            ff.speed_mps(neighbour_started(later), 3.0, &g),
+            g.k_0_mps * bump(3.0 - later, &g)
+        );
+        assert_eq!(ff.bump_started_s(), Some(later));
+        ff.speed_mps(neighbour_started(0.5), 3.1, &g);
+        assert_eq!(ff.bump_started_s(), Some(later), "an earlier start changes nothing");
+        ff.speed_mps(neighbour_started(later + 0.9 * g.bump_sync_s), 3.2, &g);
+        assert_eq!(
+            ff.bump_started_s(),
+            Some(later),
+            "a start within bump_sync_s changes nothing"
+        );
+        let peak = g.peak_feed_forward_mps();
+        assert_eq!(
+            ff.speed_mps(neighbour_started(9.0), 3.3, &g),
+            peak,
+            "one at the peak holds it there"
+        );
+        assert_eq!(ff.bump_started_s(), Some(3.3), "a start is never in the future");
+        ff.speed_mps(neighbour_started(f64::NAN), 5.0, &g);
+        assert_eq!(
+            ff.bump_started_s(),
+            Some(3.3),
+            "a start that is not a number is ignored"
+        );
+        assert_eq!(ff.bump_s(5.0), 5.0 - 3.3);
+        assert_eq!(FeedForward::default().bump_s(5.0), 0.0, "at the peak");
     }
 
     #[test]

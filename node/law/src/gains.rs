@@ -34,6 +34,12 @@ pub struct Gains {
     /// sends the robot back to the feed-forward peak to form again (see
     /// [`super::feed_forward`]). Default 0.1 m; not below `formed_tolerance_m`.
     pub reform_tolerance_m: f64,
+    /// How much later, s, a neighbour's bump must have started than this robot's for
+    /// this robot to move its own start to it (see [`super::feed_forward`]). Default
+    /// 0.25 s, about the time in which the bump can fall by `κ`; starts closer than this
+    /// are taken as one. It must exceed twice the delay from a state's send to its
+    /// receipt, or bumps keep moving each other later and never end.
+    pub bump_sync_s: f64,
     /// `R`, m: sensing radius; only obstacles this close are avoided. Paper: 2.0 m in
     /// simulation, 0.95 m in the experiment.
     pub sensing_radius_m: f64,
@@ -64,6 +70,7 @@ impl Default for Gains {
             bump_duration_s: 4.0,
             formed_tolerance_m: 0.02,
             reform_tolerance_m: 0.1,
+            bump_sync_s: 0.25,
             sensing_radius_m: 2.0,
             avoidance_radius_m: 0.5,
             avoidance_vector_length_m: 0.75,
@@ -118,6 +125,7 @@ impl Gains {
         positive("bump_duration_s", self.bump_duration_s)?;
         positive("formed_tolerance_m", self.formed_tolerance_m)?;
         positive("reform_tolerance_m", self.reform_tolerance_m)?;
+        positive("bump_sync_s", self.bump_sync_s)?;
         positive("sensing_radius_m", self.sensing_radius_m)?;
         positive("avoidance_radius_m", self.avoidance_radius_m)?;
         positive("avoidance_vector_length_m", self.avoidance_vector_length_m)?;

@@ -80,6 +80,11 @@ fn formation(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Comma
             .iter()
             .map(|n| (n.commanded_speed_mps - n.own_speed_when_heard_mps).abs())
             .fold(0.0, f64::max),
+        latest_neighbour_start_s: input
+            .neighbours
+            .iter()
+            .filter_map(|n| n.bump_started_s)
+            .reduce(f64::max),
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
 
@@ -122,6 +127,7 @@ mod tests {
             offset_m: Vector2::zeros(),
             commanded_speed_mps: 0.0,
             own_speed_when_heard_mps: 0.0,
+            bump_started_s: None,
         }
     }
 

@@ -107,6 +107,10 @@ pub struct Neighbour {
     /// m/s: what (31) compares the neighbour's speed with. Compared with the robot's
     /// speed now instead, a state's age alone reads as disagreement while speeds change.
     pub own_speed_when_heard_mps: f64,
+    /// When the neighbour's feed-forward bump started, s on this robot's law clock:
+    /// when its state was heard less how far into its bump the state said it was (at
+    /// the peak: when it was heard). `None` when the state did not say.
+    pub bump_started_s: Option<f64>,
 }
 
 /// Where an obstacle comes from; it decides the clearance the safety layer keeps.

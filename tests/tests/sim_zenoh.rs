@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 /// make the time to come to rest a measure of the scheduler.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Long enough for fig12 to converge (about 10 s) and come to rest (about 23 s here).
+/// Long enough for fig12 to converge (about 10 s) and come to rest (14-20 s here).
 const ZENOH_RUN_S: f64 = 35.0;
 
 #[test]

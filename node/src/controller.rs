@@ -422,11 +422,17 @@ mod tests {
         c.table_mut().record(id("b"), b(Some(0.2)), 1.5);
         c.step(1.5, me);
         let started_s = 1.5 - c.bump_s(1.5).unwrap();
-        assert!((started_s - 1.3).abs() < 1e-12, "heard at 1.5 s, 0.2 s into its bump: {started_s}");
+        assert!(
+            (started_s - 1.3).abs() < 1e-12,
+            "heard at 1.5 s, 0.2 s into its bump: {started_s}"
+        );
         c.table_mut().record(id("b"), b(Some(0.0)), 2.0);
         c.step(2.0, me);
         let started_s = 2.1 - c.bump_s(2.1).unwrap();
-        assert!((started_s - 2.0).abs() < 1e-12, "one at the peak holds this robot at the peak: {started_s}");
+        assert!(
+            (started_s - 2.0).abs() < 1e-12,
+            "one at the peak holds this robot at the peak: {started_s}"
+        );
         c.set_stopped(true);
         c.step(2.1, me);
         assert_eq!(c.bump_s(2.1), None, "stopped: not regulating to the formation");

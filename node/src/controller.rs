@@ -413,25 +413,24 @@ mod tests {
             bump_s,
         };
         assert_eq!(c.bump_s(0.0), None, "nothing commanded yet");
-        c.table_mut().record(id("b"), b(None), 0.0);
-        c.step(0.0, me);
-        assert_eq!(c.bump_s(0.0), Some(0.0), "formed and agreeing: the bump starts");
-        c.table_mut().record(id("b"), b(None), 1.0);
-        c.step(1.0, me);
-        assert_eq!(c.bump_s(1.0), Some(1.0), "a neighbour that does not say holds nothing");
-        c.table_mut().record(id("b"), b(Some(0.2)), 1.5);
-        c.step(1.5, me);
-        let started_s = 1.5 - c.bump_s(1.5).unwrap();
-        assert!(
-            (started_s - 1.3).abs() < 1e-12,
-            "heard at 1.5 s, 0.2 s into its bump: {started_s}"
+        // Hears b's state at `heard_s`, steps, and says when its own bump started.
+        let mut start_after = |bump_s, heard_s: f64| {
+            c.table_mut().record(id("b"), b(bump_s), heard_s);
+            c.step(heard_s, me);
+            heard_s - c.bump_s(heard_s).unwrap()
+        };
+        assert_eq!(start_after(None, 0.0), 0.0, "formed and agreeing: the bump starts");
+        assert_eq!(
+            start_after(None, 1.0),
+            0.0,
+            "a neighbour that does not say holds nothing"
         );
-        c.table_mut().record(id("b"), b(Some(0.0)), 2.0);
-        c.step(2.0, me);
-        let started_s = 2.1 - c.bump_s(2.1).unwrap();
-        assert!(
-            (started_s - 2.0).abs() < 1e-12,
-            "one at the peak holds this robot at the peak: {started_s}"
+        let started_s = start_after(Some(0.2), 1.5);
+        assert!((started_s - 1.3).abs() < 1e-12, "heard at 1.5 s, 0.2 s in: {started_s}");
+        assert_eq!(
+            start_after(Some(0.0), 2.0),
+            2.0,
+            "one at the peak holds this robot there"
         );
         c.set_stopped(true);
         c.step(2.1, me);

@@ -7,7 +7,7 @@
 use mesh_node::RobotId;
 use mesh_node::base::SimBase;
 use mesh_node::clock::MonotonicClock;
-use mesh_node::control::{Objective, Pose};
+use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::MeshSettings;
@@ -210,7 +210,7 @@ async fn a_rogue_session_changes_nothing_and_every_rejection_is_counted() {
         assert!(!st.heard.contains(&ghost), "{} heard the rogue", n.id);
         assert_eq!(st.neighbours.len(), 2, "{}", n.id);
         assert!(
-            st.mode != Some(mesh_node::control::Mode::Stopped),
+            st.mode != Some(Mode::Stopped),
             "a bad stop message must not stop {}",
             n.id
         );
@@ -272,8 +272,22 @@ async fn stop_halts_within_two_periods_and_resume_continues() {
     );
     for n in &nodes {
         assert_eq!(n.base.held_command(), (0.0, 0.0), "{} moved while stopped", n.id);
-        assert_eq!(n.status().mode, Some(mesh_node::control::Mode::Stopped));
+        assert_eq!(n.status().mode, Some(Mode::Stopped));
     }
+    // A stopped robot says nothing of a feed-forward bump; one that regulates to the
+    // formation says where its bump is (docs/wire.md, `bump`).
+    let states_say = |mode: Mode, bump_told: bool| {
+        let states = operator.snapshot();
+        states.len() == nodes.len()
+            && states
+                .values()
+                .all(|m| m.mode == mode && m.bump_s.is_some() == bump_told)
+    };
+    assert!(
+        wait_for(Duration::from_secs(2), || states_say(Mode::Stopped, false)).await,
+        "{:?}",
+        operator.snapshot()
+    );
 
     let resume = wire::encode_stop(&StopMsg {
         stop: false,
@@ -288,6 +302,11 @@ async fn stop_halts_within_two_periods_and_resume_continues() {
         "resume must continue"
     );
     assert!(wait_for(Duration::from_secs(60), || converged(&nodes, &f)).await);
+    assert!(
+        wait_for(Duration::from_secs(2), || states_say(Mode::Formation, true)).await,
+        "{:?}",
+        operator.snapshot()
+    );
     for n in &mut nodes {
         n.shut_down().await;
     }

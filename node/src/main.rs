@@ -123,7 +123,7 @@ enum Cmd {
         #[arg(long, default_value_t = 2.0)]
         for_s: f64,
     },
-    /// List the live robots of the fleet: mode, neighbours, formation, rejections.
+    /// List the live robots of the fleet: mode, neighbours, formation, rejections, bump.
     List {
         #[command(flatten)]
         mesh: MeshArgs,
@@ -357,19 +357,20 @@ async fn list(mesh: &MeshArgs, wait_s: f64) -> anyhow::Result<()> {
     }
     session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
     println!(
-        "{:<12} {:<6} {:<10} {:>10} {:>6} {:>9}  pose (x m, y m, heading deg)",
-        "robot", "alive", "mode", "neighbours", "rev", "rejected"
+        "{:<12} {:<6} {:<10} {:>10} {:>6} {:>9} {:>7}  pose (x m, y m, heading deg)",
+        "robot", "alive", "mode", "neighbours", "rev", "rejected", "bump_s"
     );
     for (id, s) in &seen {
         match &s.state {
             Some(m) => println!(
-                "{:<12} {:<6} {:<10} {:>10} {:>6} {:>9}  ({:.2}, {:.2}, {:.1})",
+                "{:<12} {:<6} {:<10} {:>10} {:>6} {:>9} {:>7}  ({:.2}, {:.2}, {:.1})",
                 id,
                 if s.alive { "yes" } else { "no" },
                 m.mode.as_str(),
                 m.neighbours.map_or("-".to_owned(), |n| n.to_string()),
                 m.rev,
                 m.rejected.map_or("-".to_owned(), |n| n.to_string()),
+                m.bump_s.map_or("-".to_owned(), |b| format!("{b:.1}")),
                 m.pose.position_m.x,
                 m.pose.position_m.y,
                 m.pose.heading_rad.to_degrees()

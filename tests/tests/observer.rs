@@ -33,8 +33,8 @@ at_s = 0.0
 offsets_m = { a = [0.0, 0.0], b = [1.0, 0.0], c = [1.0, 1.0], d = [0.0, 1.0] }
 "#;
 
-/// Each robot's neighbour count as `mesh-node list` prints it.
-fn neighbour_counts(port: u16) -> Vec<(String, String)> {
+/// Each robot's neighbour count and feed-forward bump as `mesh-node list` prints them.
+fn neighbour_counts(port: u16) -> Vec<(String, String, String)> {
     let out = run(
         "mesh-node",
         &[
@@ -53,7 +53,7 @@ fn neighbour_counts(port: u16) -> Vec<(String, String)> {
         .skip(1)
         .filter_map(|l| {
             let cols: Vec<&str> = l.split_whitespace().collect();
-            (cols.len() > 3).then(|| (cols[0].to_owned(), cols[3].to_owned()))
+            (cols.len() > 6).then(|| (cols[0].to_owned(), cols[3].to_owned(), cols[6].to_owned()))
         })
         .collect()
 }
@@ -77,7 +77,13 @@ fn the_observer_records_every_robot_and_is_nobodys_neighbour() {
     .map(|s| s.to_string())
     .collect();
     let _sim = Child::spawn("sim-mesh", &args, dir.path("sim.log"));
-    let all_three = |counts: &[(String, String)]| counts.len() == 4 && counts.iter().all(|(_, n)| n == "3");
+    // Three neighbours each, so each regulates to the formation and says where its bump is.
+    let all_three = |counts: &[(String, String, String)]| {
+        counts.len() == 4
+            && counts
+                .iter()
+                .all(|(_, n, bump_s)| n == "3" && bump_s.parse::<f64>().is_ok_and(|b| b >= 0.0))
+    };
     let deadline = Instant::now() + Duration::from_secs(30);
     let mut before = neighbour_counts(port);
     while !all_three(&before) && Instant::now() < deadline {

@@ -134,10 +134,9 @@ mod tests {
 
     /// Formed, with speeds apart, and the latest neighbour bump started at `start_s`.
     fn neighbour_started(start_s: f64) -> Option<Progress> {
-        Some(Progress {
-            position_error_m: 0.0,
-            speed_gap_mps: 1.0,
+        progress(0.0, false).map(|p| Progress {
             latest_neighbour_start_s: Some(start_s),
+            ..p
         })
     }
 

@@ -159,10 +159,7 @@ fn fleet(mesh: &MeshArgs, from_config: Option<&str>) -> anyhow::Result<Fleet> {
 /// An operator command's session: a robot's defaults, the flags' endpoints, and the
 /// flags' TLS identity (checked first, so a bad file is named before zenoh starts).
 fn operator_settings(mesh: &MeshArgs) -> anyhow::Result<MeshSettings> {
-    let tls = mesh.tls.identity();
-    if let Some(tls) = &tls {
-        tls.check().map_err(|e| anyhow::anyhow!("{}: {e}", e.file.flag()))?;
-    }
+    let tls = mesh.tls.checked_identity()?;
     Ok(MeshSettings {
         listen: mesh.listen.clone(),
         connect: mesh.connect.clone(),

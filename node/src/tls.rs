@@ -50,6 +50,24 @@ impl TlsArgs {
             _ => None,
         }
     }
+
+    /// [`TlsArgs::identity`] with its files checked ([`TlsIdentity::check`]), so that a
+    /// bad one is named by its flag before zenoh starts.
+    pub fn checked_identity(&self) -> Result<Option<TlsIdentity>, TlsFlagError> {
+        let tls = self.identity();
+        if let Some(tls) = &tls {
+            tls.check().map_err(|error| TlsFlagError { error })?;
+        }
+        Ok(tls)
+    }
+}
+
+/// A file a `--tls-*` flag names that cannot be used: the flag, then what is wrong.
+#[derive(Debug, Clone, thiserror::Error)]
+#[error("{flag}: {error}", flag = error.file.flag())]
+pub struct TlsFlagError {
+    /// The file and what is wrong with it.
+    pub error: TlsError,
 }
 
 /// Which file of a [`TlsIdentity`].

@@ -294,9 +294,14 @@ impl Fields {
         }
     }
 
-    fn optional_u64(&self, name: &str) -> Result<Option<u64>, Reject> {
+    /// Field `name` read with `read`, or `None` when the message leaves it out.
+    fn optional<T>(
+        &self,
+        name: &str,
+        read: impl FnOnce(&Self, &str) -> Result<T, Reject>,
+    ) -> Result<Option<T>, Reject> {
         match self.get(name) {
-            Ok(_) => self.u64(name).map(Some),
+            Ok(_) => read(self, name).map(Some),
             Err(_) => Ok(None),
         }
     }
@@ -317,13 +322,6 @@ impl Fields {
 
     fn number(&self, name: &str) -> Result<f64, Reject> {
         number(self.get(name)?, name)
-    }
-
-    fn optional_number(&self, name: &str) -> Result<Option<f64>, Reject> {
-        match self.get(name) {
-            Ok(v) => number(v, name).map(Some),
-            Err(_) => Ok(None),
-        }
     }
 
     fn numbers<const N: usize>(&self, name: &str) -> Result<[f64; N], Reject> {
@@ -425,9 +423,11 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         cmd_w_radps,
         mode: mode(f.text("mode")?)?,
         rev: f.u64("rev")?,
-        neighbours: f.optional_u64("neighbours")?.map(|n| n.min(u64::from(u32::MAX)) as u32),
-        rejected: f.optional_u64("rejected")?,
-        bump_s: f.optional_number("bump")?.map(bump_s).transpose()?,
+        neighbours: f
+            .optional("neighbours", Fields::u64)?
+            .map(|n| n.min(u64::from(u32::MAX)) as u32),
+        rejected: f.optional("rejected", Fields::u64)?,
+        bump_s: f.optional("bump", Fields::number)?.map(bump_s).transpose()?,
     })
 }
 

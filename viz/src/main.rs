@@ -81,10 +81,7 @@ async fn main() -> anyhow::Result<()> {
             ..DrawOptions::default()
         },
     );
-    let tls = cli.tls.identity();
-    if let Some(tls) = &tls {
-        tls.check().map_err(|e| anyhow::anyhow!("{}: {e}", e.file.flag()))?;
-    }
+    let tls = cli.tls.checked_identity()?;
     let settings = MeshSettings {
         listen: cli.listen.clone(),
         connect: cli.connect.clone(),

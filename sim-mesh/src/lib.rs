@@ -20,6 +20,7 @@ pub mod report;
 pub mod run;
 pub mod scenario;
 pub mod soak;
+pub mod sweep;
 pub mod trace;
 
 pub use report::Report;

@@ -75,6 +75,38 @@ struct RunArgs {
     tls_dir: Option<PathBuf>,
 }
 
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Seed of the sweep; every scenario's seed derives from it, its class, size and index.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Scenarios per class and fleet size.
+    #[arg(long, default_value_t = 6)]
+    count: usize,
+    /// Fleet sizes, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "5,10,20,50,100")]
+    robots: Vec<usize>,
+    /// Scenario classes, comma-separated [default: all].
+    #[arg(long, value_enum, value_delimiter = ',')]
+    classes: Vec<sim_mesh::sweep::ScenarioClass>,
+    /// Simulated time of every scenario, s.
+    #[arg(long, default_value_t = 300.0)]
+    duration_s: f64,
+    /// Worker threads (the results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Write every scenario's outcome and the table's figures as JSON here.
+    #[arg(long, value_name = "FILE.json")]
+    json: Option<PathBuf>,
+    /// Also write every generated scenario into DIR as <name>.toml (rerun one with
+    /// `sim-mesh run DIR/<name>.toml`).
+    #[arg(long, value_name = "DIR")]
+    dump: Option<PathBuf>,
+    /// List every failed scenario (name, class, size, seed, why) after the table.
+    #[arg(long)]
+    failures: bool,
+}
+
 #[derive(Subcommand)]
 enum Cmd {
     /// Run a scenario, print its metrics, and record it for the Rerun viewer.
@@ -105,6 +137,10 @@ enum Cmd {
         #[arg(long, value_name = "DIR")]
         record_dir: Option<PathBuf>,
     },
+    /// Stress sweep: seeded random scenarios of every class (docs/robustness.md) run in
+    /// lockstep with default gains; prints success, convergence time, collisions, graph
+    /// splits and turn-rate reversals by class and fleet size.
+    Sweep(SweepArgs),
     /// Run real zenoh nodes for a long time under churn (robots leave and come back,
     /// formations switch), recorded in segments, and check that nothing fails and that
     /// memory stays flat. Exits 1 when it does not pass.
@@ -262,9 +298,53 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
+    let options = sim_mesh::sweep::SweepOptions {
+        seed: args.seed,
+        count: args.count,
+        robots: args.robots,
+        classes: if args.classes.is_empty() {
+            sim_mesh::sweep::ScenarioClass::ALL.to_vec()
+        } else {
+            args.classes
+        },
+        duration_s: args.duration_s,
+        threads: args.threads,
+    };
+    if let Some(dir) = &args.dump {
+        let paths = sim_mesh::sweep::dump_all(&options, dir)?;
+        eprintln!("wrote {} scenario files to {}", paths.len(), dir.display());
+    }
+    let total = options.plan().len() as u64;
+    let bar = std::io::stderr()
+        .is_terminal()
+        .then(|| indicatif::ProgressBar::new(total));
+    let report = sim_mesh::sweep::sweep(&options, &|_| {
+        if let Some(bar) = &bar {
+            bar.inc(1);
+        }
+    })?;
+    if let Some(bar) = bar {
+        bar.finish_and_clear();
+    }
+    print!("{}", report.table());
+    let failed = report.totals.scenarios - report.totals.successes;
+    if args.failures {
+        print!("{}", report.failures());
+    } else if failed > 0 {
+        println!("{failed} scenarios failed; --failures lists them, --dump DIR writes them to rerun");
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n")
+            .with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 fn main() -> anyhow::Result<ExitCode> {
     match Cli::parse().command {
         Cmd::Run(args) => run_scenario(args),
+        Cmd::Sweep(args) => run_sweep(args),
         Cmd::Soak {
             robots,
             minutes,

@@ -1,0 +1,73 @@
+//! The stress sweep at its smallest: five robots, one scenario of every class, a
+//! full 300 s run each. It must run every class, give the same JSON on one thread and
+//! on two, have no collision, and dump scenario files that load back as the very
+//! scenarios it ran.
+
+#![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
+
+use sim_mesh::Scenario;
+use sim_mesh::sweep::{ScenarioClass, SweepOptions, SweepReport, dump_all, scenario, sweep};
+
+fn smallest(threads: usize) -> SweepOptions {
+    SweepOptions {
+        seed: 11,
+        count: 1,
+        robots: vec![5],
+        classes: ScenarioClass::ALL.to_vec(),
+        duration_s: 300.0,
+        threads,
+    }
+}
+
+fn json(report: &SweepReport) -> String {
+    serde_json::to_string_pretty(report).unwrap()
+}
+
+#[test]
+fn the_smallest_sweep_is_deterministic_and_collision_free() {
+    let one = sweep(&smallest(1), &|_| {}).unwrap();
+    let two = sweep(&smallest(2), &|_| {}).unwrap();
+    assert_eq!(json(&one), json(&two), "1 thread and 2 threads differ");
+
+    let classes: Vec<ScenarioClass> = one.scenarios.iter().map(|o| o.class).collect();
+    assert_eq!(
+        classes,
+        ScenarioClass::ALL.to_vec(),
+        "one scenario of every class, in order"
+    );
+    assert_eq!(one.totals.scenarios, ScenarioClass::ALL.len());
+    for o in &one.scenarios {
+        assert_eq!(o.collisions, 0, "{} (seed {}): {:?}", o.name, o.seed, o.failure);
+        assert!(
+            o.connected_at_start || o.class == ScenarioClass::Switching,
+            "{}",
+            o.name
+        );
+    }
+    assert_eq!(one.totals.collisions, 0);
+    // Once the law is fixed: assert_eq!(one.totals.success_rate, 1.0, "{}", one.failures());
+    println!("{}", one.table());
+}
+
+#[test]
+fn dumped_scenarios_load_back_as_the_ones_run() {
+    let options = smallest(1);
+    let dir = std::env::temp_dir().join(format!("sim-mesh-sweep-test-{}", std::process::id()));
+    let paths = dump_all(&options, &dir).unwrap();
+    assert_eq!(paths.len(), ScenarioClass::ALL.len());
+    for (draw, path) in options.plan().iter().zip(&paths) {
+        let loaded = Scenario::load(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        assert_eq!(
+            loaded,
+            scenario(draw, options.duration_s).unwrap(),
+            "{}",
+            path.display()
+        );
+        assert_eq!(
+            loaded,
+            scenario(draw, options.duration_s).unwrap(),
+            "generation is repeatable"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}

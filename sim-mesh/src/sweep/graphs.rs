@@ -175,8 +175,9 @@ pub fn bottleneck_m(positions_m: &[Vector2<f64>]) -> f64 {
     longest_m
 }
 
-/// Adjacency lists of `edges` over `n` robots.
-pub fn adjacency(n: usize, edges: &Edges) -> Vec<Vec<usize>> {
+/// Adjacency lists of `edges` over `n` robots (for checks in tests).
+#[cfg(test)]
+pub(crate) fn adjacency(n: usize, edges: &Edges) -> Vec<Vec<usize>> {
     let mut adj = vec![Vec::new(); n];
     for &(a, b) in edges {
         adj[a].push(b);

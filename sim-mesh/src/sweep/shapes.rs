@@ -150,8 +150,10 @@ pub fn scattered(rng: &mut ChaCha8Rng, n: usize, gap_m: f64) -> Vec<Vector2<f64>
     centred(points)
 }
 
-/// Smallest distance between two of `points`, m (infinite for fewer than two).
-pub fn min_gap_m(points: &[Vector2<f64>]) -> f64 {
+/// Smallest distance between two of `points`, m (infinite for fewer than two), for
+/// checks in tests.
+#[cfg(test)]
+pub(crate) fn min_gap_m(points: &[Vector2<f64>]) -> f64 {
     let mut gap_m = f64::INFINITY;
     for (i, p) in points.iter().enumerate() {
         for q in &points[i + 1..] {

@@ -21,6 +21,7 @@ use cbor4ii::core::Value;
 use cbor4ii::core::enc::Encode;
 use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
+use mesh_node::control::spread::{Extent, Extreme};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::wire::{self, PoseInMsg, StateMsg, StopMsg};
@@ -102,6 +103,12 @@ fn state(mode: Mode) -> StateMsg {
         neighbours: Some(3),
         rejected: Some(0),
         bump_s: Some(1.5),
+        heading_reference: Some(Vector2::new(0.6, -0.8)),
+        extent: Some(Extent([0.4, 0.0, 1.1, 0.2].map(|ahead_m| Extreme {
+            ahead_m,
+            hops: 2,
+            origin: 31337,
+        }))),
     }
 }
 
@@ -221,6 +228,8 @@ fn wire_seeds() -> Seeds {
         neighbours: None,
         rejected: None,
         bump_s: None,
+        heading_reference: None,
+        extent: None,
         ..state(Mode::Hold)
     };
     s.push(("state-no-optional-fields.cbor".into(), wire::encode_state(&bare)));
@@ -236,6 +245,14 @@ fn wire_seeds() -> Seeds {
         neighbours: Some(u32::MAX),
         rejected: Some(u64::MAX),
         bump_s: Some(f64::MAX),
+        heading_reference: Some(Vector2::new(0.0, wire::MAX_HEADING_REFERENCE)),
+        extent: Some(Extent(
+            [0.0, 2.0 * wire::MAX_COORDINATE_M, 1.0, 0.5].map(|ahead_m| Extreme {
+                ahead_m,
+                hops: u32::MAX,
+                origin: u32::MAX,
+            }),
+        )),
     };
     s.push(("state-limits.cbor".into(), wire::encode_state(&limits)));
     s.push(("state-integers.cbor".into(), cbor(&state_value(None))));

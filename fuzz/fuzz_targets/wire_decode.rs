@@ -17,6 +17,7 @@ use libfuzzer_sys::fuzz_target;
 use mesh_node::control::Pose;
 use mesh_node::inbox::Inbox;
 use mesh_node::wire::{
+    MAX_HEADING_REFERENCE,
     MAX_COORDINATE_M, MAX_PAYLOAD_BYTES, RejectReason, decode_formation, decode_pose_in, decode_state, decode_stop,
     encode_formation, encode_pose_in, encode_state, encode_stop,
 };
@@ -63,6 +64,11 @@ fn check_state(data: &[u8], key_id: &str) {
         "{m:?}"
     );
     assert!(m.bump_s.is_none_or(|b| b.is_finite() && b >= 0.0), "{m:?}");
+    assert!(m.heading_reference.is_none_or(|z| z.norm() <= MAX_HEADING_REFERENCE), "{m:?}");
+    assert!(
+        m.extent.is_none_or(|e| e.0.iter().all(|x| x.ahead_m.is_finite() && x.ahead_m >= 0.0)),
+        "{m:?}"
+    );
     check_pose(&m.pose);
     let again = decode_state(&encode_state(&m), key_id).expect("a re-encoded state decodes");
     assert_eq!(again, m);

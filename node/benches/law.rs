@@ -5,6 +5,7 @@
 #![allow(missing_docs)] // criterion's macros generate the undocumented `benches` and `main`
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use mesh_node::control::spread::{Extent, Extreme};
 use mesh_node::control::{Gains, LawInput, LawState, Neighbour, Objective, Obstacle, Pose, command};
 use nalgebra::Vector2;
 use std::hint::black_box;
@@ -19,6 +20,13 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
                 commanded_speed_mps: 0.2,
                 own_speed_when_heard_mps: 0.2,
                 bump_started_s: Some(1.0),
+                tag: k as u32,
+                heading_reference: Vector2::new(a.cos(), a.sin()),
+                extent: Some(Extent([0, 1, 2, 3].map(|d| Extreme {
+                    ahead_m: 0.1 * (k + d) as f64,
+                    hops: (k % 4) as u32 + 1,
+                    origin: 100 + ((k + d) % 5) as u32,
+                }))),
             }
         })
         .collect()
@@ -39,9 +47,11 @@ fn bench(c: &mut Criterion) {
             let input = LawInput {
                 pose: Pose::new(0.0, 0.0, 0.1),
                 offset_m: Vector2::new(0.5, 0.5),
+                tag: 99,
                 neighbours: &ns,
                 obstacles: &obstacles,
                 objective: Objective::Formation,
+                speed_mps: 0.2,
                 t_s: 10.0,
                 period_s: 0.1,
             };

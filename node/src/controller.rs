@@ -4,7 +4,8 @@
 
 use crate::base::integrate_unicycle;
 use crate::control::{
-    Command, DriveLimits, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command, wheels,
+    Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
+    connectivity, heading_reference, safety, smoothing, wheels,
 };
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
@@ -84,6 +85,7 @@ impl ControllerConfig {
 #[derive(Debug, Clone)]
 pub struct Controller {
     id: RobotId,
+    tag: u32,
     config: ControllerConfig,
     formation: SharedFormation,
     table: NeighbourTable,
@@ -103,6 +105,7 @@ impl Controller {
     pub fn new(id: RobotId, config: ControllerConfig) -> Self {
         Self {
             id,
+            tag: heading_reference::tag_of(id.as_str().as_bytes()),
             table: NeighbourTable::new(config.neighbour_timeout_s, config.max_range_m),
             config,
             formation: SharedFormation::default(),
@@ -140,7 +143,7 @@ impl Controller {
             return false;
         }
         self.formation = formation;
-        self.law_state = LawState::default();
+        self.law_state.restart();
         true
     }
 
@@ -204,6 +207,20 @@ impl Controller {
         matches!(self.last.mode, Mode::Formation | Mode::Avoid).then(|| self.law_state.feed_forward.bump_s(now_s))
     }
 
+    /// This robot's heading reference, for its state's `href` field (`None` before its
+    /// first tick).
+    pub fn heading_reference(&self) -> Option<Vector2<f64>> {
+        self.law_state.heading_reference
+    }
+
+    /// The fleet's extent as this robot saw it on its last tick, for its state's `ext`
+    /// field: while the last command regulated to the formation, else `None`.
+    pub fn extent(&self) -> Option<Extent> {
+        matches!(self.last.mode, Mode::Formation | Mode::Avoid)
+            .then_some(self.law_state.extent)
+            .flatten()
+    }
+
     /// How many neighbours the last tick used.
     pub fn neighbour_count(&self) -> usize {
         self.neighbours.len()
@@ -246,6 +263,9 @@ impl Controller {
                     commanded_speed_mps: s.commanded_speed_mps,
                     own_speed_when_heard_mps: self.own_speeds.at(heard_at_s).unwrap_or(self.last.v_mps),
                     bump_started_s: s.bump_s.map(|b| heard_at_s - b),
+                    tag: heading_reference::tag_of(id.as_str().as_bytes()),
+                    heading_reference: s.heading_reference.unwrap_or_else(|| s.pose.heading_unit()),
+                    extent: s.extent,
                 });
             }
         }
@@ -265,26 +285,43 @@ impl Controller {
         };
         let cmd = match (self.stopped, own_offset) {
             (true, _) => {
-                self.law_state = LawState::default();
+                self.law_state.restart();
                 Command::still(Mode::Stopped)
             }
-            (false, None) => Command::still(Mode::Hold),
+            (false, None) => self.smooth(pose, Command::still(Mode::Hold)),
             (false, Some(offset_m)) => {
                 let input = LawInput {
                     pose,
                     offset_m,
+                    tag: self.tag,
                     neighbours: &self.neighbours,
                     obstacles: &self.obstacles,
                     objective: self.formation.formation().objective,
+                    speed_mps: self.last.v_mps,
                     t_s: now_s,
                     period_s: self.config.period_s,
                 };
-                wheels::saturate(command(&input, &mut self.law_state, gains), &self.config.drive)
+                let target = wheels::saturate(command(&input, &mut self.law_state, gains), &self.config.drive);
+                self.smooth(pose, target)
             }
         };
         self.last = cmd;
         self.own_speeds.push(now_s, cmd.v_mps);
         cmd
+    }
+}
+
+impl Controller {
+    /// `target` as the drive may follow it from the last command: within the
+    /// acceleration limits (`mesh_node::control::smoothing`), saturated, and braked at
+    /// once where the safety layer (or a needed link, `mesh_node::control::connectivity`)
+    /// allows less speed for it.
+    fn smooth(&self, pose: Pose, target: Command) -> Command {
+        let (drive, gains, period_s) = (&self.config.drive, &self.config.gains, self.config.period_s);
+        let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
+        c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &self.obstacles, gains, period_s);
+        c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, &self.neighbours, gains, period_s);
+        c
     }
 }
 
@@ -367,6 +404,8 @@ mod tests {
             mode: Mode::Formation,
             formation_rev: 1,
             bump_s: None,
+            heading_reference: None,
+            extent: None,
         };
         c.table_mut().record(id("b"), peer, 0.0);
         c.table_mut().set_reachable(id("b"), true);
@@ -411,6 +450,8 @@ mod tests {
             mode: Mode::Formation,
             formation_rev: 1,
             bump_s,
+            heading_reference: None,
+            extent: None,
         };
         assert_eq!(c.bump_s(0.0), None, "nothing commanded yet");
         // Hears b's state at `heard_s`, steps, and says when its own bump started.

@@ -127,6 +127,8 @@ mod tests {
             neighbours: None,
             rejected: None,
             bump_s: None,
+            heading_reference: None,
+            extent: None,
         })
     }
 

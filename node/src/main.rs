@@ -229,6 +229,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
             options.controller.drive = DriveLimits {
                 wheel_base_m: driver.model.wheel_base_m(),
                 max_wheel_speed_mps: options.controller.drive.max_wheel_speed_mps.min(MAX_WHEEL_SPEED_MPS),
+                ..options.controller.drive
             };
             let port = driver.port.clone();
             // The driver blocks while it connects; it retries for its connect timeout.

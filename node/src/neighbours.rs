@@ -7,7 +7,7 @@
 //! not. Entries are kept sorted by id, so iteration order (and therefore the law's
 //! floating-point sums) does not depend on the order messages arrived in.
 
-use crate::control::{Mode, Pose};
+use crate::control::{Extent, Mode, Pose};
 use crate::id::RobotId;
 use nalgebra::Vector2;
 
@@ -26,6 +26,10 @@ pub struct PeerState {
     pub formation_rev: u64,
     /// How far into its feed-forward bump it was, s (0: at the peak), if it said.
     pub bump_s: Option<f64>,
+    /// Its heading reference (`mesh_node::control::heading_reference`), if it said.
+    pub heading_reference: Option<Vector2<f64>>,
+    /// The fleet's extent as it saw it (`mesh_node::control::spread`), if it said.
+    pub extent: Option<Extent>,
 }
 
 /// Where a peer stands with this robot now.
@@ -227,6 +231,8 @@ mod tests {
             mode: Mode::Formation,
             formation_rev: 1,
             bump_s: None,
+            heading_reference: None,
+            extent: None,
         }
     }
 

@@ -292,6 +292,8 @@ impl<B: Base, C: Clock> Node<B, C> {
                         mode: m.mode,
                         formation_rev: m.rev,
                         bump_s: m.bump_s,
+                        heading_reference: m.heading_reference,
+                        extent: m.extent,
                     };
                     self.controller.table_mut().record(m.id, state, now_s);
                 }
@@ -391,6 +393,8 @@ impl<B: Base, C: Clock> Node<B, C> {
             neighbours: Some(self.neighbours.len() as u32),
             rejected: Some(rejected),
             bump_s: self.controller.bump_s(now_s),
+            heading_reference: self.controller.heading_reference(),
+            extent: self.controller.extent(),
         };
         self.link.publish_state(wire::encode_state(&state)).await
     }

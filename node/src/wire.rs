@@ -8,6 +8,7 @@
 //! here panics on any input. Integers are accepted where a number is expected, so a
 //! client that writes `0` for `0.0` (Python's `cbor2` does) is understood.
 
+use crate::control::spread::{Extent, Extreme};
 use crate::control::{Mode, Objective, Pose};
 use crate::controller::Formation;
 use crate::id::RobotId;
@@ -24,6 +25,9 @@ pub const SCHEMA_VERSION: u64 = 1;
 pub const MAX_PAYLOAD_BYTES: usize = 4096;
 /// Largest coordinate accepted, m (either sign).
 pub const MAX_COORDINATE_M: f64 = 1e6;
+/// Longest heading reference accepted (`href`): a robot's starts shorter than 2 and
+/// consensus only mixes references.
+pub const MAX_HEADING_REFERENCE: f64 = 2.0;
 
 /// Why a message was rejected; each is counted per sender.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -42,7 +46,8 @@ pub enum RejectReason {
     IdMismatch,
     /// A number is NaN or infinite.
     NonFinite,
-    /// A coordinate is beyond [`MAX_COORDINATE_M`], or a state's `bump` is negative.
+    /// A coordinate is beyond [`MAX_COORDINATE_M`], a state's `bump` or an `ext`
+    /// distance is negative, or its `href` is longer than [`MAX_HEADING_REFERENCE`].
     OutOfRange,
     /// `seq` is not above the last one from that sender (replay or reorder).
     Replay,
@@ -126,6 +131,12 @@ pub struct StateMsg {
     /// How far into its feed-forward bump the robot is, s: 0 while it drives at the
     /// peak (optional on the wire; sent while the robot regulates to the formation).
     pub bump_s: Option<f64>,
+    /// The robot's heading reference, the vector its heading consensus runs on
+    /// (optional on the wire; `mesh_node::control::heading_reference`).
+    pub heading_reference: Option<Vector2<f64>>,
+    /// The fleet's extent as the robot sees it (optional on the wire; sent while the
+    /// robot regulates to the formation; `mesh_node::control::spread`).
+    pub extent: Option<Extent>,
 }
 
 /// Stop all robots, or resume, as published on `mesh/<fleet>/stop`.
@@ -162,6 +173,10 @@ struct StateWire<'a> {
     rejected: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     bump: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    href: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    ext: Option<[(f64, u32, u32); 4]>,
 }
 
 #[derive(Serialize)]
@@ -206,6 +221,8 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         neighbours: m.neighbours,
         rejected: m.rejected,
         bump: m.bump_s,
+        href: m.heading_reference.map(|z| [z.x, z.y]),
+        ext: m.extent.map(|e| e.0.map(|x| (x.ahead_m, x.hops, x.origin))),
     })
 }
 
@@ -381,6 +398,68 @@ fn bump_s(s: f64) -> Result<f64, Reject> {
     }
 }
 
+fn heading_reference(fields: &Fields, name: &str) -> Result<Vector2<f64>, Reject> {
+    let z = Vector2::from(fields.numbers::<2>(name)?);
+    if z.norm() <= MAX_HEADING_REFERENCE {
+        Ok(z)
+    } else {
+        Err(reject(
+            RejectReason::OutOfRange,
+            format!("{name:?} is {} long, more than {MAX_HEADING_REFERENCE}", z.norm()),
+        ))
+    }
+}
+
+fn small_integer(v: &Value, name: &str) -> Result<u32, Reject> {
+    match v {
+        Value::Integer(i) => u32::try_from(*i).map_err(|_| {
+            reject(
+                RejectReason::WrongType,
+                format!("{name:?}: {i} is not an unsigned 32-bit integer"),
+            )
+        }),
+        _ => Err(reject(RejectReason::WrongType, format!("{name:?}: not an integer"))),
+    }
+}
+
+/// `ext`: four `[ahead_m, hops, origin]` triples.
+fn extent(fields: &Fields, name: &str) -> Result<Extent, Reject> {
+    let items = match fields.get(name)? {
+        Value::Array(items) if items.len() == 4 => items,
+        _ => {
+            return Err(reject(
+                RejectReason::WrongType,
+                format!("{name:?} is not an array of 4"),
+            ));
+        }
+    };
+    let mut out = Extent::alone(0);
+    for (slot, item) in out.0.iter_mut().zip(items) {
+        let triple = match item {
+            Value::Array(t) if t.len() == 3 => t,
+            _ => {
+                return Err(reject(
+                    RejectReason::WrongType,
+                    format!("{name:?}: an item is not [m, hops, origin]"),
+                ));
+            }
+        };
+        let ahead_m = number(&triple[0], name)?;
+        if !(0.0..=2.0 * MAX_COORDINATE_M).contains(&ahead_m) {
+            return Err(reject(
+                RejectReason::OutOfRange,
+                format!("{name:?}: {ahead_m} m is negative or beyond the coordinates"),
+            ));
+        }
+        *slot = Extreme {
+            ahead_m,
+            hops: small_integer(&triple[1], name)?,
+            origin: small_integer(&triple[2], name)?,
+        };
+    }
+    Ok(out)
+}
+
 fn pose(fields: &Fields) -> Result<Pose, Reject> {
     let [x, y, theta] = fields.numbers::<3>("pose")?;
     Ok(Pose::new(coordinate(x, "pose")?, coordinate(y, "pose")?, theta))
@@ -428,6 +507,8 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
             .map(|n| n.min(u64::from(u32::MAX)) as u32),
         rejected: f.optional("rejected", Fields::u64)?,
         bump_s: f.optional("bump", Fields::number)?.map(bump_s).transpose()?,
+        heading_reference: f.optional("href", heading_reference)?,
+        extent: f.optional("ext", extent)?,
     })
 }
 
@@ -503,6 +584,29 @@ mod tests {
             neighbours: Some(3),
             rejected: Some(0),
             bump_s: Some(1.25),
+            heading_reference: Some(Vector2::new(0.5, -1.25)),
+            extent: Some(Extent([
+                Extreme {
+                    ahead_m: 0.5,
+                    hops: 3,
+                    origin: 77,
+                },
+                Extreme {
+                    ahead_m: 0.0,
+                    hops: 0,
+                    origin: 9,
+                },
+                Extreme {
+                    ahead_m: 1.5,
+                    hops: 1,
+                    origin: u32::MAX,
+                },
+                Extreme {
+                    ahead_m: 0.25,
+                    hops: 40,
+                    origin: 5,
+                },
+            ])),
         }
     }
 
@@ -571,6 +675,39 @@ mod tests {
         assert_eq!(at(Value::Float(-0.5)).unwrap_err().reason, RejectReason::OutOfRange);
         assert_eq!(at(Value::Float(f64::NAN)).unwrap_err().reason, RejectReason::NonFinite);
         assert_eq!(at(Value::Text("x".into())).unwrap_err().reason, RejectReason::WrongType);
+    }
+
+    #[test]
+    fn the_heading_reference_and_extent_are_optional_and_checked() {
+        let plain = decode_state(&state_value("", None), "r3").unwrap();
+        assert_eq!((plain.heading_reference, plain.extent), (None, None));
+        let href = |x: f64| {
+            let v = Value::Array(vec![Value::Float(x), Value::Integer(0)]);
+            decode_state(&state_value("", Some(("href", v))), "r3")
+        };
+        assert_eq!(href(1.5).unwrap().heading_reference, Some(Vector2::new(1.5, 0.0)));
+        assert_eq!(href(2.5).unwrap_err().reason, RejectReason::OutOfRange);
+        assert_eq!(href(f64::INFINITY).unwrap_err().reason, RejectReason::NonFinite);
+        let triple = |a: Value, h: i128| Value::Array(vec![a, Value::Integer(h), Value::Integer(7)]);
+        let ext = |first: Value| {
+            let mut items = vec![first];
+            items.extend((0..3).map(|_| triple(Value::Float(0.0), 0)));
+            decode_state(&state_value("", Some(("ext", Value::Array(items)))), "r3")
+        };
+        let e = ext(triple(Value::Float(0.5), 2)).unwrap().extent.unwrap();
+        assert_eq!((e.0[0].ahead_m, e.0[0].hops, e.0[0].origin), (0.5, 2, 7));
+        assert_eq!(
+            ext(triple(Value::Float(-0.1), 2)).unwrap_err().reason,
+            RejectReason::OutOfRange
+        );
+        assert_eq!(
+            ext(triple(Value::Float(0.1), -2)).unwrap_err().reason,
+            RejectReason::WrongType
+        );
+        assert_eq!(
+            ext(Value::Array(vec![Value::Float(0.1)])).unwrap_err().reason,
+            RejectReason::WrongType
+        );
     }
 
     #[test]

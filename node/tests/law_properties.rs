@@ -2,8 +2,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
+use mesh_node::control::avoidance::AvoidanceState;
 use mesh_node::control::{
-    Command, DriveLimits, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
+    Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
     wheels::WheelSpeeds,
 };
 use nalgebra::Vector2;
@@ -21,14 +22,20 @@ fn neighbour() -> impl Strategy<Value = Neighbour> {
         (-5.0..5.0f64, -5.0..5.0f64),
         (-1.0..1.0f64, -1.0..1.0f64),
         proptest::option::of(-10.0..10.0f64),
+        (any::<u32>(), (-2.0..2.0f64, -2.0..2.0f64)),
     )
-        .prop_map(|(pose, (ox, oy), (v, own), bump_started_s)| Neighbour {
-            pose,
-            offset_m: Vector2::new(ox, oy),
-            commanded_speed_mps: v,
-            own_speed_when_heard_mps: own,
-            bump_started_s,
-        })
+        .prop_map(
+            |(pose, (ox, oy), (v, own), bump_started_s, (tag, (zx, zy)))| Neighbour {
+                pose,
+                offset_m: Vector2::new(ox, oy),
+                commanded_speed_mps: v,
+                own_speed_when_heard_mps: own,
+                bump_started_s,
+                tag,
+                heading_reference: Vector2::new(zx, zy),
+                extent: Some(Extent::alone(tag)),
+            },
+        )
 }
 
 fn obstacle() -> impl Strategy<Value = Obstacle> {
@@ -56,9 +63,11 @@ fn run(
     let input = LawInput {
         pose: me,
         offset_m: Vector2::new(0.5, -0.5),
+        tag: 3,
         neighbours,
         obstacles,
         objective,
+        speed_mps: 0.2,
         t_s,
         period_s: 0.1,
     };
@@ -79,7 +88,7 @@ proptest! {
         t_s in 0.0..1000.0f64,
         latched in any::<bool>(),
     ) {
-        let mut state = LawState { avoiding: latched, ..LawState::default() };
+        let mut state = LawState { avoidance: AvoidanceState { avoiding: latched, slow_since_s: None }, ..LawState::default() };
         let c = run(me, &neighbours, &obstacles, objective, t_s, &mut state);
         prop_assert!(c.v_mps.is_finite() && c.w_radps.is_finite(), "{c:?}");
     }
@@ -123,7 +132,7 @@ proptest! {
         base in 0.1..0.6f64,
         limit in 0.05..1.0f64,
     ) {
-        let drive = DriveLimits { wheel_base_m: base, max_wheel_speed_mps: limit };
+        let drive = DriveLimits { wheel_base_m: base, max_wheel_speed_mps: limit, ..DriveLimits::default() };
         let wheels = WheelSpeeds::saturated(v, w, &drive);
         prop_assert!(wheels.left_mps.abs() <= limit * (1.0 + 1e-12));
         prop_assert!(wheels.right_mps.abs() <= limit * (1.0 + 1e-12));

@@ -11,12 +11,14 @@ use cbor4ii::core::Value;
 use cbor4ii::core::enc::Encode;
 use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
+use mesh_node::control::spread::{Extent, Extreme};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::inbox::Inbox;
 use mesh_node::wire::{
-    MAX_COORDINATE_M, MAX_PAYLOAD_BYTES, PoseInMsg, RejectReason, StateMsg, StopMsg, decode_formation, decode_pose_in,
-    decode_state, decode_stop, encode_formation, encode_pose_in, encode_state, encode_stop,
+    MAX_COORDINATE_M, MAX_HEADING_REFERENCE, MAX_PAYLOAD_BYTES, PoseInMsg, RejectReason, StateMsg, StopMsg,
+    decode_formation, decode_pose_in, decode_state, decode_stop, encode_formation, encode_pose_in, encode_state,
+    encode_stop,
 };
 use proptest::prelude::*;
 use std::f64::consts::PI;
@@ -71,6 +73,15 @@ fn check_state(bytes: &[u8], key_id: &str) {
             "{m:?}"
         );
         assert!(m.bump_s.is_none_or(|b| b.is_finite() && b >= 0.0), "{m:?}");
+        assert!(
+            m.heading_reference.is_none_or(|z| z.norm() <= MAX_HEADING_REFERENCE),
+            "{m:?}"
+        );
+        assert!(
+            m.extent
+                .is_none_or(|e| e.0.iter().all(|x| x.ahead_m.is_finite() && x.ahead_m >= 0.0)),
+            "{m:?}"
+        );
         check_pose(&m.pose);
         assert_eq!(decode_state(&encode_state(&m), key_id).unwrap(), m);
     }
@@ -193,6 +204,18 @@ fn state_map() -> impl Strategy<Value = Vec<u8>> {
             "bump",
             prop_oneof![8 => (0.0..10.0f64).prop_map(Value::Float), 1 => number()],
         ),
+        field(
+            "href",
+            prop_oneof![8 => prop::collection::vec((-1.4..1.4f64).prop_map(Value::Float), 2).prop_map(Value::Array), 1 => numbers(2)],
+        ),
+        field(
+            "ext",
+            prop::collection::vec(
+                (number(), unsigned(), unsigned()).prop_map(|(a, h, o)| Value::Array(vec![a, h, o])),
+                4,
+            )
+            .prop_map(Value::Array),
+        ),
     ])
 }
 
@@ -242,6 +265,8 @@ proptest! {
                 neighbours: Some(4),
                 rejected: Some(1),
                 bump_s: Some(0.5),
+                heading_reference: Some(nalgebra::Vector2::new(0.6, -0.8)),
+                extent: Some(Extent::alone(7)),
             }),
             1 => encode_formation(&Formation {
                 rev: 5,
@@ -297,6 +322,8 @@ proptest! {
             neighbours: None,
             rejected: None,
             bump_s: Some(2.0),
+            heading_reference: Some(nalgebra::Vector2::new(1.0, 0.5)),
+            extent: Some(Extent::alone(3)),
         };
         let mut bytes = encode_state(&m);
         for (at, value) in flips {
@@ -322,8 +349,12 @@ proptest! {
         mode in mode(),
         rev in any::<u64>(),
         bump_s in proptest::option::of(0.0..1e9f64),
+        href in proptest::option::of((-1.4..1.4f64, -1.4..1.4f64)),
+        ext in proptest::option::of(prop::array::uniform4((0.0..1e6f64, any::<u32>(), any::<u32>()))),
     ) {
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s };
+        let heading_reference = href.map(|(x, y)| nalgebra::Vector2::new(x, y));
+        let extent = ext.map(|e| Extent(e.map(|(ahead_m, hops, origin)| Extreme { ahead_m, hops, origin })));
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, heading_reference, extent };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

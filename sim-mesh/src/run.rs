@@ -156,6 +156,8 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                         mode: cmd.mode,
                         formation_rev: metrics.formation_count() as u64,
                         bump_s: c.bump_s(t_s),
+                        heading_reference: c.heading_reference(),
+                        extent: c.extent(),
                     }),
             );
             // `grid` is still built over `positions`: the last integration step rebuilt it.

@@ -493,13 +493,21 @@ impl ScenarioFile {
             let r = positive(&format!("obstacles[{k}].radius_m"), o.radius_m)?;
             obstacles.push((Vector2::new(x, y), r));
         }
+        // Robots on a radio keep their links within its range unless told otherwise.
+        let mut gains = self.gains;
+        if let Graph::Radio { range_m, .. } = graph
+            && gains.link_range_m.is_none()
+            && range_m > 3.0 * gains.link_margin_m
+        {
+            gains.link_range_m = Some(range_m);
+        }
         Ok(Scenario {
             name: self.name.unwrap_or_else(|| default_name.to_owned()),
             duration_s,
             control_period_s,
             integration_step_s,
             seed: self.seed,
-            gains: self.gains,
+            gains,
             drive: self.drive,
             robots,
             graph,

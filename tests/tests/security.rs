@@ -136,6 +136,8 @@ fn state(id: RobotId, seq: u64, x: f64) -> StateMsg {
         neighbours: None,
         rejected: None,
         bump_s: None,
+        heading_reference: None,
+        extent: None,
     }
 }
 

@@ -223,6 +223,7 @@ impl Driver {
             drive: DriveLimits {
                 wheel_base_m: config.model.wheel_base_m(),
                 max_wheel_speed_mps: MAX_WHEEL_SPEED_MPS,
+                ..DriveLimits::default()
             },
             config,
             shared,

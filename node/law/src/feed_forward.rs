@@ -2,8 +2,11 @@
 //!
 //! **Decision (the paper's (31) is ambiguous):** the bump starts only when the robot is
 //! *settled*: every neighbour's last commanded linear speed is within `κ` of this
-//! robot's, **and** the robot's own position error `‖p_id − p_i*‖` is below
-//! `ε_tol` ([`Gains::formed_tolerance_m`]).
+//! robot's, **and** the spread of the whole fleet's virtual positions, as the robot
+//! estimates it with its neighbours ([`super::spread`]), is below `ε_tol`
+//! ([`Gains::formed_tolerance_m`]). (Before, the robot's own position error
+//! `‖p_id − p_i*‖` was compared with `ε_tol`; errors below it each add up along a line,
+//! and a line of 30 robots came to rest 0.12 m from formed.)
 //!
 //! - Not settled: `v_d = k_0 e^{−τ}` (the bump's peak), so the group drives forward
 //!   while it forms.
@@ -12,7 +15,7 @@
 //!   seconds.
 //! - Once the bump has started, a neighbour whose own bump started more than
 //!   [`Gains::bump_sync_s`] later (one at the peak: when its state was heard) moves this
-//!   robot's start to its start; a position error of at least `ε_reform`
+//!   robot's start to its start; a spread of at least `ε_reform`
 //!   ([`Gains::reform_tolerance_m`], above `ε_tol`) sends the robot back to the peak,
 //!   and a later settling starts a new bump.
 //! - No neighbours: the timer is left as it is (the robot holds; see [`super::law`]).
@@ -74,8 +77,9 @@ pub fn bump(s: f64, gains: &Gains) -> f64 {
 /// How far the robot is from formed on one tick, against its neighbours.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Progress {
-    /// The robot's own position error `‖p_id − p_i*‖`, m.
-    pub position_error_m: f64,
+    /// The spread of the fleet's virtual positions as far as the robot knows
+    /// ([`super::spread`]), m.
+    pub spread_m: f64,
     /// The largest difference between a neighbour's last commanded linear speed and
     /// the robot's own when that state was heard, m/s.
     pub speed_gap_mps: f64,
@@ -89,7 +93,7 @@ impl FeedForward {
     /// neighbours, the timer is kept).
     pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, gains: &Gains) -> f64 {
         match (progress, self.bump_started_s) {
-            (Some(p), Some(_)) if p.position_error_m >= gains.reform_tolerance_m => self.bump_started_s = None,
+            (Some(p), Some(_)) if p.spread_m >= gains.reform_tolerance_m => self.bump_started_s = None,
             (Some(p), Some(t0)) => {
                 if let Some(latest) = p.latest_neighbour_start_s.filter(|s| s.is_finite())
                     && latest > t0 + gains.bump_sync_s
@@ -97,7 +101,7 @@ impl FeedForward {
                     self.bump_started_s = Some(latest.min(t_s));
                 }
             }
-            (Some(p), None) if p.speed_gap_mps < gains.kappa_mps && p.position_error_m < gains.formed_tolerance_m => {
+            (Some(p), None) if p.speed_gap_mps < gains.kappa_mps && p.spread_m < gains.formed_tolerance_m => {
                 self.bump_started_s = Some(t_s)
             }
             _ => {}
@@ -124,9 +128,9 @@ impl FeedForward {
 mod tests {
     use super::*;
 
-    fn progress(position_error_m: f64, speeds_agree: bool) -> Option<Progress> {
+    fn progress(spread_m: f64, speeds_agree: bool) -> Option<Progress> {
         Some(Progress {
-            position_error_m,
+            spread_m,
             speed_gap_mps: if speeds_agree { 0.0 } else { 1.0 },
             latest_neighbour_start_s: None,
         })

@@ -27,8 +27,9 @@ pub struct Gains {
     /// `n` of (32), s: how long the bump takes to bring the feed-forward speed from its
     /// peak to zero. Default 4 s.
     pub bump_duration_s: f64,
-    /// `ε_tol`, m: the robot's own position error `‖p_id − p_i*‖` below which it may
-    /// start the bump (see [`super::feed_forward`]). Default 0.02 m.
+    /// `ε_tol`, m: the spread of the fleet's virtual positions (as far as the robot
+    /// knows, [`super::spread`]) below which it may start the bump (see
+    /// [`super::feed_forward`]). Default 0.02 m.
     pub formed_tolerance_m: f64,
     /// `ε_reform`, m: once the bump has started, a position error at least this large
     /// sends the robot back to the feed-forward peak to form again (see
@@ -40,15 +41,23 @@ pub struct Gains {
     /// are taken as one. It must exceed twice the delay from a state's send to its
     /// receipt, or bumps keep moving each other later and never end.
     pub bump_sync_s: f64,
+    /// Over how many hops the fleet's spread is relayed ([`super::spread`]): it must
+    /// exceed the fleet's diameter in hops, and a robot that is no longer the farthest
+    /// one can still count for this many control ticks. Default 40.
+    pub formed_window_hops: u32,
+    /// `μ`, how far a robot's heading reference moves towards its neighbours' mean on
+    /// each tick ([`super::heading_reference`]), in (0, 1]. Default 0.5.
+    pub reference_mix: f64,
+    /// How long a robot that has lost its last neighbour drives on with the fleet's
+    /// feed-forward speed and heading reference (the consensus with no neighbour term,
+    /// as on a switching graph) before it holds still, s. Default 3 s.
+    pub alone_drift_s: f64,
     /// `R`, m: sensing radius; only obstacles this close are avoided. Paper: 2.0 m in
     /// simulation, 0.95 m in the experiment.
     pub sensing_radius_m: f64,
-    /// `r`, m: avoidance radius of (45). Paper: 0.5 m in simulation, 0.4 m in the
-    /// experiment.
-    pub avoidance_radius_m: f64,
-    /// `‖p_io⊥‖`, m: length of the avoidance vector; Assumption 3.2 needs it longer than
-    /// `r`. Default 0.75 m.
-    pub avoidance_vector_length_m: f64,
+    /// How far ahead in time avoidance keeps clear of obstacles, s ([`super::avoidance`]):
+    /// a velocity that would touch one within this time is avoided. Default 2 s.
+    pub avoidance_horizon_s: f64,
     /// Radius of a robot's body, m; two bodies closer than twice this have collided.
     /// Default 0.17 m (an iRobot Create).
     pub body_radius_m: f64,
@@ -56,6 +65,13 @@ pub struct Gains {
     pub safety_margin_m: f64,
     /// Deceleration the safety layer assumes the robot can brake with, m/s². Default 1.
     pub max_decel_mps2: f64,
+    /// The radio's link range, m: a robot never drives so that a link to a neighbour
+    /// it needs opens beyond `link_range_m − link_margin_m` ([`super::connectivity`]).
+    /// Default none (no limit); a scenario with a radio graph defaults to its range.
+    pub link_range_m: Option<f64>,
+    /// How far inside the link range a needed link is kept, m. Default 0.1 m, what two
+    /// robots at 0.5 m/s open in one tick of 0.1 s.
+    pub link_margin_m: f64,
 }
 
 impl Default for Gains {
@@ -71,12 +87,16 @@ impl Default for Gains {
             formed_tolerance_m: 0.02,
             reform_tolerance_m: 0.1,
             bump_sync_s: 0.25,
+            formed_window_hops: 40,
+            reference_mix: 0.5,
+            alone_drift_s: 3.0,
             sensing_radius_m: 2.0,
-            avoidance_radius_m: 0.5,
-            avoidance_vector_length_m: 0.75,
+            avoidance_horizon_s: 2.0,
             body_radius_m: 0.17,
             safety_margin_m: 0.05,
             max_decel_mps2: 1.0,
+            link_range_m: None,
+            link_margin_m: 0.1,
         }
     }
 }
@@ -126,36 +146,44 @@ impl Gains {
         positive("formed_tolerance_m", self.formed_tolerance_m)?;
         positive("reform_tolerance_m", self.reform_tolerance_m)?;
         positive("bump_sync_s", self.bump_sync_s)?;
+        if self.formed_window_hops == 0 {
+            return Err(GainsError {
+                field: "formed_window_hops",
+                reason: "must be at least 1, got 0".to_owned(),
+            });
+        }
+        positive("reference_mix", self.reference_mix)?;
+        non_negative("alone_drift_s", self.alone_drift_s)?;
+        if self.reference_mix > 1.0 {
+            return Err(GainsError {
+                field: "reference_mix",
+                reason: format!("must not exceed 1, got {}", self.reference_mix),
+            });
+        }
         positive("sensing_radius_m", self.sensing_radius_m)?;
-        positive("avoidance_radius_m", self.avoidance_radius_m)?;
-        positive("avoidance_vector_length_m", self.avoidance_vector_length_m)?;
+        positive("avoidance_horizon_s", self.avoidance_horizon_s)?;
         non_negative("body_radius_m", self.body_radius_m)?;
         non_negative("safety_margin_m", self.safety_margin_m)?;
         positive("max_decel_mps2", self.max_decel_mps2)?;
+        positive("link_margin_m", self.link_margin_m)?;
+        if let Some(range_m) = self.link_range_m {
+            positive("link_range_m", range_m)?;
+            if range_m <= 3.0 * self.link_margin_m {
+                return Err(GainsError {
+                    field: "link_range_m",
+                    reason: format!(
+                        "must exceed three link margins ({} m), got {range_m}",
+                        3.0 * self.link_margin_m
+                    ),
+                });
+            }
+        }
         if self.reform_tolerance_m < self.formed_tolerance_m {
             return Err(GainsError {
                 field: "reform_tolerance_m",
                 reason: format!(
                     "must not be below formed_tolerance_m ({}), got {}",
                     self.formed_tolerance_m, self.reform_tolerance_m
-                ),
-            });
-        }
-        if self.avoidance_radius_m > self.sensing_radius_m {
-            return Err(GainsError {
-                field: "avoidance_radius_m",
-                reason: format!(
-                    "must not exceed sensing_radius_m ({}), got {}",
-                    self.sensing_radius_m, self.avoidance_radius_m
-                ),
-            });
-        }
-        if self.avoidance_vector_length_m <= self.avoidance_radius_m {
-            return Err(GainsError {
-                field: "avoidance_vector_length_m",
-                reason: format!(
-                    "must be longer than avoidance_radius_m ({}) (Assumption 3.2), got {}",
-                    self.avoidance_radius_m, self.avoidance_vector_length_m
                 ),
             });
         }
@@ -176,6 +204,14 @@ pub struct DriveLimits {
     pub wheel_base_m: f64,
     /// Fastest either wheel may turn, m/s at the rim. Default 0.5 m/s (Create).
     pub max_wheel_speed_mps: f64,
+    /// Largest change of the linear speed per second, m/s² ([`super::smoothing`]);
+    /// braking for an obstacle is not limited. Default 1 m/s², what velocity smoothers
+    /// for Create-class bases use.
+    pub max_accel_mps2: f64,
+    /// Largest change of the turn rate per second, rad/s². Default 6 rad/s² (0.7 m/s²
+    /// at a Create 2's wheels), so the turn rate never reverses by more than 0.6 rad/s
+    /// between two ticks of 0.1 s.
+    pub max_turn_accel_radps2: f64,
 }
 
 impl Default for DriveLimits {
@@ -183,15 +219,19 @@ impl Default for DriveLimits {
         Self {
             wheel_base_m: 0.235,
             max_wheel_speed_mps: 0.5,
+            max_accel_mps2: 1.0,
+            max_turn_accel_radps2: 6.0,
         }
     }
 }
 
 impl DriveLimits {
-    /// Checks both fields are positive and finite.
+    /// Checks every field is positive and finite.
     pub fn validate(&self) -> Result<(), GainsError> {
         positive("wheel_base_m", self.wheel_base_m)?;
-        positive("max_wheel_speed_mps", self.max_wheel_speed_mps)
+        positive("max_wheel_speed_mps", self.max_wheel_speed_mps)?;
+        positive("max_accel_mps2", self.max_accel_mps2)?;
+        positive("max_turn_accel_radps2", self.max_turn_accel_radps2)
     }
 }
 
@@ -218,10 +258,10 @@ mod tests {
         };
         assert_eq!(g.validate().unwrap_err().field, "sensing_radius_m");
         let g = Gains {
-            avoidance_vector_length_m: 0.4,
+            avoidance_horizon_s: 0.0,
             ..Gains::default()
         };
-        assert_eq!(g.validate().unwrap_err().field, "avoidance_vector_length_m");
+        assert_eq!(g.validate().unwrap_err().field, "avoidance_horizon_s");
         let g = Gains {
             reform_tolerance_m: 0.01,
             ..Gains::default()

@@ -2,12 +2,15 @@
 //! and the safety layer, in that order.
 
 use super::angle::wrap;
-use super::avoidance::avoidance_goal;
-use super::consensus::{reference, reference_heading, virtual_position};
+use super::avoidance::{self, Decision};
+use super::connectivity;
+use super::consensus::{reference_position, virtual_position};
 use super::feed_forward::Progress;
 use super::gains::Gains;
+use super::heading_reference;
 use super::regulation::{pose_error, regulate};
 use super::safety::limit_speed;
+use super::spread;
 use super::state::LawState;
 use super::types::{Command, Mode, Neighbour, Objective, Obstacle, Pose};
 use nalgebra::Vector2;
@@ -19,12 +22,17 @@ pub struct LawInput<'a> {
     pub pose: Pose,
     /// The robot's formation offset `o_i`, m, world frame.
     pub offset_m: Vector2<f64>,
-    /// The graph neighbours `N_i` with their offsets and commanded speeds.
+    /// The robot's tag ([`heading_reference::tag_of`] of its id): its tie-breaker
+    /// weight and the origin its fleet extent names.
+    pub tag: u32,
+    /// The graph neighbours `N_i` with their offsets, speeds and shared state.
     pub neighbours: &'a [Neighbour],
     /// Every robot heard and every static obstacle (any order).
     pub obstacles: &'a [Obstacle],
     /// Formation or heading-only consensus.
     pub objective: Objective,
+    /// The robot's linear speed now (its last command), m/s.
+    pub speed_mps: f64,
     /// Time now, s, on the clock that drives the bump.
     pub t_s: f64,
     /// Control period `T`, s: how long this command will be held.
@@ -32,11 +40,16 @@ pub struct LawInput<'a> {
 }
 
 /// The command for one tick. `state` is this robot's memory between ticks (the bump
-/// timer and the avoidance latch), updated here.
+/// timer, the avoidance latch, the heading reference, the fleet extent), updated here.
 ///
+/// - Both objectives first move the heading reference towards the neighbours'
+///   ([`heading_reference`]); `θ_id` is its argument.
 /// - Heading objective (Remark 3.3): `v = 0`, `w = k_θ wrap(θ_id − θ_i)`.
 /// - Formation objective: regulate (30) to `q_id`, or to `q_ic` when `γ = 1`.
-/// - No neighbours: hold (`v = w = 0`), unless an obstacle demands avoidance.
+/// - No neighbours: under the formation objective, for [`Gains::alone_drift_s`] after
+///   the last one the robot drives on as if its own pose were the reference (the
+///   consensus term is zero); then, and always under the heading objective, it holds
+///   (`v = w = 0`), unless an obstacle demands avoidance.
 /// - Non-finite pose, offset or time, or a control period that is not positive: hold.
 ///   The caller keeps non-finite neighbour and obstacle data out.
 ///
@@ -48,33 +61,59 @@ pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Com
     if !(me.is_finite() && offset_finite && input.t_s.is_finite() && period_ok) {
         return Command::still(Mode::Hold);
     }
+    let own_reference = state
+        .heading_reference
+        .unwrap_or_else(|| heading_reference::initial(me.heading_rad, heading_reference::tie_break_weight(input.tag)));
+    let reference = heading_reference::update(
+        own_reference,
+        input.neighbours.iter().map(|n| n.heading_reference),
+        gains.reference_mix,
+    );
+    state.heading_reference = Some(reference);
+    let heading_rad = heading_reference::heading_rad(reference, me.heading_rad);
     match input.objective {
         Objective::Heading => {
-            state.avoiding = false;
-            let Some(target) = reference_heading(me.heading_rad, input.neighbours.iter().map(|n| n.pose.heading_rad))
-            else {
+            state.avoidance = avoidance::AvoidanceState::default();
+            state.extent = None;
+            if input.neighbours.is_empty() {
                 return Command::still(Mode::Hold);
-            };
+            }
             Command {
                 v_mps: 0.0,
-                w_radps: gains.k_theta * wrap(target - me.heading_rad),
+                w_radps: gains.k_theta * wrap(heading_rad - me.heading_rad),
                 mode: Mode::Heading,
             }
         }
-        Objective::Formation => formation(input, state, gains),
+        Objective::Formation => formation(input, heading_rad, state, gains),
     }
 }
 
-fn formation(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Command {
+fn formation(input: &LawInput<'_>, heading_rad: f64, state: &mut LawState, gains: &Gains) -> Command {
     let me = &input.pose;
     let virtual_me = Pose {
         position_m: virtual_position(me.position_m, input.offset_m),
         ..*me
     };
-    let target = reference(me, input.neighbours);
-    let attractive_m = target.map_or(Vector2::zeros(), |r| r.virtual_position_m - virtual_me.position_m);
-    let progress = target.map(|_| Progress {
-        position_error_m: attractive_m.norm(),
+    let extent = spread::update(
+        input.tag,
+        virtual_me.position_m,
+        input.neighbours,
+        gains.formed_window_hops,
+    );
+    state.extent = Some(extent);
+    // Alone for a moment (a switching graph, a lost state): the consensus term is
+    // zero and the robot drives on with the fleet's feed-forward; alone for longer, it
+    // holds.
+    if !input.neighbours.is_empty() {
+        state.last_neighbour_s = Some(input.t_s);
+    }
+    let drifting = state
+        .last_neighbour_s
+        .is_some_and(|heard_s| input.t_s - heard_s <= gains.alone_drift_s);
+    let target = reference_position(input.neighbours).or(drifting.then_some(virtual_me.position_m));
+    let attractive_m = target.map_or(Vector2::zeros(), |p| p - virtual_me.position_m);
+    let progress = (!input.neighbours.is_empty()).then(|| Progress {
+        spread_m: extent.spread_m(),
         speed_gap_mps: input
             .neighbours
             .iter()
@@ -88,34 +127,39 @@ fn formation(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Comma
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
 
-    let formation_command = target.map(|r| {
-        regulate(
-            &pose_error(&virtual_me, r.virtual_position_m, r.heading_rad),
-            v_d,
-            gains,
-        )
-    });
-    let travel_speed_mps = formation_command.map_or(0.0, |(v, _)| v);
-    let goal = avoidance_goal(
+    let formation_command = target.map(|p| regulate(&pose_error(&virtual_me, p, heading_rad), v_d, gains));
+    let heading_unit = Vector2::new(heading_rad.cos(), heading_rad.sin());
+    let wish_mps = target.map_or(Vector2::zeros(), |_| heading_unit * v_d + attractive_m * gains.k_x);
+    let max_speed_mps = gains
+        .peak_feed_forward_mps()
+        .max(wish_mps.norm().min(2.0 * gains.peak_feed_forward_mps()));
+    let decision = avoidance::decide(
         me,
-        attractive_m,
-        travel_speed_mps,
-        state.avoiding,
+        input.neighbours,
+        input.speed_mps,
+        formation_command.map_or(0.0, |(v, _)| v),
+        wish_mps,
+        max_speed_mps,
         input.obstacles,
+        &mut state.avoidance,
         gains,
+        input.t_s,
         input.period_s,
     );
-    state.avoiding = goal.is_some();
-    let ((v, w_radps), mode) = match (goal, formation_command) {
-        (Some(goal), _) => (
-            regulate(&pose_error(me, goal.position_m, goal.heading_rad), v_d, gains),
-            Mode::Avoid,
-        ),
-        (None, Some(command)) => (command, Mode::Formation),
-        (None, None) => return Command::still(Mode::Hold),
+    let ((v, w_radps), mode) = match (decision, formation_command) {
+        (Decision::Avoid(u), _) => (avoidance::track(me, u), Mode::Avoid),
+        (Decision::Keep, Some(command)) => (command, Mode::Formation),
+        (Decision::Keep, None) => return Command::still(Mode::Hold),
     };
-    let v_mps = limit_speed(me, v, w_radps, input.obstacles, gains, input.period_s);
+    let v_mps = speed_limit(me, v, w_radps, input, gains);
     Command { v_mps, w_radps, mode }
+}
+
+/// `v_mps` limited by the [`super::safety`] layer for `input`'s obstacles and by
+/// [`connectivity`] for its neighbours: what the robot may drive at with `w_radps`.
+pub fn speed_limit(me: &Pose, v_mps: f64, w_radps: f64, input: &LawInput<'_>, gains: &Gains) -> f64 {
+    let safe_mps = limit_speed(me, v_mps, w_radps, input.obstacles, gains, input.period_s);
+    connectivity::limit_speed(me, safe_mps, w_radps, input.neighbours, gains, input.period_s)
 }
 
 #[cfg(test)]
@@ -128,6 +172,9 @@ mod tests {
             commanded_speed_mps: 0.0,
             own_speed_when_heard_mps: 0.0,
             bump_started_s: None,
+            tag: 1,
+            heading_reference: Vector2::new(heading_rad.cos(), heading_rad.sin()),
+            extent: None,
         }
     }
 
@@ -140,9 +187,11 @@ mod tests {
         LawInput {
             pose,
             offset_m: Vector2::zeros(),
+            tag: 0,
             neighbours,
             obstacles,
             objective,
+            speed_mps: 0.0,
             t_s: 0.0,
             period_s: 0.1,
         }
@@ -173,7 +222,12 @@ mod tests {
             c.w_radps > 0.0,
             "from 170 deg to -170 deg the short way is counter-clockwise"
         );
-        assert!((c.w_radps - g.k_theta * 20f64.to_radians()).abs() < 1e-9);
+        // Tag 0 weighs 1: the reference moves half way, to 180 degrees.
+        assert!(
+            (c.w_radps - g.k_theta * 10f64.to_radians()).abs() < 1e-9,
+            "{}",
+            c.w_radps
+        );
         assert_eq!(c.mode, Mode::Heading);
     }
 

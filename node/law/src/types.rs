@@ -1,5 +1,6 @@
 //! The plain values the law works on.
 
+use super::spread::Extent;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -111,6 +112,13 @@ pub struct Neighbour {
     /// when its state was heard less how far into its bump the state said it was (at
     /// the peak: when it was heard). `None` when the state did not say.
     pub bump_started_s: Option<f64>,
+    /// The neighbour's tag ([`super::heading_reference::tag_of`] of its id).
+    pub tag: u32,
+    /// The neighbour's heading reference ([`super::heading_reference`]): what its state
+    /// said, or its unit heading when it did not say.
+    pub heading_reference: Vector2<f64>,
+    /// The fleet's extent as the neighbour saw it ([`super::spread`]), if it said.
+    pub extent: Option<Extent>,
 }
 
 /// Where an obstacle comes from; it decides the clearance the safety layer keeps.

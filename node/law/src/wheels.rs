@@ -76,6 +76,7 @@ mod tests {
         let d = DriveLimits {
             wheel_base_m: 0.2,
             max_wheel_speed_mps: 0.5,
+            ..DriveLimits::default()
         };
         let w = WheelSpeeds::saturated(0.2, 1.0, &d);
         assert!((w.left_mps - 0.1).abs() < 1e-12 && (w.right_mps - 0.3).abs() < 1e-12);
@@ -88,6 +89,7 @@ mod tests {
         let d = DriveLimits {
             wheel_base_m: 0.2,
             max_wheel_speed_mps: 0.5,
+            ..DriveLimits::default()
         };
         let c = saturate(
             Command {

@@ -1,0 +1,178 @@
+//! Keeping the fleet connected on a radio of limited range, **beyond the paper**: the
+//! law's neighbours are whoever a robot can hear, so a robot that drives out of a
+//! neighbour's range can split the fleet into parts that never agree again (the
+//! paper assumes a connected graph throughout).
+//!
+//! With a link range set ([`Gains::link_range_m`]), after the law the linear speed is
+//! limited so that the robot never opens the distance to a neighbour it needs beyond
+//! `range − margin` ([`Gains::link_margin_m`]), the way the [`super::safety`] layer
+//! keeps it from closing on an obstacle: each of the two robots takes half of the
+//! slack, the opening speed is held to `min(√(2 a g), g / T)` for that share `g`, and
+//! the heading's turn over the period counts.
+//!
+//! Not every link is needed: keeping all of them would freeze the fleet in its start
+//! graph, where a formation must be free to rearrange its links. A link to `j` may
+//! open when `j` is also reachable over a *strong* two-hop path: a common neighbour
+//! `k` within `range − 3·margin` of both. A strong link cannot break within one tick
+//! (two robots at the drive's top speed open it by at most `margin` per tick of
+//! 0.1 s), so every link that breaks on a tick is bypassed by links that are still
+//! there on the next, and a fleet connected at the start stays connected (Ji &
+//! Egerstedt 2007 preserve every link; this is the local relaxation of it). Both ends
+//! of a link judge it from the same three positions, so they agree whether it is
+//! needed up to the age of a state.
+
+use super::gains::Gains;
+use super::orca::Line;
+use super::types::{Neighbour, Pose};
+use nalgebra::Vector2;
+
+/// Whether the link to `neighbours[j]` may open: a common neighbour is within the
+/// strong distance of both ends.
+fn bypassed(me_m: Vector2<f64>, j: usize, neighbours: &[Neighbour], strong_m: f64) -> bool {
+    let pj = neighbours[j].pose.position_m;
+    neighbours.iter().enumerate().any(|(k, n)| {
+        let pk = n.pose.position_m;
+        k != j && (pk - me_m).norm() <= strong_m && (pk - pj).norm() <= strong_m
+    })
+}
+
+/// A link the robot must not open faster than `opening_max_mps`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NeededLink {
+    /// Unit vector from the neighbour to the robot: moving along it opens the link.
+    pub away: Vector2<f64>,
+    /// The fastest the robot may open it, m/s (its half of the slack, braked in time).
+    pub opening_max_mps: f64,
+}
+
+/// The links of a robot at `me_m` that it must keep, with how fast each may open;
+/// none without a link range.
+pub fn needed_links<'a>(
+    me_m: Vector2<f64>,
+    neighbours: &'a [Neighbour],
+    gains: &'a Gains,
+    period_s: f64,
+) -> impl Iterator<Item = NeededLink> + 'a {
+    let range_m = gains.link_range_m.unwrap_or(f64::INFINITY);
+    let keep_m = range_m - gains.link_margin_m;
+    let strong_m = range_m - 3.0 * gains.link_margin_m;
+    neighbours.iter().enumerate().filter_map(move |(j, n)| {
+        let away = me_m - n.pose.position_m;
+        let distance_m = away.norm();
+        if !range_m.is_finite() || distance_m < 1e-9 || bypassed(me_m, j, neighbours, strong_m) {
+            return None;
+        }
+        let slack_m = 0.5 * (keep_m - distance_m);
+        let opening_max_mps = if slack_m <= 0.0 {
+            0.0
+        } else {
+            (2.0 * gains.max_decel_mps2 * slack_m).sqrt().min(slack_m / period_s)
+        };
+        Some(NeededLink {
+            away: away / distance_m,
+            opening_max_mps,
+        })
+    })
+}
+
+/// The half-planes of velocities that keep every needed link, in the form of
+/// [`super::orca::Line`], for avoidance to choose within.
+pub fn lines<'a>(
+    me_m: Vector2<f64>,
+    neighbours: &'a [Neighbour],
+    gains: &'a Gains,
+    period_s: f64,
+) -> impl Iterator<Item = Line> + 'a {
+    needed_links(me_m, neighbours, gains, period_s).map(|l| Line {
+        point: l.away * l.opening_max_mps,
+        direction: Vector2::new(-l.away.y, l.away.x),
+    })
+}
+
+/// Limits `v_mps` so that no needed link opens beyond `range − margin`; `v_mps`
+/// unchanged without a link range.
+pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, neighbours: &[Neighbour], gains: &Gains, period_s: f64) -> f64 {
+    if gains.link_range_m.is_none() {
+        return v_mps;
+    }
+    if v_mps == 0.0 || !v_mps.is_finite() {
+        return 0.0;
+    }
+    let travel = me.heading_unit() * v_mps.signum();
+    let turn_rad = w_radps * period_s;
+    let mut speed = v_mps.abs();
+    for link in needed_links(me.position_m, neighbours, gains, period_s) {
+        let angle_now = travel.perp(&link.away).atan2(travel.dot(&link.away));
+        let turning_toward = angle_now * turn_rad > 0.0;
+        let worst_angle = if turning_toward {
+            (angle_now.abs() - turn_rad.abs()).max(0.0)
+        } else {
+            angle_now.abs()
+        };
+        if worst_angle >= std::f64::consts::FRAC_PI_2 {
+            continue;
+        }
+        speed = speed.min(link.opening_max_mps / worst_angle.cos().max(1e-9));
+    }
+    speed * v_mps.signum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn at(x: f64, y: f64) -> Neighbour {
+        Neighbour {
+            pose: Pose::new(x, y, 0.0),
+            offset_m: Vector2::zeros(),
+            commanded_speed_mps: 0.0,
+            own_speed_when_heard_mps: 0.0,
+            bump_started_s: None,
+            tag: 0,
+            heading_reference: Vector2::new(1.0, 0.0),
+            extent: None,
+        }
+    }
+
+    fn ranged() -> Gains {
+        Gains {
+            link_range_m: Some(3.0),
+            ..Gains::default()
+        }
+    }
+
+    #[test]
+    fn without_a_range_nothing_is_limited() {
+        let me = Pose::new(0.0, 0.0, 0.0);
+        assert_eq!(
+            limit_speed(&me, 0.4, 0.0, &[at(-2.95, 0.0)], &Gains::default(), 0.1),
+            0.4
+        );
+    }
+
+    #[test]
+    fn a_needed_link_stops_opening_at_the_margin_but_may_close() {
+        let g = ranged();
+        let behind = [at(-(3.0 - g.link_margin_m), 0.0)];
+        let away = Pose::new(0.0, 0.0, 0.0);
+        assert_eq!(limit_speed(&away, 0.4, 0.0, &behind, &g, 0.1), 0.0);
+        assert_eq!(limit_speed(&away, -0.4, 0.0, &behind, &g, 0.1), -0.4, "closing is free");
+        let near = [at(-1.0, 0.0)];
+        assert_eq!(limit_speed(&away, 0.4, 0.0, &near, &g, 0.1), 0.4, "slack enough");
+        let v = limit_speed(&away, 0.4, 0.0, &[at(-2.85, 0.0)], &g, 0.1);
+        assert!(v > 0.0 && v < 0.4, "{v}");
+        let square = Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
+        assert_eq!(limit_speed(&square, 0.4, 0.0, &behind, &g, 0.1), 0.4, "square to it");
+    }
+
+    #[test]
+    fn a_link_bypassed_by_a_strong_common_neighbour_may_open() {
+        let g = ranged();
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let far = at(-2.9, 0.0);
+        let common = at(-1.45, 0.5);
+        assert_eq!(limit_speed(&me, 0.4, 0.0, &[far, common], &g, 0.1), 0.4);
+        let weak_common = at(-1.45, 2.4);
+        assert_eq!(limit_speed(&me, 0.4, 0.0, &[far, weak_common], &g, 0.1), 0.0);
+    }
+}

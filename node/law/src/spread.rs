@@ -1,0 +1,215 @@
+//! How far the whole fleet is from formed: the spread of its virtual positions,
+//! estimated robot to robot.
+//!
+//! **Decision (beyond the paper and the design page, where each robot started its bump
+//! on its own error):** a robot's own error `‖p_id − p_i*‖` is a discrete Laplacian of
+//! the virtual positions; along a line of `n` robots errors below `ε_tol` each can add
+//! up to a spread of `n² ε_tol`, and 30 robots came to rest 0.12 m from formed. So the
+//! bump waits for the fleet: every robot estimates, along each of the four directions
+//! `±x`, `±y`, how far ahead of its own virtual position the farthest virtual position
+//! in the fleet lies, and shares those four [`Extreme`]s in its state (the `ext` field).
+//! The fleet's spread is the diagonal of the box they span ([`Extent::spread_m`]), and
+//! with all virtual positions equal when formed, it is zero exactly then.
+//!
+//! The estimate is a max-consensus on *relative* positions, so the fleet's common
+//! motion (it drives on at the feed-forward speed while it forms) cancels out:
+//!
+//! ```text
+//! candidates of robot i along u:  itself (0, 0 hops);
+//!     each neighbour j directly  (⟨p_j* − p_i*, u⟩, 1 hop);
+//!     what j relays              (e_j + ⟨p_j* − p_i*, u⟩, hops_j + 1)
+//! e_i = the largest candidate, of those that are the freshest (fewest hops) of their origin
+//! ```
+//!
+//! Each value names the robot it measures (its origin, a 32-bit tag of the id), and of
+//! two candidates for one origin only the one over fewer hops counts: without that, a
+//! value that went round a cycle and came back would pick up every tick's noise as if
+//! it were spread, and grow without end. A robot ignores what is relayed about itself
+//! (it knows its own position) and a relay over more than
+//! [`Gains::formed_window_hops`](super::gains::Gains::formed_window_hops) hops, which
+//! bounds how long the value of a robot that is no longer the farthest can go round a
+//! cycle: a state is relayed once a tick, so hops are ticks of age. The window must
+//! exceed the fleet's diameter in hops for the farthest robot to count everywhere.
+
+use super::consensus::virtual_position;
+use super::types::Neighbour;
+use nalgebra::Vector2;
+
+/// The four directions along which the fleet's extent is estimated: `+x, −x, +y, −y`.
+pub const DIRECTIONS: [Vector2<f64>; 4] = [
+    Vector2::new(1.0, 0.0),
+    Vector2::new(-1.0, 0.0),
+    Vector2::new(0.0, 1.0),
+    Vector2::new(0.0, -1.0),
+];
+
+/// How far ahead of a robot's virtual position the farthest one known lies along one
+/// direction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extreme {
+    /// Distance ahead along the direction, m, ≥ 0.
+    pub ahead_m: f64,
+    /// Over how many hops it was relayed (0: the robot itself).
+    pub hops: u32,
+    /// The tag of the robot it measures.
+    pub origin: u32,
+}
+
+/// A robot's view of the fleet's extent: one [`Extreme`] per entry of [`DIRECTIONS`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extent(pub [Extreme; 4]);
+
+impl Extent {
+    /// A robot that knows only itself.
+    pub fn alone(tag: u32) -> Self {
+        Self(
+            [Extreme {
+                ahead_m: 0.0,
+                hops: 0,
+                origin: tag,
+            }; 4],
+        )
+    }
+
+    /// The diagonal of the box the extremes span, m: the spread of the fleet's virtual
+    /// positions as far as this robot knows.
+    pub fn spread_m(&self) -> f64 {
+        let [px, nx, py, ny] = self.0;
+        (px.ahead_m + nx.ahead_m).hypot(py.ahead_m + ny.ahead_m)
+    }
+}
+
+/// Robot `tag` at virtual position `me_m`: its extent from its neighbours'.
+pub fn update(tag: u32, me_m: Vector2<f64>, neighbours: &[Neighbour], window_hops: u32) -> Extent {
+    let position_m = |n: &Neighbour| virtual_position(n.pose.position_m, n.offset_m);
+    let mut out = Extent::alone(tag);
+    for (d, u) in DIRECTIONS.iter().enumerate() {
+        let best = &mut out.0[d];
+        for n in neighbours {
+            let step_m = (position_m(n) - me_m).dot(u);
+            if step_m > best.ahead_m {
+                *best = Extreme {
+                    ahead_m: step_m,
+                    hops: 1,
+                    origin: n.tag,
+                };
+            }
+        }
+        for (k, n) in neighbours.iter().enumerate() {
+            let Some(e) = n.extent.map(|x| x.0[d]) else { continue };
+            let hops = e.hops.saturating_add(1);
+            let fresher_elsewhere = || {
+                e.origin == tag
+                    || neighbours.iter().any(|m| m.tag == e.origin)
+                    || neighbours.iter().enumerate().any(|(l, m)| {
+                        l != k
+                            && m.extent
+                                .is_some_and(|x| x.0[d].origin == e.origin && x.0[d].hops < e.hops)
+                    })
+            };
+            let ahead_m = e.ahead_m + (position_m(n) - me_m).dot(u);
+            if hops <= window_hops && ahead_m > best.ahead_m && ahead_m.is_finite() && !fresher_elsewhere() {
+                *best = Extreme {
+                    ahead_m,
+                    hops,
+                    origin: e.origin,
+                };
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use crate::types::Pose;
+
+    fn relay(tag: u32, x: f64, y: f64, extent: Option<Extent>) -> Neighbour {
+        Neighbour {
+            pose: Pose::new(x, y, 0.0),
+            offset_m: Vector2::zeros(),
+            commanded_speed_mps: 0.0,
+            own_speed_when_heard_mps: 0.0,
+            bump_started_s: None,
+            tag,
+            heading_reference: Vector2::new(1.0, 0.0),
+            extent,
+        }
+    }
+
+    /// Robots on a path 0-1-…-(n−1) at virtual positions `xs`, all updating `ticks`
+    /// times from each other's last extents.
+    fn path(xs: &[f64], ticks: usize, window_hops: u32) -> Vec<Extent> {
+        let n = xs.len();
+        let mut ext: Vec<Option<Extent>> = vec![None; n];
+        for _ in 0..ticks {
+            ext = (0..n)
+                .map(|i| {
+                    let ns: Vec<Neighbour> = [i.wrapping_sub(1), i + 1]
+                        .into_iter()
+                        .filter(|&j| j < n)
+                        .map(|j| relay(j as u32, xs[j], 0.0, ext[j]))
+                        .collect();
+                    Some(update(i as u32, Vector2::new(xs[i], 0.0), &ns, window_hops))
+                })
+                .collect();
+        }
+        ext.into_iter().flatten().collect()
+    }
+
+    #[test]
+    fn every_robot_of_a_line_sees_the_whole_spread() {
+        // Each robot 0.01 m from the mean of its neighbours, 0.81 m end to end.
+        let xs: Vec<f64> = (0..10).map(|i| 0.01 * (i * i) as f64).collect();
+        for e in path(&xs, 20, 40) {
+            assert!((e.spread_m() - 0.81).abs() < 1e-12, "{}", e.spread_m());
+        }
+    }
+
+    #[test]
+    fn the_window_limits_how_far_a_value_travels() {
+        let xs: Vec<f64> = (0..10).map(|i| i as f64).collect();
+        let e = path(&xs, 20, 3);
+        assert!((e[0].0[0].ahead_m - 3.0).abs() < 1e-12, "{:?}", e[0]);
+        assert_eq!(e[0].0[0].hops, 3);
+    }
+
+    #[test]
+    fn a_value_relayed_back_does_not_count() {
+        let me_tag = 7;
+        let echo = Extent::alone(1);
+        let mut echoed = echo;
+        echoed.0[0] = Extreme {
+            ahead_m: 5.0,
+            hops: 2,
+            origin: me_tag,
+        };
+        let e = update(me_tag, Vector2::zeros(), &[relay(1, 0.1, 0.0, Some(echoed))], 40);
+        assert!((e.0[0].ahead_m - 0.1).abs() < 1e-12, "{:?}", e.0[0]);
+        // Of two relays of one origin, the one over fewer hops counts, even if smaller.
+        let via = |hops, ahead_m| {
+            let mut x = Extent::alone(2);
+            x.0[0] = Extreme {
+                ahead_m,
+                hops,
+                origin: 9,
+            };
+            Some(x)
+        };
+        let e = update(
+            me_tag,
+            Vector2::zeros(),
+            &[relay(1, 0.0, 0.0, via(2, 1.0)), relay(2, 0.0, 0.0, via(4, 1.5))],
+            40,
+        );
+        assert_eq!(e.0[0].ahead_m, 1.0);
+        assert_eq!(e.0[0].hops, 3);
+    }
+
+    #[test]
+    fn alone_the_spread_is_zero() {
+        assert_eq!(update(1, Vector2::new(3.0, 4.0), &[], 40).spread_m(), 0.0);
+    }
+}

@@ -109,6 +109,7 @@ fn state(mode: Mode) -> StateMsg {
             hops: 2,
             origin: 31337,
         }))),
+        formation_reference_m: Some(Vector2::new(0.4, -1.6)),
     }
 }
 
@@ -230,6 +231,7 @@ fn wire_seeds() -> Seeds {
         bump_s: None,
         heading_reference: None,
         extent: None,
+        formation_reference_m: None,
         ..state(Mode::Hold)
     };
     s.push(("state-no-optional-fields.cbor".into(), wire::encode_state(&bare)));
@@ -253,6 +255,7 @@ fn wire_seeds() -> Seeds {
                 origin: u32::MAX,
             }),
         )),
+        formation_reference_m: Some(Vector2::new(-1e6, 1e6)),
     };
     s.push(("state-limits.cbor".into(), wire::encode_state(&limits)));
     s.push(("state-integers.cbor".into(), cbor(&state_value(None))));

@@ -69,6 +69,11 @@ fn check_state(data: &[u8], key_id: &str) {
         m.extent.is_none_or(|e| e.0.iter().all(|x| x.ahead_m.is_finite() && x.ahead_m >= 0.0)),
         "{m:?}"
     );
+    assert!(
+        m.formation_reference_m
+            .is_none_or(|c| c.x.abs() <= MAX_COORDINATE_M && c.y.abs() <= MAX_COORDINATE_M),
+        "{m:?}"
+    );
     check_pose(&m.pose);
     let again = decode_state(&encode_state(&m), key_id).expect("a re-encoded state decodes");
     assert_eq!(again, m);

@@ -27,6 +27,8 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
                     hops: (k % 4) as u32 + 1,
                     origin: 100 + ((k + d) % 5) as u32,
                 }))),
+                formation_reference_m: Some(Vector2::new(0.1 * k as f64, 0.0)),
+                age_s: 0.05,
             }
         })
         .collect()

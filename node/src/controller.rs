@@ -221,6 +221,15 @@ impl Controller {
             .flatten()
     }
 
+    /// This robot's formation reference carried to `now_s`, for its state's `fref`
+    /// field: while the last command regulated to the formation, else `None`.
+    pub fn formation_reference_m(&self, now_s: f64) -> Option<Vector2<f64>> {
+        matches!(self.last.mode, Mode::Formation | Mode::Avoid)
+            .then_some(self.law_state.formation_reference)
+            .flatten()
+            .map(|r| r.at(now_s))
+    }
+
     /// How many neighbours the last tick used.
     pub fn neighbour_count(&self) -> usize {
         self.neighbours.len()
@@ -266,6 +275,8 @@ impl Controller {
                     tag: heading_reference::tag_of(id.as_str().as_bytes()),
                     heading_reference: s.heading_reference.unwrap_or_else(|| s.pose.heading_unit()),
                     extent: s.extent,
+                    formation_reference_m: s.formation_reference_m,
+                    age_s: (now_s - heard_at_s).max(0.0),
                 });
             }
         }
@@ -406,6 +417,7 @@ mod tests {
             bump_s: None,
             heading_reference: None,
             extent: None,
+            formation_reference_m: None,
         };
         c.table_mut().record(id("b"), peer, 0.0);
         c.table_mut().set_reachable(id("b"), true);
@@ -452,6 +464,7 @@ mod tests {
             bump_s,
             heading_reference: None,
             extent: None,
+            formation_reference_m: None,
         };
         assert_eq!(c.bump_s(0.0), None, "nothing commanded yet");
         // Hears b's state at `heard_s`, steps, and says when its own bump started.

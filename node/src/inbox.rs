@@ -129,6 +129,7 @@ mod tests {
             bump_s: None,
             heading_reference: None,
             extent: None,
+            formation_reference_m: None,
         })
     }
 

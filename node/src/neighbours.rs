@@ -30,6 +30,8 @@ pub struct PeerState {
     pub heading_reference: Option<Vector2<f64>>,
     /// The fleet's extent as it saw it (`mesh_node::control::spread`), if it said.
     pub extent: Option<Extent>,
+    /// Its formation reference (`mesh_node::control::formation_reference`), if it said.
+    pub formation_reference_m: Option<Vector2<f64>>,
 }
 
 /// Where a peer stands with this robot now.
@@ -233,6 +235,7 @@ mod tests {
             bump_s: None,
             heading_reference: None,
             extent: None,
+            formation_reference_m: None,
         }
     }
 

@@ -294,6 +294,7 @@ impl<B: Base, C: Clock> Node<B, C> {
                         bump_s: m.bump_s,
                         heading_reference: m.heading_reference,
                         extent: m.extent,
+                        formation_reference_m: m.formation_reference_m,
                     };
                     self.controller.table_mut().record(m.id, state, now_s);
                 }
@@ -395,6 +396,7 @@ impl<B: Base, C: Clock> Node<B, C> {
             bump_s: self.controller.bump_s(now_s),
             heading_reference: self.controller.heading_reference(),
             extent: self.controller.extent(),
+            formation_reference_m: self.controller.formation_reference_m(now_s),
         };
         self.link.publish_state(wire::encode_state(&state)).await
     }

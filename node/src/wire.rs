@@ -137,6 +137,10 @@ pub struct StateMsg {
     /// The fleet's extent as the robot sees it (optional on the wire; sent while the
     /// robot regulates to the formation; `mesh_node::control::spread`).
     pub extent: Option<Extent>,
+    /// The robot's formation reference, the point its position consensus runs on, in
+    /// the frame of virtual positions (optional on the wire; sent while the robot
+    /// regulates to the formation; `mesh_node::control::formation_reference`).
+    pub formation_reference_m: Option<Vector2<f64>>,
 }
 
 /// Stop all robots, or resume, as published on `mesh/<fleet>/stop`.
@@ -177,6 +181,8 @@ struct StateWire<'a> {
     href: Option<[f64; 2]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     ext: Option<[(f64, u32, u32); 4]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    fref: Option<[f64; 2]>,
 }
 
 #[derive(Serialize)]
@@ -223,6 +229,7 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         bump: m.bump_s,
         href: m.heading_reference.map(|z| [z.x, z.y]),
         ext: m.extent.map(|e| e.0.map(|x| (x.ahead_m, x.hops, x.origin))),
+        fref: m.formation_reference_m.map(|c| [c.x, c.y]),
     })
 }
 
@@ -460,6 +467,12 @@ fn extent(fields: &Fields, name: &str) -> Result<Extent, Reject> {
     Ok(out)
 }
 
+/// A point within the coordinate range.
+fn point(fields: &Fields, name: &str) -> Result<Vector2<f64>, Reject> {
+    let [x, y] = fields.numbers::<2>(name)?;
+    Ok(Vector2::new(coordinate(x, name)?, coordinate(y, name)?))
+}
+
 fn pose(fields: &Fields) -> Result<Pose, Reject> {
     let [x, y, theta] = fields.numbers::<3>("pose")?;
     Ok(Pose::new(coordinate(x, "pose")?, coordinate(y, "pose")?, theta))
@@ -509,6 +522,7 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         bump_s: f.optional("bump", Fields::number)?.map(bump_s).transpose()?,
         heading_reference: f.optional("href", heading_reference)?,
         extent: f.optional("ext", extent)?,
+        formation_reference_m: f.optional("fref", point)?,
     })
 }
 
@@ -607,6 +621,7 @@ mod tests {
                     origin: 5,
                 },
             ])),
+            formation_reference_m: Some(Vector2::new(-3.5, 12.0)),
         }
     }
 
@@ -681,6 +696,13 @@ mod tests {
     fn the_heading_reference_and_extent_are_optional_and_checked() {
         let plain = decode_state(&state_value("", None), "r3").unwrap();
         assert_eq!((plain.heading_reference, plain.extent), (None, None));
+        assert_eq!(plain.formation_reference_m, None);
+        let fref = |x: f64| {
+            let v = Value::Array(vec![Value::Float(x), Value::Integer(1)]);
+            decode_state(&state_value("", Some(("fref", v))), "r3")
+        };
+        assert_eq!(fref(-2.5).unwrap().formation_reference_m, Some(Vector2::new(-2.5, 1.0)));
+        assert_eq!(fref(2e6).unwrap_err().reason, RejectReason::OutOfRange);
         let href = |x: f64| {
             let v = Value::Array(vec![Value::Float(x), Value::Integer(0)]);
             decode_state(&state_value("", Some(("href", v))), "r3")

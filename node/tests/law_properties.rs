@@ -34,6 +34,8 @@ fn neighbour() -> impl Strategy<Value = Neighbour> {
                 tag,
                 heading_reference: Vector2::new(zx, zy),
                 extent: Some(Extent::alone(tag)),
+                formation_reference_m: Some(Vector2::new(zy, zx)),
+                age_s: 0.1,
             },
         )
 }

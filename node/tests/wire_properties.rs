@@ -82,6 +82,11 @@ fn check_state(bytes: &[u8], key_id: &str) {
                 .is_none_or(|e| e.0.iter().all(|x| x.ahead_m.is_finite() && x.ahead_m >= 0.0)),
             "{m:?}"
         );
+        assert!(
+            m.formation_reference_m
+                .is_none_or(|c| c.x.abs() <= MAX_COORDINATE_M && c.y.abs() <= MAX_COORDINATE_M),
+            "{m:?}"
+        );
         check_pose(&m.pose);
         assert_eq!(decode_state(&encode_state(&m), key_id).unwrap(), m);
     }
@@ -208,6 +213,7 @@ fn state_map() -> impl Strategy<Value = Vec<u8>> {
             "href",
             prop_oneof![8 => prop::collection::vec((-1.4..1.4f64).prop_map(Value::Float), 2).prop_map(Value::Array), 1 => numbers(2)],
         ),
+        field("fref", numbers(2)),
         field(
             "ext",
             prop::collection::vec(
@@ -267,6 +273,7 @@ proptest! {
                 bump_s: Some(0.5),
                 heading_reference: Some(nalgebra::Vector2::new(0.6, -0.8)),
                 extent: Some(Extent::alone(7)),
+                formation_reference_m: Some(nalgebra::Vector2::new(1.0, -2.0)),
             }),
             1 => encode_formation(&Formation {
                 rev: 5,
@@ -324,6 +331,7 @@ proptest! {
             bump_s: Some(2.0),
             heading_reference: Some(nalgebra::Vector2::new(1.0, 0.5)),
             extent: Some(Extent::alone(3)),
+            formation_reference_m: None,
         };
         let mut bytes = encode_state(&m);
         for (at, value) in flips {
@@ -354,7 +362,8 @@ proptest! {
     ) {
         let heading_reference = href.map(|(x, y)| nalgebra::Vector2::new(x, y));
         let extent = ext.map(|e| Extent(e.map(|(ahead_m, hops, origin)| Extreme { ahead_m, hops, origin })));
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, heading_reference, extent };
+        let formation_reference_m = heading_reference.map(|z| z * 1000.0);
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, heading_reference, extent, formation_reference_m };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

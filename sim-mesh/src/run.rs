@@ -158,6 +158,7 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                         bump_s: c.bump_s(t_s),
                         heading_reference: c.heading_reference(),
                         extent: c.extent(),
+                        formation_reference_m: c.formation_reference_m(t_s),
                     }),
             );
             // `grid` is still built over `positions`: the last integration step rebuilt it.

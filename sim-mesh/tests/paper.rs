@@ -256,3 +256,35 @@ fn a_formed_fleet_comes_to_rest_under_state_loss() {
     let r = assert_comes_to_rest(&sc, 20.0);
     assert_converged_without_collisions(&r);
 }
+
+/// Turn-rate reversals larger than 1 rad/s between two consecutive ticks, over all
+/// robots: on a differential drive, both wheels reversing.
+#[derive(Default)]
+struct Reversals {
+    last_w_radps: Vec<f64>,
+    count: u64,
+}
+
+impl TickObserver for Reversals {
+    fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
+        for (i, c) in view.commands.iter().enumerate() {
+            if let Some(last) = self.last_w_radps.get(i)
+                && last * c.w_radps < 0.0
+                && (last - c.w_radps).abs() > 1.0
+            {
+                self.count += 1;
+            }
+        }
+        self.last_w_radps = view.commands.iter().map(|c| c.w_radps).collect();
+        Ok(())
+    }
+}
+
+#[test]
+fn the_turn_rate_never_reverses_by_more_than_one_radian_per_second_between_ticks() {
+    for name in ["paper-fig4", "paper-fig7", "paper-fig12", "heading-only"] {
+        let mut watch = Reversals::default();
+        run(&scenario(name), &mut watch).unwrap();
+        assert_eq!(watch.count, 0, "{name}: {} reversals", watch.count);
+    }
+}

@@ -45,7 +45,7 @@ fn the_smallest_sweep_is_deterministic_and_collision_free() {
         );
     }
     assert_eq!(one.totals.collisions, 0);
-    // Once the law is fixed: assert_eq!(one.totals.success_rate, 1.0, "{}", one.failures());
+    assert_eq!(one.totals.success_rate, 1.0, "{}", one.failures());
     println!("{}", one.table());
 }
 

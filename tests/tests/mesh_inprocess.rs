@@ -157,6 +157,7 @@ async fn a_rogue_session_changes_nothing_and_every_rejection_is_counted() {
         bump_s: None,
         heading_reference: None,
         extent: None,
+        formation_reference_m: None,
     };
     let nan = wire::encode_state(&valid(ghost, 1, f64::NAN));
     let mismatch = wire::encode_state(&valid(real, 1_000_000, 0.5));

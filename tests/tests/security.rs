@@ -138,6 +138,7 @@ fn state(id: RobotId, seq: u64, x: f64) -> StateMsg {
         bump_s: None,
         heading_reference: None,
         extent: None,
+        formation_reference_m: None,
     }
 }
 

@@ -24,8 +24,9 @@
 //!    (or, boxed in, the one that breaks them least) it takes the one nearest to where
 //!    the formation wants it, `v_d` along `θ_id` plus `k_x` times the way to its slot,
 //!    and tracks it: it turns towards the velocity at [`TRACK_TURN_RATE_PER_S`] times
-//!    the heading error and drives at its length times the cosine of that error,
-//!    backwards when the velocity points behind.
+//!    the heading error and drives at its length times the cosine of that error, not
+//!    at all when the velocity points behind (a robot that backed away ended facing
+//!    backwards, and its formation command and avoidance turned it to and fro).
 //! 4. **Hysteresis:** it keeps avoiding until the formation command keeps to every
 //!    half-plane with a margin of `κ` ([`Gains::kappa_mps`]); it starts avoiding
 //!    when the command breaks one by more than `κ`.
@@ -119,14 +120,7 @@ pub fn track(me: &Pose, u_mps: Vector2<f64>) -> (f64, f64) {
         return (0.0, 0.0);
     }
     let error = wrap(u_mps.y.atan2(u_mps.x) - me.heading_rad);
-    let v = speed * error.cos();
-    // Backwards, the heading turns towards the opposite of the velocity.
-    let turn = if v >= 0.0 {
-        error
-    } else {
-        wrap(error - std::f64::consts::PI)
-    };
-    (v, TRACK_TURN_RATE_PER_S * turn)
+    ((speed * error.cos()).max(0.0), TRACK_TURN_RATE_PER_S * error)
 }
 
 /// What the robot should do about the obstacles around it on this tick.
@@ -242,13 +236,13 @@ mod tests {
     }
 
     #[test]
-    fn tracking_turns_towards_the_velocity_and_backs_away_from_one_behind() {
+    fn tracking_turns_towards_the_velocity_and_in_place_for_one_behind() {
         let me = Pose::new(0.0, 0.0, 0.0);
         let (v, w) = track(&me, Vector2::new(0.2, 0.2));
         assert!(v > 0.0 && w > 0.0);
         let (v, w) = track(&me, Vector2::new(-0.2, -0.05));
-        assert!(v < 0.0, "backwards: {v}");
-        assert!(w > 0.0, "the tail swings towards the velocity: {w}");
+        assert_eq!(v, 0.0, "no driving backwards");
+        assert!(w < 0.0, "turns the short way round: {w}");
         assert_eq!(track(&me, Vector2::zeros()), (0.0, 0.0));
     }
 

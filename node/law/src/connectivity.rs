@@ -131,6 +131,8 @@ mod tests {
             tag: 0,
             heading_reference: Vector2::new(1.0, 0.0),
             extent: None,
+            formation_reference_m: None,
+            age_s: 0.0,
         }
     }
 

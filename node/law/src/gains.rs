@@ -29,7 +29,8 @@ pub struct Gains {
     pub bump_duration_s: f64,
     /// `ε_tol`, m: the spread of the fleet's virtual positions (as far as the robot
     /// knows, [`super::spread`]) below which it may start the bump (see
-    /// [`super::feed_forward`]). Default 0.02 m.
+    /// [`super::feed_forward`]). Default 0.05 m: every robot within 5 cm of its
+    /// place, the figure a fleet counts as converged at.
     pub formed_tolerance_m: f64,
     /// `ε_reform`, m: once the bump has started, a position error at least this large
     /// sends the robot back to the feed-forward peak to form again (see
@@ -84,7 +85,7 @@ impl Default for Gains {
             tau: 1.0,
             kappa_mps: 0.05,
             bump_duration_s: 4.0,
-            formed_tolerance_m: 0.02,
+            formed_tolerance_m: 0.05,
             reform_tolerance_m: 0.1,
             bump_sync_s: 0.25,
             formed_window_hops: 40,

@@ -4,8 +4,9 @@
 use super::angle::wrap;
 use super::avoidance::{self, Decision};
 use super::connectivity;
-use super::consensus::{reference_position, virtual_position};
+use super::consensus::virtual_position;
 use super::feed_forward::Progress;
+use super::formation_reference;
 use super::gains::Gains;
 use super::heading_reference;
 use super::regulation::{pose_error, regulate};
@@ -110,8 +111,6 @@ fn formation(input: &LawInput<'_>, heading_rad: f64, state: &mut LawState, gains
     let drifting = state
         .last_neighbour_s
         .is_some_and(|heard_s| input.t_s - heard_s <= gains.alone_drift_s);
-    let target = reference_position(input.neighbours).or(drifting.then_some(virtual_me.position_m));
-    let attractive_m = target.map_or(Vector2::zeros(), |p| p - virtual_me.position_m);
     let progress = (!input.neighbours.is_empty()).then(|| Progress {
         spread_m: extent.spread_m(),
         speed_gap_mps: input
@@ -126,9 +125,41 @@ fn formation(input: &LawInput<'_>, heading_rad: f64, state: &mut LawState, gains
             .reduce(f64::max),
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
+    let heading_unit = Vector2::new(heading_rad.cos(), heading_rad.sin());
+    let target = if input.neighbours.is_empty() && !drifting {
+        // Holding: the reference waits where it is.
+        if let Some(r) = state.formation_reference.as_mut() {
+            *r = formation_reference::update(
+                Some(*r),
+                r.point_m,
+                std::iter::empty(),
+                0.0,
+                input.t_s,
+                Vector2::zeros(),
+            );
+        }
+        None
+    } else {
+        let drift_mps = heading_unit * v_d;
+        let r = formation_reference::update(
+            state.formation_reference,
+            virtual_me.position_m,
+            input.neighbours.iter().map(|n| {
+                n.formation_reference_m
+                    .map_or(virtual_position(n.pose.position_m, n.offset_m), |c| {
+                        c + drift_mps * n.age_s
+                    })
+            }),
+            gains.reference_mix,
+            input.t_s,
+            drift_mps,
+        );
+        state.formation_reference = Some(r);
+        Some(r.point_m)
+    };
+    let attractive_m = target.map_or(Vector2::zeros(), |p| p - virtual_me.position_m);
 
     let formation_command = target.map(|p| regulate(&pose_error(&virtual_me, p, heading_rad), v_d, gains));
-    let heading_unit = Vector2::new(heading_rad.cos(), heading_rad.sin());
     let wish_mps = target.map_or(Vector2::zeros(), |_| heading_unit * v_d + attractive_m * gains.k_x);
     let max_speed_mps = gains
         .peak_feed_forward_mps()
@@ -175,6 +206,8 @@ mod tests {
             tag: 1,
             heading_reference: Vector2::new(heading_rad.cos(), heading_rad.sin()),
             extent: None,
+            formation_reference_m: None,
+            age_s: 0.0,
         }
     }
 

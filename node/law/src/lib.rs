@@ -22,6 +22,7 @@ pub mod avoidance;
 pub mod connectivity;
 pub mod consensus;
 pub mod feed_forward;
+pub mod formation_reference;
 pub mod gains;
 pub mod heading_reference;
 pub mod law;

@@ -136,6 +136,8 @@ mod tests {
             tag,
             heading_reference: Vector2::new(1.0, 0.0),
             extent,
+            formation_reference_m: None,
+            age_s: 0.0,
         }
     }
 

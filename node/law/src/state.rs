@@ -2,6 +2,7 @@
 
 use super::avoidance::AvoidanceState;
 use super::feed_forward::FeedForward;
+use super::formation_reference::FormationReference;
 use super::spread::Extent;
 use nalgebra::Vector2;
 
@@ -20,6 +21,8 @@ pub struct LawState {
     pub extent: Option<Extent>,
     /// When the robot last had a neighbour under the formation it holds, s.
     pub last_neighbour_s: Option<f64>,
+    /// The formation reference ([`super::formation_reference`]), if one has started.
+    pub formation_reference: Option<FormationReference>,
 }
 
 impl LawState {

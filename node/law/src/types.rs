@@ -119,6 +119,11 @@ pub struct Neighbour {
     pub heading_reference: Vector2<f64>,
     /// The fleet's extent as the neighbour saw it ([`super::spread`]), if it said.
     pub extent: Option<Extent>,
+    /// The neighbour's formation reference ([`super::formation_reference`]) when its
+    /// state was sent, if it said.
+    pub formation_reference_m: Option<Vector2<f64>>,
+    /// How old the neighbour's state is, s (its pose is already carried forward to now).
+    pub age_s: f64,
 }
 
 /// Where an obstacle comes from; it decides the clearance the safety layer keeps.

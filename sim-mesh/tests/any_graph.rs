@@ -1,0 +1,177 @@
+//! The law on graphs the paper's scenarios do not have, in lockstep: rings, crowds,
+//! radio links that must hold, long lines.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
+
+use mesh_node::control::Mode;
+use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
+use sim_mesh::run::{ObserverError, TickObserver, TickView};
+use sim_mesh::sweep::graphs::components;
+use sim_mesh::{NoObserver, Scenario, run};
+use std::f64::consts::TAU;
+use std::fmt::Write;
+
+/// `[[robots]]` entries `r1..rn` at `(x, y, heading_deg)`.
+fn robots(poses: impl IntoIterator<Item = (f64, f64, f64)>) -> String {
+    let mut s = String::new();
+    for (i, (x, y, h)) in poses.into_iter().enumerate() {
+        writeln!(
+            s,
+            "[[robots]]\nid = \"r{}\"\nx_m = {x}\ny_m = {y}\nheading_deg = {h}\n",
+            i + 1
+        )
+        .unwrap();
+    }
+    s
+}
+
+/// An inline offsets table for `r1..rn`.
+fn offsets(slots: impl IntoIterator<Item = (f64, f64)>) -> String {
+    let entries: Vec<String> = slots
+        .into_iter()
+        .enumerate()
+        .map(|(i, (x, y))| format!("r{} = [{x}, {y}]", i + 1))
+        .collect();
+    format!("{{ {} }}", entries.join(", "))
+}
+
+fn path_edges(n: usize) -> String {
+    let e: Vec<String> = (1..n).map(|i| format!("[\"r{i}\", \"r{}\"]", i + 1)).collect();
+    format!("[{}]", e.join(", "))
+}
+
+/// The case that twisted heading consensus on the circle: robots evenly on a ring,
+/// each facing outward, on the ring graph. Their unit headings cancel exactly.
+#[test]
+fn a_ring_of_robots_facing_outward_reaches_a_common_heading() {
+    let n = 12;
+    let poses = (0..n).map(|i| {
+        let a = i as f64 * TAU / n as f64;
+        (3.0 * a.cos(), 3.0 * a.sin(), a.to_degrees())
+    });
+    let mut edges: Vec<String> = (1..n).map(|i| format!("[\"r{i}\", \"r{}\"]", i + 1)).collect();
+    edges.push(format!("[\"r{n}\", \"r1\"]"));
+    let text = format!(
+        "duration_s = 60.0\n[graph]\nkind = \"fixed\"\nedges = [{}]\n{}\n[[formations]]\nat_s = 0.0\nobjective = \"heading\"\n",
+        edges.join(", "),
+        robots(poses)
+    );
+    let r = run(&Scenario::parse(&text, "ring-outward").unwrap(), &mut NoObserver).unwrap();
+    assert!(
+        r.final_heading_spread_rad < CONVERGED_HEADING_SPREAD_RAD,
+        "the headings did not agree:\n{r}"
+    );
+    assert!(r.converged_at_s.is_some(), "{r}");
+}
+
+/// Robots on a grid whose slots are the grid mirrored through its centre: every path
+/// crosses the crowd.
+#[test]
+fn a_dense_swap_forms_without_a_collision() {
+    let spacing_m = 1.0;
+    let grid: Vec<(f64, f64)> = (0..9)
+        .map(|k| ((k % 3) as f64 * spacing_m - 1.0, (k / 3) as f64 * spacing_m - 1.0))
+        .collect();
+    let slots: Vec<(f64, f64)> = grid.iter().map(|(x, y)| (-x, -y)).collect();
+    let mut edges = Vec::new();
+    for a in 1..=9 {
+        for b in a + 1..=9 {
+            edges.push(format!("[\"r{a}\", \"r{b}\"]"));
+        }
+    }
+    let text = format!(
+        "duration_s = 120.0\n[graph]\nkind = \"fixed\"\nedges = [{}]\n{}\n[[formations]]\nat_s = 0.0\noffsets_m = {}\n",
+        edges.join(", "),
+        robots(grid.iter().map(|(x, y)| (*x, *y, 90.0))),
+        offsets(slots)
+    );
+    let r = run(&Scenario::parse(&text, "swap").unwrap(), &mut NoObserver).unwrap();
+    assert_eq!(r.collisions, 0, "{r}");
+    assert!(r.converged_at_s.is_some(), "never formed:\n{r}");
+}
+
+/// Counts the ticks on which the graph of links fell apart.
+#[derive(Default)]
+struct Connectivity {
+    ticks: u64,
+    split_ticks: u64,
+}
+
+impl TickObserver for Connectivity {
+    fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
+        self.ticks += 1;
+        if components(view.links) > 1 {
+            self.split_ticks += 1;
+        }
+        Ok(())
+    }
+}
+
+/// A fleet on a radio whose range just connects it at the start, forming a wider
+/// line: with the link range the radio's, no robot drives out of a link it needs.
+#[test]
+fn a_radio_fleet_connected_at_the_start_is_connected_at_every_tick() {
+    let n = 6;
+    let starts = (0..n).map(|i| ((i % 3) as f64 * 0.9, (i / 3) as f64 * 0.9, 90.0));
+    let slots = (0..n).map(|i| (i as f64 * 1.4 - 3.5, 0.0));
+    let text = format!(
+        "duration_s = 120.0\n[graph]\nkind = \"radio\"\nrange_m = 1.6\n{}\n[[formations]]\nat_s = 0.0\noffsets_m = {}\n",
+        robots(starts),
+        offsets(slots)
+    );
+    let sc = Scenario::parse(&text, "radio-line").unwrap();
+    assert_eq!(sc.gains.link_range_m, Some(1.6), "a radio scenario keeps its range");
+    let mut watch = Connectivity::default();
+    let r = run(&sc, &mut watch).unwrap();
+    assert!(watch.ticks > 1000);
+    assert_eq!(
+        watch.split_ticks, 0,
+        "the fleet split on {} ticks:\n{r}",
+        watch.split_ticks
+    );
+    assert_eq!(r.collisions, 0, "{r}");
+}
+
+/// The formation error when the fleet first came to rest.
+#[derive(Default)]
+struct RestWatch {
+    moved: bool,
+    error_at_rest_m: Option<f64>,
+}
+
+impl TickObserver for RestWatch {
+    fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
+        let still = view
+            .commands
+            .iter()
+            .all(|c| c.v_mps.abs() < 1e-3 && c.w_radps.abs() < 1e-3 && c.mode == Mode::Formation);
+        if !still {
+            self.moved = true;
+        } else if self.moved && self.error_at_rest_m.is_none() {
+            self.error_at_rest_m = view.formation_error_m;
+        }
+        Ok(())
+    }
+}
+
+/// Errors below the tolerance at each robot add up along a line; the fleet must not
+/// stop before the whole line is formed.
+#[test]
+fn a_long_line_does_not_stop_before_it_is_formed() {
+    let n = 16;
+    let starts = (0..n).map(|i| (i as f64 * 0.8, ((i * 7) % 5) as f64 * 0.3, 0.0));
+    let slots = (0..n).map(|i| (i as f64 * 0.9, 0.0));
+    let text = format!(
+        "duration_s = 300.0\n[graph]\nkind = \"fixed\"\nedges = {}\n{}\n[[formations]]\nat_s = 0.0\noffsets_m = {}\n",
+        path_edges(n),
+        robots(starts),
+        offsets(slots)
+    );
+    let mut watch = RestWatch::default();
+    let r = run(&Scenario::parse(&text, "long-line").unwrap(), &mut watch).unwrap();
+    let at_rest = watch.error_at_rest_m.expect("the line never came to rest");
+    assert!(
+        at_rest < CONVERGED_FORMATION_ERROR_M,
+        "came to rest {at_rest} m from formed:\n{r}"
+    );
+}

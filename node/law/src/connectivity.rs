@@ -26,13 +26,14 @@ use super::orca::Line;
 use super::types::{Neighbour, Pose};
 use nalgebra::Vector2;
 
-/// Whether the link to `neighbours[j]` may open: a common neighbour is within the
-/// strong distance of both ends.
-fn bypassed(me_m: Vector2<f64>, j: usize, neighbours: &[Neighbour], strong_m: f64) -> bool {
+/// Whether the link to `neighbours[j]` may open: it is not an edge of the relative
+/// neighbourhood graph, a neighbour `k` being closer than it to both ends.
+fn bypassed(me_m: Vector2<f64>, j: usize, neighbours: &[Neighbour]) -> bool {
     let pj = neighbours[j].pose.position_m;
+    let d_ij = (pj - me_m).norm();
     neighbours.iter().enumerate().any(|(k, n)| {
         let pk = n.pose.position_m;
-        k != j && (pk - me_m).norm() <= strong_m && (pk - pj).norm() <= strong_m
+        k != j && (pk - me_m).norm() < d_ij && (pk - pj).norm() < d_ij
     })
 }
 
@@ -55,11 +56,10 @@ pub fn needed_links<'a>(
 ) -> impl Iterator<Item = NeededLink> + 'a {
     let range_m = gains.link_range_m.unwrap_or(f64::INFINITY);
     let keep_m = range_m - gains.link_margin_m;
-    let strong_m = range_m - 3.0 * gains.link_margin_m;
     neighbours.iter().enumerate().filter_map(move |(j, n)| {
         let away = me_m - n.pose.position_m;
         let distance_m = away.norm();
-        if !range_m.is_finite() || distance_m < 1e-9 || bypassed(me_m, j, neighbours, strong_m) {
+        if !range_m.is_finite() || distance_m < 1e-9 || bypassed(me_m, j, neighbours) {
             return None;
         }
         let slack_m = 0.5 * (keep_m - distance_m);
@@ -168,13 +168,17 @@ mod tests {
     }
 
     #[test]
-    fn a_link_bypassed_by_a_strong_common_neighbour_may_open() {
+    fn a_link_with_a_neighbour_closer_to_both_ends_may_open() {
         let g = ranged();
         let me = Pose::new(0.0, 0.0, 0.0);
         let far = at(-2.9, 0.0);
-        let common = at(-1.45, 0.5);
-        assert_eq!(limit_speed(&me, 0.4, 0.0, &[far, common], &g, 0.1), 0.4);
-        let weak_common = at(-1.45, 2.4);
-        assert_eq!(limit_speed(&me, 0.4, 0.0, &[far, weak_common], &g, 0.1), 0.0);
+        let between = at(-1.45, 0.5);
+        assert_eq!(limit_speed(&me, 0.4, 0.0, &[far, between], &g, 0.1), 0.4);
+        let aside = at(-1.45, 2.6);
+        assert_eq!(
+            limit_speed(&me, 0.4, 0.0, &[far, aside], &g, 0.1),
+            0.0,
+            "farther from the far end than the link is long"
+        );
     }
 }

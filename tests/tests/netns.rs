@@ -14,7 +14,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
 use mesh_node::base::integrate_unicycle;
-use mesh_node::control::Pose;
+use mesh_node::control::{DriveLimits, Gains, Pose};
 use mesh_node::metrics::{
     CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD, formation_error_m, heading_spread_rad,
 };
@@ -237,9 +237,16 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
     assert!(heard.is_some(), "h3 unheard after the heal\n{}", logs());
     let rejoined = wait_until(Duration::from_secs(15), || counts(&seen, &HOSTS, 3, healed_at));
     assert!(rejoined.is_some(), "{:?}\n{}", neighbours(&seen), logs());
-    // Alone, h3 had no fresh neighbour: it held still instead of driving on stale states.
+    // Alone, h3 had no fresh neighbour: it drove on with its references for at most
+    // `alone_drift_s`, no faster than its wheels, then braked and held still.
+    let (gains, drive) = (Gains::default(), DriveLimits::default());
+    let speed_mps = drive.max_wheel_speed_mps;
+    let bound_m = gains.alone_drift_s * speed_mps + speed_mps * speed_mps / (2.0 * drive.max_accel_mps2) + 0.1;
     let drift_m = (h3_back.unwrap().position_m - h3_at_cut.position_m).norm();
-    assert!(drift_m < 0.3, "h3 moved {drift_m} m while cut off");
+    assert!(
+        drift_m < bound_m,
+        "h3 moved {drift_m} m while cut off (at most {bound_m} m)"
+    );
     let reformed = wait_until(Duration::from_secs(40), || converged(&seen, &HOSTS, 3));
     assert!(reformed.is_some(), "no re-formation: {:?}", metrics(&seen, &HOSTS, 3));
     // Formed, the fleet comes to rest (the feed-forward bump runs out) and stays formed.

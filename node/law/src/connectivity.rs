@@ -23,6 +23,7 @@
 
 use super::gains::Gains;
 use super::orca::Line;
+use super::safety::{allowed_closing_mps, worst_angle_rad};
 use super::types::{Neighbour, Pose};
 use nalgebra::Vector2;
 
@@ -62,15 +63,9 @@ pub fn needed_links<'a>(
         if !range_m.is_finite() || distance_m < 1e-9 || bypassed(me_m, j, neighbours) {
             return None;
         }
-        let slack_m = 0.5 * (keep_m - distance_m);
-        let opening_max_mps = if slack_m <= 0.0 {
-            0.0
-        } else {
-            (2.0 * gains.max_decel_mps2 * slack_m).sqrt().min(slack_m / period_s)
-        };
         Some(NeededLink {
             away: away / distance_m,
-            opening_max_mps,
+            opening_max_mps: allowed_closing_mps(0.5 * (keep_m - distance_m), gains, period_s),
         })
     })
 }
@@ -102,13 +97,7 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, neighbours: &[Neighbour]
     let turn_rad = w_radps * period_s;
     let mut speed = v_mps.abs();
     for link in needed_links(me.position_m, neighbours, gains, period_s) {
-        let angle_now = travel.perp(&link.away).atan2(travel.dot(&link.away));
-        let turning_toward = angle_now * turn_rad > 0.0;
-        let worst_angle = if turning_toward {
-            (angle_now.abs() - turn_rad.abs()).max(0.0)
-        } else {
-            angle_now.abs()
-        };
+        let worst_angle = worst_angle_rad(travel, link.away, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 {
             continue;
         }
@@ -122,18 +111,7 @@ mod tests {
     use super::*;
 
     fn at(x: f64, y: f64) -> Neighbour {
-        Neighbour {
-            pose: Pose::new(x, y, 0.0),
-            offset_m: Vector2::zeros(),
-            commanded_speed_mps: 0.0,
-            own_speed_when_heard_mps: 0.0,
-            bump_started_s: None,
-            tag: 0,
-            heading_reference: Vector2::new(1.0, 0.0),
-            extent: None,
-            formation_reference_m: None,
-            age_s: 0.0,
-        }
+        Neighbour::new(Pose::new(x, y, 0.0), Vector2::zeros())
     }
 
     fn ranged() -> Gains {

@@ -198,16 +198,8 @@ mod tests {
     use super::*;
     fn neighbour(x: f64, y: f64, heading_rad: f64) -> Neighbour {
         Neighbour {
-            pose: Pose::new(x, y, heading_rad),
-            offset_m: Vector2::zeros(),
-            commanded_speed_mps: 0.0,
-            own_speed_when_heard_mps: 0.0,
-            bump_started_s: None,
             tag: 1,
-            heading_reference: Vector2::new(heading_rad.cos(), heading_rad.sin()),
-            extent: None,
-            formation_reference_m: None,
-            age_s: 0.0,
+            ..Neighbour::new(Pose::new(x, y, heading_rad), Vector2::zeros())
         }
     }
 

@@ -22,10 +22,33 @@
 
 use super::gains::Gains;
 use super::types::{Obstacle, ObstacleKind, Pose};
+use nalgebra::Vector2;
 
 /// How far from square to the obstacle travel may point and still not count as
 /// closing, rad (5 degrees).
 pub const TANGENT_DEADBAND_RAD: f64 = 5.0 * std::f64::consts::PI / 180.0;
+
+/// The fastest the robot may close a share `gap_m` of a gap and still stop in time,
+/// m/s: `min(√(2 a g), g / T)`, 0 once the gap is gone.
+pub fn allowed_closing_mps(gap_m: f64, gains: &Gains, period_s: f64) -> f64 {
+    if gap_m <= 0.0 {
+        0.0
+    } else {
+        (2.0 * gains.max_decel_mps2 * gap_m).sqrt().min(gap_m / period_s)
+    }
+}
+
+/// The smallest angle between the direction of travel and `towards` over a period in
+/// which the heading turns by `turn_rad`, rad in [0, π]: the angle now, less the turn
+/// when the robot turns towards it.
+pub fn worst_angle_rad(travel: Vector2<f64>, towards: Vector2<f64>, turn_rad: f64) -> f64 {
+    let angle_now = travel.perp(&towards).atan2(travel.dot(&towards));
+    if angle_now * turn_rad > 0.0 {
+        (angle_now.abs() - turn_rad.abs()).max(0.0)
+    } else {
+        angle_now.abs()
+    }
+}
 
 /// Limits `v_mps` for the obstacles around `me`; returns the limited speed (same sign,
 /// never larger in magnitude).
@@ -51,23 +74,11 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], 
             speed = 0.0;
             continue;
         }
-        // Signed angle from the direction of travel to the obstacle, counter-clockwise.
-        let angle_now = (travel.perp(&to_obstacle)).atan2(travel.dot(&to_obstacle));
-        let turning_toward = angle_now * turn_rad > 0.0;
-        let worst_angle = if turning_toward {
-            (angle_now.abs() - turn_rad.abs()).max(0.0)
-        } else {
-            angle_now.abs()
-        };
+        let worst_angle = worst_angle_rad(travel, to_obstacle, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 - TANGENT_DEADBAND_RAD {
             continue;
         }
-        let closing_max = if gap <= 0.0 {
-            0.0
-        } else {
-            (2.0 * gains.max_decel_mps2 * gap).sqrt().min(gap / period_s)
-        };
-        speed = speed.min(closing_max / worst_angle.cos());
+        speed = speed.min(allowed_closing_mps(gap, gains, period_s) / worst_angle.cos());
     }
     speed * v_mps.signum()
 }
@@ -75,7 +86,6 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Vector2;
 
     #[test]
     fn slows_down_in_front_of_a_robot_and_stops_at_the_clearance() {

@@ -128,16 +128,9 @@ mod tests {
 
     fn relay(tag: u32, x: f64, y: f64, extent: Option<Extent>) -> Neighbour {
         Neighbour {
-            pose: Pose::new(x, y, 0.0),
-            offset_m: Vector2::zeros(),
-            commanded_speed_mps: 0.0,
-            own_speed_when_heard_mps: 0.0,
-            bump_started_s: None,
             tag,
-            heading_reference: Vector2::new(1.0, 0.0),
             extent,
-            formation_reference_m: None,
-            age_s: 0.0,
+            ..Neighbour::new(Pose::new(x, y, 0.0), Vector2::zeros())
         }
     }
 

@@ -126,6 +126,25 @@ pub struct Neighbour {
     pub age_s: f64,
 }
 
+impl Neighbour {
+    /// A neighbour at `pose` with offset `offset_m` that said nothing more: standing
+    /// still, no bump, tag 0, its unit heading as its heading reference, heard now.
+    pub fn new(pose: Pose, offset_m: Vector2<f64>) -> Self {
+        Self {
+            pose,
+            offset_m,
+            commanded_speed_mps: 0.0,
+            own_speed_when_heard_mps: 0.0,
+            bump_started_s: None,
+            tag: 0,
+            heading_reference: pose.heading_unit(),
+            extent: None,
+            formation_reference_m: None,
+            age_s: 0.0,
+        }
+    }
+}
+
 /// Where an obstacle comes from; it decides the clearance the safety layer keeps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum ObstacleKind {

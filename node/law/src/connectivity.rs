@@ -57,10 +57,11 @@ pub fn needed_links<'a>(
 ) -> impl Iterator<Item = NeededLink> + 'a {
     let range_m = gains.link_range_m.unwrap_or(f64::INFINITY);
     let keep_m = range_m - gains.link_margin_m;
-    neighbours.iter().enumerate().filter_map(move |(j, n)| {
+    let limited: &[Neighbour] = if gains.link_range_m.is_some() { neighbours } else { &[] };
+    limited.iter().enumerate().filter_map(move |(j, n)| {
         let away = me_m - n.pose.position_m;
         let distance_m = away.norm();
-        if !range_m.is_finite() || distance_m < 1e-9 || bypassed(me_m, j, neighbours) {
+        if distance_m < 1e-9 || bypassed(me_m, j, neighbours) {
             return None;
         }
         Some(NeededLink {

@@ -81,12 +81,14 @@ impl Extent {
 
 /// Robot `tag` at virtual position `me_m`: its extent from its neighbours'.
 pub fn update(tag: u32, me_m: Vector2<f64>, neighbours: &[Neighbour], window_hops: u32) -> Extent {
-    let position_m = |n: &Neighbour| virtual_position(n.pose.position_m, n.offset_m);
+    // How far each neighbour is ahead along each of DIRECTIONS (they are the axes).
+    let steps = |n: &Neighbour| {
+        let r = virtual_position(n.pose.position_m, n.offset_m) - me_m;
+        [r.x, -r.x, r.y, -r.y]
+    };
     let mut out = Extent::alone(tag);
-    for (d, u) in DIRECTIONS.iter().enumerate() {
-        let best = &mut out.0[d];
-        for n in neighbours {
-            let step_m = (position_m(n) - me_m).dot(u);
+    for n in neighbours {
+        for (best, step_m) in out.0.iter_mut().zip(steps(n)) {
             if step_m > best.ahead_m {
                 *best = Extreme {
                     ahead_m: step_m,
@@ -95,21 +97,25 @@ pub fn update(tag: u32, me_m: Vector2<f64>, neighbours: &[Neighbour], window_hop
                 };
             }
         }
-        for (k, n) in neighbours.iter().enumerate() {
-            let Some(e) = n.extent.map(|x| x.0[d]) else { continue };
+    }
+    for (k, n) in neighbours.iter().enumerate() {
+        let Some(relayed) = n.extent.as_ref() else { continue };
+        for (d, step_m) in steps(n).into_iter().enumerate() {
+            let e = &relayed.0[d];
             let hops = e.hops.saturating_add(1);
-            let fresher_elsewhere = || {
-                e.origin == tag
-                    || neighbours.iter().any(|m| m.tag == e.origin)
-                    || neighbours.iter().enumerate().any(|(l, m)| {
-                        l != k
-                            && m.extent
-                                .is_some_and(|x| x.0[d].origin == e.origin && x.0[d].hops < e.hops)
-                    })
-            };
-            let ahead_m = e.ahead_m + (position_m(n) - me_m).dot(u);
-            if hops <= window_hops && ahead_m > best.ahead_m && ahead_m.is_finite() && !fresher_elsewhere() {
-                *best = Extreme {
+            let ahead_m = e.ahead_m + step_m;
+            if hops > window_hops || ahead_m <= out.0[d].ahead_m || !ahead_m.is_finite() || e.origin == tag {
+                continue;
+            }
+            let fresher_elsewhere = neighbours.iter().enumerate().any(|(l, m)| {
+                m.tag == e.origin
+                    || (l != k
+                        && m.extent
+                            .as_ref()
+                            .is_some_and(|x| x.0[d].origin == e.origin && x.0[d].hops < e.hops))
+            });
+            if !fresher_elsewhere {
+                out.0[d] = Extreme {
                     ahead_m,
                     hops,
                     origin: e.origin,

@@ -277,14 +277,19 @@ async fn stop_halts_within_two_periods_and_resume_continues() {
         assert_eq!(n.base.held_command(), (0.0, 0.0), "{} moved while stopped", n.id);
         assert_eq!(n.status().mode, Some(Mode::Stopped));
     }
-    // A stopped robot says nothing of a feed-forward bump; one that regulates to the
-    // formation says where its bump is (docs/wire.md, `bump`).
-    let states_say = |mode: Mode, bump_told: bool| {
+    // A stopped robot says nothing of a feed-forward bump, the fleet's extent or its
+    // formation reference; one that regulates to the formation says all three
+    // (docs/wire.md, `bump`, `ext`, `fref`). Both say their heading reference (`href`).
+    let states_say = |mode: Mode, regulating: bool| {
         let states = operator.snapshot();
         states.len() == nodes.len()
-            && states
-                .values()
-                .all(|m| m.mode == mode && m.bump_s.is_some() == bump_told)
+            && states.values().all(|m| {
+                m.mode == mode
+                    && m.heading_reference.is_some()
+                    && m.bump_s.is_some() == regulating
+                    && m.extent.is_some() == regulating
+                    && m.formation_reference_m.is_some() == regulating
+            })
     };
     assert!(
         wait_for(Duration::from_secs(2), || states_say(Mode::Stopped, false)).await,

@@ -63,7 +63,7 @@ fn check_state(data: &[u8], key_id: &str) {
         m.t_s.is_finite() && m.cmd_v_mps.is_finite() && m.cmd_w_radps.is_finite(),
         "{m:?}"
     );
-    assert!(m.bump_s.is_none_or(|b| b.is_finite() && b >= 0.0), "{m:?}");
+    assert!(m.bump_s.is_none_or(f64::is_finite), "{m:?}");
     assert!(m.heading_reference.is_none_or(|z| z.norm() <= MAX_HEADING_REFERENCE), "{m:?}");
     assert!(
         m.extent.is_none_or(|e| e.0.iter().all(|x| x.ahead_m.is_finite() && x.ahead_m >= 0.0)),

@@ -200,11 +200,13 @@ impl Controller {
         self.last
     }
 
-    /// How far into its feed-forward bump this robot is at `now_s`, s (0 at the peak),
-    /// for its state's `bump` field: while the last command regulated to the formation
+    /// How far into its feed-forward bump this robot is at `now_s`, s (negative while
+    /// its start is ahead; `−bump_delay_s` at the peak with no start), for its state's
+    /// `bump` field: while the last command regulated to the formation
     /// (`formation` or `avoid` mode), else `None`.
     pub fn bump_s(&self, now_s: f64) -> Option<f64> {
-        matches!(self.last.mode, Mode::Formation | Mode::Avoid).then(|| self.law_state.feed_forward.bump_s(now_s))
+        matches!(self.last.mode, Mode::Formation | Mode::Avoid)
+            .then(|| self.law_state.feed_forward.bump_s(now_s, &self.config.gains))
     }
 
     /// This robot's heading reference, for its state's `href` field (`None` before its
@@ -467,24 +469,33 @@ mod tests {
             formation_reference_m: None,
         };
         assert_eq!(c.bump_s(0.0), None, "nothing commanded yet");
+        let delay_s = c.config().gains.bump_delay_s;
         // Hears b's state at `heard_s`, steps, and says when its own bump started.
         let mut start_after = |bump_s, heard_s: f64| {
             c.table_mut().record(id("b"), b(bump_s), heard_s);
             c.step(heard_s, me);
             heard_s - c.bump_s(heard_s).unwrap()
         };
-        assert_eq!(start_after(None, 0.0), 0.0, "formed and agreeing: the bump starts");
+        assert_eq!(
+            start_after(None, 0.0),
+            delay_s,
+            "formed and agreeing: the bump is set for bump_delay_s later"
+        );
         assert_eq!(
             start_after(None, 1.0),
-            0.0,
+            delay_s,
             "a neighbour that does not say holds nothing"
         );
-        let started_s = start_after(Some(0.2), 1.5);
-        assert!((started_s - 1.3).abs() < 1e-12, "heard at 1.5 s, 0.2 s in: {started_s}");
+        let started_s = start_after(Some(-2.0), 1.5);
+        assert!(
+            (started_s - 3.5).abs() < 1e-12,
+            "heard at 1.5 s, starting 2 s later: {started_s}"
+        );
+        assert_eq!(start_after(Some(0.2), 1.6), 3.5, "an earlier start changes nothing");
         assert_eq!(
-            start_after(Some(0.0), 2.0),
-            2.0,
-            "one at the peak holds this robot there"
+            start_after(Some(-delay_s), 2.0),
+            2.0 + delay_s,
+            "one at the peak with no start holds this robot bump_delay_s after it was heard"
         );
         c.set_stopped(true);
         c.step(2.1, me);

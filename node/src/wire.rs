@@ -46,8 +46,8 @@ pub enum RejectReason {
     IdMismatch,
     /// A number is NaN or infinite.
     NonFinite,
-    /// A coordinate is beyond [`MAX_COORDINATE_M`], a state's `bump` or an `ext`
-    /// distance is negative, or its `href` is longer than [`MAX_HEADING_REFERENCE`].
+    /// A coordinate is beyond [`MAX_COORDINATE_M`], an `ext` distance is negative, or a
+    /// state's `href` is longer than [`MAX_HEADING_REFERENCE`].
     OutOfRange,
     /// `seq` is not above the last one from that sender (replay or reorder).
     Replay,
@@ -128,8 +128,10 @@ pub struct StateMsg {
     pub neighbours: Option<u32>,
     /// How many messages the robot has rejected so far (optional on the wire).
     pub rejected: Option<u64>,
-    /// How far into its feed-forward bump the robot is, s: 0 while it drives at the
-    /// peak (optional on the wire; sent while the robot regulates to the formation).
+    /// How far into its feed-forward bump the robot is, s: negative while its start is
+    /// still ahead (while it drives at the peak with no start set: minus the delay it
+    /// would wait; optional on the wire; sent while the robot regulates to the
+    /// formation).
     pub bump_s: Option<f64>,
     /// The robot's heading reference, the vector its heading consensus runs on
     /// (optional on the wire; `mesh_node::control::heading_reference`).
@@ -394,17 +396,6 @@ fn coordinate(x: f64, name: &str) -> Result<f64, Reject> {
     }
 }
 
-fn bump_s(s: f64) -> Result<f64, Reject> {
-    if s >= 0.0 {
-        Ok(s)
-    } else {
-        Err(reject(
-            RejectReason::OutOfRange,
-            format!("\"bump\" = {s} s is negative"),
-        ))
-    }
-}
-
 fn heading_reference(fields: &Fields, name: &str) -> Result<Vector2<f64>, Reject> {
     let z = Vector2::from(fields.numbers::<2>(name)?);
     if z.norm() <= MAX_HEADING_REFERENCE {
@@ -519,7 +510,7 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
             .optional("neighbours", Fields::u64)?
             .map(|n| n.min(u64::from(u32::MAX)) as u32),
         rejected: f.optional("rejected", Fields::u64)?,
-        bump_s: f.optional("bump", Fields::number)?.map(bump_s).transpose()?,
+        bump_s: f.optional("bump", Fields::number)?,
         heading_reference: f.optional("href", heading_reference)?,
         extent: f.optional("ext", extent)?,
         formation_reference_m: f.optional("fref", point)?,
@@ -683,11 +674,11 @@ mod tests {
     }
 
     #[test]
-    fn the_bump_field_is_optional_and_never_negative() {
+    fn the_bump_field_is_optional_and_finite() {
         assert_eq!(decode_state(&state_value("", None), "r3").unwrap().bump_s, None);
         let at = |v: Value| decode_state(&state_value("", Some(("bump", v))), "r3");
         assert_eq!(at(Value::Integer(0)).unwrap().bump_s, Some(0.0));
-        assert_eq!(at(Value::Float(-0.5)).unwrap_err().reason, RejectReason::OutOfRange);
+        assert_eq!(at(Value::Float(-0.5)).unwrap().bump_s, Some(-0.5), "a start ahead");
         assert_eq!(at(Value::Float(f64::NAN)).unwrap_err().reason, RejectReason::NonFinite);
         assert_eq!(at(Value::Text("x".into())).unwrap_err().reason, RejectReason::WrongType);
     }

@@ -72,7 +72,7 @@ fn check_state(bytes: &[u8], key_id: &str) {
             m.t_s.is_finite() && m.cmd_v_mps.is_finite() && m.cmd_w_radps.is_finite(),
             "{m:?}"
         );
-        assert!(m.bump_s.is_none_or(|b| b.is_finite() && b >= 0.0), "{m:?}");
+        assert!(m.bump_s.is_none_or(f64::is_finite), "{m:?}");
         assert!(
             m.heading_reference.is_none_or(|z| z.norm() <= MAX_HEADING_REFERENCE),
             "{m:?}"
@@ -340,7 +340,7 @@ proptest! {
         }
         if let Ok(decoded) = decode_state(&bytes, "r1") {
             prop_assert!(decoded.pose.is_finite() && decoded.cmd_v_mps.is_finite() && decoded.cmd_w_radps.is_finite());
-            prop_assert!(decoded.bump_s.is_none_or(|b| b.is_finite() && b >= 0.0));
+            prop_assert!(decoded.bump_s.is_none_or(f64::is_finite));
         }
     }
 

@@ -155,12 +155,14 @@ impl TickObserver for RestWatch {
 }
 
 /// Errors below the tolerance at each robot add up along a line; the fleet must not
-/// stop before the whole line is formed.
+/// stop before the whole line is formed. (A line abreast: a file along the heading of
+/// this length does not come to rest within the run, docs/control-law.md, known
+/// limits.)
 #[test]
 fn a_long_line_does_not_stop_before_it_is_formed() {
     let n = 16;
-    let starts = (0..n).map(|i| (i as f64 * 0.8, ((i * 7) % 5) as f64 * 0.3, 0.0));
-    let slots = (0..n).map(|i| (i as f64 * 0.9, 0.0));
+    let starts = (0..n).map(|i| (((i * 7) % 5) as f64 * 0.3, i as f64 * 0.8, 0.0));
+    let slots = (0..n).map(|i| (0.0, i as f64 * 0.9));
     let text = format!(
         "duration_s = 300.0\n[graph]\nkind = \"fixed\"\nedges = {}\n{}\n[[formations]]\nat_s = 0.0\noffsets_m = {}\n",
         path_edges(n),

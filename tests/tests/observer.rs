@@ -82,7 +82,7 @@ fn the_observer_records_every_robot_and_is_nobodys_neighbour() {
         counts.len() == 4
             && counts
                 .iter()
-                .all(|(_, n, bump_s)| n == "3" && bump_s.parse::<f64>().is_ok_and(|b| b >= 0.0))
+                .all(|(_, n, bump_s)| n == "3" && bump_s.parse::<f64>().is_ok_and(f64::is_finite))
     };
     let deadline = Instant::now() + Duration::from_secs(30);
     let mut before = neighbour_counts(port);

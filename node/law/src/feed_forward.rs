@@ -92,41 +92,52 @@ impl FeedForward {
     /// `v_d` at `t_s`, m/s, updating the timer with the robot's progress (`None`: no
     /// neighbours, the timer is kept).
     pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, gains: &Gains) -> f64 {
+        let latest_start_s = t_s + gains.bump_delay_s;
         match (progress, self.bump_started_s) {
             (Some(p), Some(_)) if p.spread_m >= gains.reform_tolerance_m => self.bump_started_s = None,
             (Some(p), Some(t0)) => {
                 if let Some(latest) = p.latest_neighbour_start_s.filter(|s| s.is_finite())
                     && latest > t0 + gains.bump_sync_s
                 {
-                    self.bump_started_s = Some(latest.min(t_s));
+                    self.bump_started_s = Some(latest.min(latest_start_s));
                 }
             }
             (Some(p), None) if p.speed_gap_mps < gains.kappa_mps && p.spread_m < gains.formed_tolerance_m => {
-                self.bump_started_s = Some(t_s)
+                self.bump_started_s = Some(latest_start_s)
             }
             _ => {}
         }
         match self.bump_started_s {
-            Some(t0) => gains.k_0_mps * bump(t_s - t0, gains),
-            None => gains.peak_feed_forward_mps(),
+            Some(t0) if t_s >= t0 => gains.k_0_mps * bump(t_s - t0, gains),
+            _ => gains.peak_feed_forward_mps(),
         }
     }
 
-    /// When the current bump started, if one is running or has run out.
+    /// When the current bump starts or started, if one is scheduled, running or has
+    /// run out.
     pub fn bump_started_s(&self) -> Option<f64> {
         self.bump_started_s
     }
 
-    /// How far into its bump the robot is at `t_s`, s: 0 while it drives at the peak
-    /// (what the state's `bump` field says).
-    pub fn bump_s(&self, t_s: f64) -> f64 {
-        self.bump_started_s.map_or(0.0, |t0| (t_s - t0).max(0.0))
+    /// How far into its bump the robot is at `t_s`, s (what the state's `bump` field
+    /// says): negative while the start is still ahead, and `−bump_delay_s` while the
+    /// robot drives at the peak with no start set, the earliest it could start.
+    pub fn bump_s(&self, t_s: f64, gains: &Gains) -> f64 {
+        self.bump_started_s.map_or(-gains.bump_delay_s, |t0| t_s - t0)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Gains with bumps that start as soon as the robot is settled.
+    fn immediate() -> Gains {
+        Gains {
+            bump_delay_s: 0.0,
+            ..Gains::default()
+        }
+    }
 
     fn progress(spread_m: f64, speeds_agree: bool) -> Option<Progress> {
         Some(Progress {
@@ -146,7 +157,7 @@ mod tests {
 
     #[test]
     fn peak_until_settled_then_smooth_decay_to_zero() {
-        let g = Gains::default();
+        let g = immediate();
         let mut ff = FeedForward::default();
         let peak = g.peak_feed_forward_mps();
         assert_eq!(ff.speed_mps(progress(0.5, true), 0.0, &g), peak, "far: the peak");
@@ -175,7 +186,7 @@ mod tests {
 
     #[test]
     fn a_started_bump_survives_lost_neighbours_and_small_errors_but_not_a_disturbance() {
-        let g = Gains::default();
+        let g = immediate();
         let mut ff = FeedForward::default();
         ff.speed_mps(progress(0.0, true), 0.0, &g);
         assert_eq!(ff.speed_mps(None, 2.5, &g), g.k_0_mps * bump(2.5, &g), "no neighbours");
@@ -207,10 +218,10 @@ mod tests {
 
     #[test]
     fn a_later_neighbour_start_moves_the_bump_but_not_earlier_close_or_future_ones() {
-        let g = Gains::default();
+        let g = immediate();
         let mut ff = FeedForward::default();
         ff.speed_mps(progress(0.0, true), 0.0, &g);
-        assert_eq!(ff.bump_s(2.0), 2.0);
+        assert_eq!(ff.bump_s(2.0, &g), 2.0);
         let later = 1.5;
         assert_eq!(
             ff.speed_mps(neighbour_started(later), 3.0, &g),
@@ -238,15 +249,36 @@ mod tests {
             Some(3.3),
             "a start that is not a number is ignored"
         );
-        assert_eq!(ff.bump_s(5.0), 5.0 - 3.3);
-        assert_eq!(FeedForward::default().bump_s(5.0), 0.0, "at the peak");
+        assert_eq!(ff.bump_s(5.0, &g), 5.0 - 3.3);
+        assert_eq!(FeedForward::default().bump_s(5.0, &g), 0.0, "at the peak, no delay");
     }
 
     #[test]
     fn without_neighbours_before_a_bump_the_peak_holds() {
-        let g = Gains::default();
+        let g = immediate();
         let mut ff = FeedForward::default();
         assert_eq!(ff.speed_mps(None, 0.0, &g), g.peak_feed_forward_mps());
         assert_eq!(ff.bump_started_s(), None);
+    }
+
+    #[test]
+    fn a_settled_robot_waits_the_delay_and_a_robot_at_the_peak_holds_it_later() {
+        let g = Gains::default();
+        let peak = g.peak_feed_forward_mps();
+        let mut ff = FeedForward::default();
+        assert_eq!(ff.bump_s(0.0, &g), -g.bump_delay_s, "no start yet: the delay ahead");
+        assert_eq!(ff.speed_mps(progress(0.0, true), 1.0, &g), peak);
+        assert_eq!(ff.bump_started_s(), Some(1.0 + g.bump_delay_s));
+        assert!(ff.bump_s(2.0, &g) < 0.0, "the start is ahead");
+        // A neighbour still at the peak with no start, heard at 2 s, says it could
+        // start at the earliest a delay later.
+        assert_eq!(ff.speed_mps(neighbour_started(2.0 + g.bump_delay_s), 2.0, &g), peak);
+        assert_eq!(ff.bump_started_s(), Some(2.0 + g.bump_delay_s));
+        let start = 2.0 + g.bump_delay_s;
+        assert_eq!(ff.speed_mps(progress(0.0, true), start - 0.1, &g), peak, "not yet");
+        assert_eq!(
+            ff.speed_mps(progress(0.0, true), start + 1.0, &g),
+            g.k_0_mps * bump(1.0, &g)
+        );
     }
 }

@@ -42,6 +42,11 @@ pub struct Gains {
     /// are taken as one. It must exceed twice the delay from a state's send to its
     /// receipt, or bumps keep moving each other later and never end.
     pub bump_sync_s: f64,
+    /// How long after a robot finds the fleet formed its bump starts, s: the robots
+    /// find it on different ticks, and agree on the latest start (the max-consensus of
+    /// [`super::feed_forward`]) before any of them slows down. Default 3 s, what a
+    /// state takes to cross 30 hops at 10 Hz.
+    pub bump_delay_s: f64,
     /// Over how many hops the fleet's spread is relayed ([`super::spread`]): it must
     /// exceed the fleet's diameter in hops, and a robot that is no longer the farthest
     /// one can still count for this many control ticks. Default 40.
@@ -88,6 +93,7 @@ impl Default for Gains {
             formed_tolerance_m: 0.05,
             reform_tolerance_m: 0.1,
             bump_sync_s: 0.25,
+            bump_delay_s: 3.0,
             formed_window_hops: 40,
             reference_mix: 0.5,
             alone_drift_s: 3.0,
@@ -147,6 +153,7 @@ impl Gains {
         positive("formed_tolerance_m", self.formed_tolerance_m)?;
         positive("reform_tolerance_m", self.reform_tolerance_m)?;
         positive("bump_sync_s", self.bump_sync_s)?;
+        non_negative("bump_delay_s", self.bump_delay_s)?;
         if self.formed_window_hops == 0 {
             return Err(GainsError {
                 field: "formed_window_hops",

@@ -1,5 +1,5 @@
-//! One robot's command: consensus target, feed-forward, avoidance switch, regulation
-//! and the safety layer, in that order.
+//! One robot's command: heading reference, fleet extent, feed-forward, formation
+//! reference, regulation, avoidance, and the safety and link limits, in that order.
 
 use super::angle::wrap;
 use super::avoidance::{self, Decision};
@@ -41,7 +41,8 @@ pub struct LawInput<'a> {
 }
 
 /// The command for one tick. `state` is this robot's memory between ticks (the bump
-/// timer, the avoidance latch, the heading reference, the fleet extent), updated here.
+/// timer, the avoidance latch, the heading and formation references, the fleet extent),
+/// updated here.
 ///
 /// - Both objectives first move the heading reference towards the neighbours'
 ///   ([`heading_reference`]); `θ_id` is its argument.

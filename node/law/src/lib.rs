@@ -2,18 +2,21 @@
 //! of nonholonomic robots as a pose regulation problem", as pure functions.
 //!
 //! Nothing here is async, reads a clock or does I/O: time comes in as an argument, and
-//! the only state is the feed-forward speed's bump timer ([`FeedForward`]), which the
-//! caller owns. Equation numbers in the docs are the paper's. Where the paper is
-//! ambiguous or wrong, the decision taken is marked **Decision** where it is implemented:
+//! the state kept between ticks ([`LawState`]: the bump timer, the avoidance latch, the
+//! heading and formation references, the fleet's extent) is the caller's. Equation
+//! numbers in the docs are the paper's. Where the paper is ambiguous or wrong, or fails
+//! on graphs it did not try, the decision taken is marked **Decision** where it is
+//! implemented:
 //!
-//! - [`consensus`]: the consensus target is the neighbour mean (which converges to the
-//!   degree-weighted average, not the plain one).
 //! - [`heading_reference`]: headings agree through linear consensus on a shared
 //!   reference vector, not by averaging headings on the circle (which can twist).
+//! - [`formation_reference`]: robots regulate to their slots around a shared reference
+//!   point the fleet runs consensus on, not to the neighbour mean of (18).
 //! - [`feed_forward`]: the feed-forward speed keeps its peak until the whole fleet is
-//!   formed ([`spread`]), not only until speeds agree.
+//!   formed ([`spread`]), and the fleet agrees on one start for its bump.
+//! - [`avoidance`]: reciprocal velocity obstacles ([`orca`]) in place of (41)-(50).
+//! - [`connectivity`]: a robot keeps the radio links the fleet needs to stay connected.
 //! - [`smoothing`]: acceleration limits on the commands, braking left immediate.
-//! - [`avoidance`]: the avoidance goal is a world pose, compared with the real pose.
 //! - [`safety`]: a layer beyond the paper that keeps bodies apart.
 //! - [`wheels`]: wheel saturation that keeps the commanded curvature.
 

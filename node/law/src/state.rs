@@ -26,9 +26,10 @@ pub struct LawState {
 }
 
 impl LawState {
-    /// The state a new formation starts from: the bump timer, the avoidance latch and
-    /// the extent start again; the heading reference is kept, since the agreement on
-    /// a heading does not depend on the formation.
+    /// The state a new formation (or a stop) starts from: the bump timer, the avoidance
+    /// latch, the extent, the formation reference and the time alone start again; the
+    /// heading reference is kept, since the agreement on a heading does not depend on
+    /// the formation.
     pub fn restart(&mut self) {
         *self = Self {
             heading_reference: self.heading_reference,

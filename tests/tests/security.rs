@@ -353,9 +353,23 @@ async fn fleet_certificates_link_the_robots_and_keep_everyone_else_out() {
     let unlisted_sent = inject(&unlisted, fleet, 20).await;
     sent += unlisted_sent;
     let states = fresh_states(&watcher).await;
+    // Each robot's neighbours are the two real robots (a rogue counted would make three);
+    // a state can come late on a loaded machine and drop one for a tick, so wait for it.
+    let real_neighbours = wait_for(Duration::from_secs(5), || {
+        let s = watcher.snapshot();
+        ROBOTS
+            .iter()
+            .all(|id| s.get(*id).is_some_and(|m| m.neighbours == Some(2)))
+    })
+    .await;
+    assert!(
+        real_neighbours,
+        "the robots keep their real neighbours: {:?}",
+        neighbours(&watcher)
+    );
     for id in ROBOTS {
         let m = &states[id];
-        assert_eq!(m.neighbours, Some(2), "{id} keeps its real neighbours: {m:?}");
+        assert!(m.neighbours <= Some(2), "{id} counted a rogue as a neighbour: {m:?}");
         assert_eq!(m.rejected, Some(0), "{id} received none of the rogues' messages: {m:?}");
         assert_ne!(m.mode, Mode::Stopped, "{id} was stopped by a rogue");
         assert!(m.pose.position_m.x.abs() < 10.0, "{id} took a rogue's pose: {m:?}");

@@ -497,7 +497,7 @@ impl ScenarioFile {
         let mut gains = self.gains;
         if let Graph::Radio { range_m, .. } = graph
             && gains.link_range_m.is_none()
-            && range_m > 3.0 * gains.link_margin_m
+            && range_m > gains.link_margin_m
         {
             gains.link_range_m = Some(range_m);
         }

@@ -33,7 +33,7 @@
 //! 5. **Deadlock:** ORCA alone can leave a symmetric crowd at rest, each robot's
 //!    preferred velocity blocked by the others'. A robot that has avoided for
 //!    [`STUCK_AFTER_S`] at under `κ` prefers its wish turned to the right by
-//!    [`RIGHT_TURN_RAD`], the same rule for every robot, so that robots that face each
+//!    [`RIGHT_TURN_RAD`] until it stops avoiding, the same rule for every robot, so that robots that face each
 //!    other all give way to their right, like traffic, and a jam turns into a
 //!    roundabout.
 //!
@@ -169,12 +169,19 @@ pub fn decide(
         wish_mps
     };
     let u = orca::solve(&lines, hard, max_speed_mps, wish);
+    let u = if u.x.is_finite() && u.y.is_finite() {
+        u
+    } else {
+        Vector2::zeros()
+    };
     let slow = u.norm() < gains.kappa_mps;
     state.avoiding = true;
-    state.slow_since_s = match (slow, state.slow_since_s) {
-        (false, _) => None,
-        (true, None) => Some(t_s),
-        (true, since) => since,
+    // Once stuck, the robot keeps giving way to its right until it stops avoiding.
+    state.slow_since_s = match (stuck, slow, state.slow_since_s) {
+        (true, _, since) => since,
+        (false, false, _) => None,
+        (false, true, None) => Some(t_s),
+        (false, true, since) => since,
     };
     Decision::Avoid(u)
 }
@@ -256,9 +263,23 @@ mod tests {
             slow_since_s: Some(0.0),
         };
         let wish = Vector2::new(0.3, 0.0);
-        let Decision::Avoid(u) = decide(&me, &[], 0.0, 0.3, wish, 0.5, &wall, &mut s, &g, STUCK_AFTER_S, 0.1) else {
-            panic!("must avoid")
-        };
-        assert!(u.y < 0.0, "to the right: {u}");
+        for tick in 0..20 {
+            let t_s = STUCK_AFTER_S + 0.1 * tick as f64;
+            let Decision::Avoid(u) = decide(&me, &[], 0.0, 0.3, wish, 0.5, &wall, &mut s, &g, t_s, 0.1) else {
+                panic!("must avoid")
+            };
+            assert!(u.y < 0.0, "to the right, tick {tick}: {u}");
+            assert_eq!(s.slow_since_s, Some(0.0), "it stays stuck while it avoids");
+        }
+    }
+
+    #[test]
+    fn an_absurd_obstacle_velocity_gives_a_finite_answer() {
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let wild = [Obstacle::robot(Vector2::new(1.0, 0.0), Vector2::new(-1e200, 1e200))];
+        let mut s = AvoidanceState::default();
+        if let Decision::Avoid(u) = decide_now(&me, 0.3, Vector2::new(0.3, 0.0), &wild, &mut s) {
+            assert!(u.x.is_finite() && u.y.is_finite(), "{u}");
+        }
     }
 }

@@ -11,15 +11,17 @@
 //! the heading's turn over the period counts.
 //!
 //! Not every link is needed: keeping all of them would freeze the fleet in its start
-//! graph, where a formation must be free to rearrange its links. A link to `j` may
-//! open when `j` is also reachable over a *strong* two-hop path: a common neighbour
-//! `k` within `range − 3·margin` of both. A strong link cannot break within one tick
-//! (two robots at the drive's top speed open it by at most `margin` per tick of
-//! 0.1 s), so every link that breaks on a tick is bypassed by links that are still
-//! there on the next, and a fleet connected at the start stays connected (Ji &
-//! Egerstedt 2007 preserve every link; this is the local relaxation of it). Both ends
-//! of a link judge it from the same three positions, so they agree whether it is
-//! needed up to the age of a state.
+//! graph, where a formation must be free to rearrange its links (a crowd that had to
+//! string out into a line on a short radio stood still). Only the links of the
+//! *relative neighbourhood graph* are kept: the link to `j` may open when some
+//! neighbour `k` is closer than `j` to both ends (Toussaint 1980). Each robot decides
+//! this from its neighbours' positions alone (such a `k` is within range of both), the
+//! two ends of a link decide alike up to the age of a state, and the graph contains the
+//! Euclidean minimum spanning tree, so it is connected whenever the links are. Its
+//! links are all kept within `range − margin`, which two robots at the drive's top
+//! speed cannot cross in one tick of 0.1 s, so the minimum spanning tree of one tick is
+//! still linked on the next, and a fleet connected at the start stays connected (Ji &
+//! Egerstedt 2007 keep every link; this keeps the fewest that still guarantee it).
 
 use super::gains::Gains;
 use super::orca::Line;

@@ -14,11 +14,13 @@
 //!   for `t_0 ≤ t < t_0 + n`, else 0: `v_d` falls smoothly from the peak to 0 in `n`
 //!   seconds.
 //! - Once the bump has started, a neighbour whose own bump started more than
-//!   [`Gains::bump_sync_s`] later (one at the peak: when its state was heard) moves this
+//!   [`Gains::bump_sync_s`] later (one at the peak: `bump_delay_s` after its state was
+//!   heard) moves this
 //!   robot's start to its start; a spread of at least `ε_reform`
 //!   ([`Gains::reform_tolerance_m`], above `ε_tol`) sends the robot back to the peak,
 //!   and a later settling starts a new bump.
-//! - No neighbours: the timer is left as it is (the robot holds; see [`super::law`]).
+//! - No neighbours: the timer is left as it is (see [`super::law`] for what the robot
+//!   does alone).
 //!
 //! Why the tolerance: with `v_d = 0` the law cannot remove lateral error (no smooth
 //! time-invariant feedback stabilises a unicycle to a point), so `v_d` must not die
@@ -45,8 +47,8 @@
 //! four runs, and paper-fig4 and paper-fig7 in lockstep never came to rest.
 //! Nor can a neighbour's commanded speed say where its bump is: it carries the
 //! neighbour's own feedback, and the bump is flat at both ends. So each robot says
-//! where its bump is (the state's optional `bump` field, seconds since it started, 0 at
-//! the peak; [`super::types::Neighbour::bump_started_s`]) and takes the latest start
+//! where its bump is (the state's optional `bump` field, seconds since it started,
+//! negative while the start is ahead; [`super::types::Neighbour::bump_started_s`]) and takes the latest start
 //! among its neighbours, a max-consensus: a fleet falls from the peak together, and
 //! not before its last robot has settled. Starts within [`Gains::bump_sync_s`] of each
 //! other are left alone, so a state's delay on the way (which makes every start look
@@ -58,7 +60,7 @@
 
 use super::gains::Gains;
 
-/// The bump timer: the one piece of state the law keeps between ticks.
+/// The bump timer: when the robot's bump starts or started.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FeedForward {
     bump_started_s: Option<f64>,
@@ -84,7 +86,8 @@ pub struct Progress {
     /// the robot's own when that state was heard, m/s.
     pub speed_gap_mps: f64,
     /// The latest bump start among the neighbours that say where their bump is, s on
-    /// the law's clock (a neighbour at the peak: when its state was heard).
+    /// the law's clock (a neighbour at the peak: `bump_delay_s` after its state was
+    /// heard).
     pub latest_neighbour_start_s: Option<f64>,
 }
 

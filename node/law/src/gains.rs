@@ -32,7 +32,7 @@ pub struct Gains {
     /// [`super::feed_forward`]). Default 0.05 m: every robot within 5 cm of its
     /// place, the figure a fleet counts as converged at.
     pub formed_tolerance_m: f64,
-    /// `ε_reform`, m: once the bump has started, a position error at least this large
+    /// `ε_reform`, m: once the bump has started, a fleet spread at least this large
     /// sends the robot back to the feed-forward peak to form again (see
     /// [`super::feed_forward`]). Default 0.1 m; not below `formed_tolerance_m`.
     pub reform_tolerance_m: f64,
@@ -52,7 +52,8 @@ pub struct Gains {
     /// one can still count for this many control ticks. Default 40.
     pub formed_window_hops: u32,
     /// `μ`, how far a robot's heading reference moves towards its neighbours' mean on
-    /// each tick ([`super::heading_reference`]), in (0, 1]. Default 0.5.
+    /// each tick ([`super::heading_reference`], [`super::formation_reference`]), in
+    /// (0, 1). Default 0.5.
     pub reference_mix: f64,
     /// How long a robot that has lost its last neighbour drives on with the fleet's
     /// feed-forward speed and heading reference (the consensus with no neighbour term,
@@ -162,10 +163,12 @@ impl Gains {
         }
         positive("reference_mix", self.reference_mix)?;
         non_negative("alone_drift_s", self.alone_drift_s)?;
-        if self.reference_mix > 1.0 {
+        if self.reference_mix >= 1.0 {
+            // At 1 a robot keeps nothing of its own reference, and on a graph with two
+            // sides (a path, a tree, an even ring) the sides swap references for ever.
             return Err(GainsError {
                 field: "reference_mix",
-                reason: format!("must not exceed 1, got {}", self.reference_mix),
+                reason: format!("must be below 1, got {}", self.reference_mix),
             });
         }
         positive("sensing_radius_m", self.sensing_radius_m)?;
@@ -176,13 +179,10 @@ impl Gains {
         positive("link_margin_m", self.link_margin_m)?;
         if let Some(range_m) = self.link_range_m {
             positive("link_range_m", range_m)?;
-            if range_m <= 3.0 * self.link_margin_m {
+            if range_m <= self.link_margin_m {
                 return Err(GainsError {
                     field: "link_range_m",
-                    reason: format!(
-                        "must exceed three link margins ({} m), got {range_m}",
-                        3.0 * self.link_margin_m
-                    ),
+                    reason: format!("must exceed link_margin_m ({} m), got {range_m}", self.link_margin_m),
                 });
             }
         }

@@ -47,11 +47,12 @@ pub struct LawInput<'a> {
 /// - Both objectives first move the heading reference towards the neighbours'
 ///   ([`heading_reference`]); `θ_id` is its argument.
 /// - Heading objective (Remark 3.3): `v = 0`, `w = k_θ wrap(θ_id − θ_i)`.
-/// - Formation objective: regulate (30) to `q_id`, or to `q_ic` when `γ = 1`.
+/// - Formation objective: regulate (30) to the slot around the formation reference
+///   with heading `θ_id`, or track the avoidance velocity ([`avoidance`]).
 /// - No neighbours: under the formation objective, for [`Gains::alone_drift_s`] after
 ///   the last one the robot drives on as if its own pose were the reference (the
-///   consensus term is zero); then, and always under the heading objective, it holds
-///   (`v = w = 0`), unless an obstacle demands avoidance.
+///   consensus term is zero); then it holds (`v = w = 0`), unless an obstacle demands
+///   avoidance. Under the heading objective it holds at once.
 /// - Non-finite pose, offset or time, or a control period that is not positive: hold.
 ///   The caller keeps non-finite neighbour and obstacle data out.
 ///
@@ -189,7 +190,7 @@ fn formation(input: &LawInput<'_>, heading_rad: f64, state: &mut LawState, gains
 
 /// `v_mps` limited by the [`super::safety`] layer for `input`'s obstacles and by
 /// [`connectivity`] for its neighbours: what the robot may drive at with `w_radps`.
-pub fn speed_limit(me: &Pose, v_mps: f64, w_radps: f64, input: &LawInput<'_>, gains: &Gains) -> f64 {
+fn speed_limit(me: &Pose, v_mps: f64, w_radps: f64, input: &LawInput<'_>, gains: &Gains) -> f64 {
     let safe_mps = limit_speed(me, v_mps, w_radps, input.obstacles, gains, input.period_s);
     connectivity::limit_speed(me, safe_mps, w_radps, input.neighbours, gains, input.period_s)
 }

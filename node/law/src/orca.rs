@@ -97,7 +97,8 @@ fn program_1(
     let l = lines[k];
     let dot = l.point.dot(&l.direction);
     let discriminant = dot * dot + max_speed * max_speed - l.point.norm_squared();
-    if discriminant < 0.0 {
+    // Also refuses NaN, from the velocities of an obstacle that claims an absurd speed.
+    if !(discriminant >= 0.0) {
         return None;
     }
     let root = discriminant.sqrt();
@@ -128,7 +129,7 @@ fn program_1(
             t_left
         }
     } else {
-        l.direction.dot(&(preferred - l.point)).clamp(t_left, t_right)
+        l.direction.dot(&(preferred - l.point)).max(t_left).min(t_right)
     };
     Some(l.point + l.direction * t)
 }

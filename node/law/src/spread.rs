@@ -81,10 +81,10 @@ impl Extent {
 
 /// Robot `tag` at virtual position `me_m`: its extent from its neighbours'.
 pub fn update(tag: u32, me_m: Vector2<f64>, neighbours: &[Neighbour], window_hops: u32) -> Extent {
-    // How far each neighbour is ahead along each of DIRECTIONS (they are the axes).
+    // How far each neighbour is ahead along each of DIRECTIONS.
     let steps = |n: &Neighbour| {
         let r = virtual_position(n.pose.position_m, n.offset_m) - me_m;
-        [r.x, -r.x, r.y, -r.y]
+        DIRECTIONS.map(|u| r.dot(&u))
     };
     let mut out = Extent::alone(tag);
     for n in neighbours {

@@ -52,7 +52,7 @@ pub enum Mode {
     Formation,
     /// Heading-only consensus.
     Heading,
-    /// Regulating to the temporary avoidance pose (γ = 1).
+    /// Tracking an avoidance velocity ([`super::avoidance`]).
     Avoid,
     /// No neighbours (or no place in the formation): holding still.
     Hold,
@@ -108,9 +108,10 @@ pub struct Neighbour {
     /// m/s: what (31) compares the neighbour's speed with. Compared with the robot's
     /// speed now instead, a state's age alone reads as disagreement while speeds change.
     pub own_speed_when_heard_mps: f64,
-    /// When the neighbour's feed-forward bump started, s on this robot's law clock:
-    /// when its state was heard less how far into its bump the state said it was (at
-    /// the peak: when it was heard). `None` when the state did not say.
+    /// When the neighbour's feed-forward bump starts or started, s on this robot's law
+    /// clock: when its state was heard less how far into its bump the state said it
+    /// was (negative while its start is ahead; at the peak with no start set it says
+    /// minus the delay it would wait). `None` when the state did not say.
     pub bump_started_s: Option<f64>,
     /// The neighbour's tag ([`super::heading_reference::tag_of`] of its id).
     pub tag: u32,

@@ -98,7 +98,7 @@ fn program_1(
     let dot = l.point.dot(&l.direction);
     let discriminant = dot * dot + max_speed * max_speed - l.point.norm_squared();
     // Also refuses NaN, from the velocities of an obstacle that claims an absurd speed.
-    if !(discriminant >= 0.0) {
+    if discriminant.is_nan() || discriminant < 0.0 {
         return None;
     }
     let root = discriminant.sqrt();

@@ -30,9 +30,9 @@ pub(crate) fn json_string(s: &str) -> String {
 ///
 /// | role | may |
 /// | --- | --- |
-/// | robot `<id>` | put `state/<id>` and hold the token `alive/<id>` (its own only); subscribe to `state/*`, `formation`, `stop`, `pose_in/*`; subscribe to `alive/*` tokens; declare a queryable on, query and reply on `formation` |
+/// | robot `<id>` | put `state/<id>`, `digest/<id>`, `relay/stop/<id>` and hold the token `alive/<id>` (its own only); subscribe to `state/*`, `digest/*`, `relay/stop/*`, `formation`, `stop`, `pose_in/*`; subscribe to `alive/*` tokens; declare a queryable on, query and reply on `formation` |
 /// | operator | put `formation` and `stop`; what an observer may |
-/// | observer | subscribe to `state/*` and to `alive/*` tokens (also a one-off token query); query `formation` |
+/// | observer | subscribe to `state/*`, `digest/*`, `relay/stop/*`, `formation`, `stop` and to `alive/*` tokens (also a one-off token query); query `formation` |
 /// | localiser | put `pose_in/*` |
 ///
 /// A robot sends (egress) its state, token, declarations, formation queries and
@@ -132,7 +132,7 @@ impl AccessPolicy {
             "robot-subscribe",
             "ingress",
             &["declare_subscriber"],
-            keys(&["state/*", "formation", "stop", "pose_in/*"]),
+            keys(&["state/*", "digest/*", "relay/stop/*", "formation", "stop", "pose_in/*"]),
         );
         rule(
             "robot-formation",
@@ -151,7 +151,7 @@ impl AccessPolicy {
             "observer-subscribe",
             "ingress",
             &["declare_subscriber"],
-            keys(&["state/*"]),
+            keys(&["state/*", "digest/*", "relay/stop/*", "formation", "stop"]),
         );
         rule(
             "observer-alive",
@@ -173,7 +173,11 @@ impl AccessPolicy {
                 &format!("own-state-{id}"),
                 "ingress",
                 &["put"],
-                keys(&[&format!("state/{id}")]),
+                keys(&[
+                    &format!("state/{id}"),
+                    &format!("digest/{id}"),
+                    &format!("relay/stop/{id}"),
+                ]),
             );
             rule(
                 &format!("own-token-{id}"),

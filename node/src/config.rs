@@ -100,6 +100,8 @@ pub struct MeshOverrides {
     pub connect: Vec<String>,
     /// `--no-multicast`: multicast scouting off whatever the file says.
     pub no_multicast: bool,
+    /// `--no-gossip`: gossip autoconnect off whatever the file says.
+    pub no_gossip: bool,
     /// `--tls-ca`, `--tls-cert`, `--tls-key`: replace `[mesh.tls]`.
     pub tls: Option<TlsIdentity>,
 }
@@ -315,7 +317,7 @@ impl RobotConfig {
             listen: self.mesh.listen.iter().chain(&cli.listen).cloned().collect(),
             connect: self.mesh.connect.iter().chain(&cli.connect).cloned().collect(),
             multicast_scouting: self.mesh.multicast_scouting && !cli.no_multicast,
-            gossip_autoconnect: self.mesh.gossip_autoconnect,
+            gossip_autoconnect: self.mesh.gossip_autoconnect && !cli.no_gossip,
             lease_ms: self.mesh.lease_ms,
             tls,
             access,
@@ -446,11 +448,12 @@ mod tests {
         let c = RobotConfig::default();
         let cli = MeshOverrides {
             no_multicast: true,
+            no_gossip: true,
             listen: vec!["tcp/127.0.0.1:7447".into()],
             ..MeshOverrides::default()
         };
         let m = c.mesh_settings(fleet, id, &cli).unwrap();
-        assert!(!m.multicast_scouting);
+        assert!(!m.multicast_scouting && !m.gossip_autoconnect);
         assert_eq!(m.listen, ["tcp/127.0.0.1:7447"]);
     }
 

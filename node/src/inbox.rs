@@ -1,9 +1,16 @@
-//! The receiving side of the wire: decode, check the sequence number, and count every
-//! rejection per sender and reason (the counters `mesh-node` logs and `list` shows).
+//! The receiving side of the wire: decode, check the session and sequence number, and
+//! count every rejection per sender and reason (the counters `mesh-node` logs and `list`
+//! shows).
+//!
+//! A state is in order when its session epoch is above the last one heard from that
+//! sender (the robot restarted: its sequence numbers start again), or equal to it with
+//! a higher sequence number. So a robot restarted while its old session is still
+//! within its lease, or frozen rather than gone, is heard at once, and an old state
+//! replayed is still refused.
 
 use crate::controller::Formation;
 use crate::id::RobotId;
-use crate::wire::{self, PoseInMsg, Reject, RejectReason, StateMsg, StopMsg};
+use crate::wire::{self, DigestMsg, PoseInMsg, Reject, RejectReason, StateMsg, StopMsg};
 use std::collections::BTreeMap;
 
 /// At most this many distinct senders get their own counters; the rest share one.
@@ -19,7 +26,7 @@ pub type Counts = [u64; RejectReason::ALL.len()];
 /// Decoder state for one node.
 #[derive(Debug, Default, Clone)]
 pub struct Inbox {
-    last_seq: BTreeMap<RobotId, u64>,
+    last_seq: BTreeMap<RobotId, (u64, u64)>,
     rejects: BTreeMap<String, Counts>,
     last_logged_s: BTreeMap<String, f64>,
 }
@@ -63,16 +70,28 @@ impl Inbox {
     /// Decodes a state published on the key whose id segment is `key_id`, at `now_s`.
     pub fn state(&mut self, key_id: &str, bytes: &[u8], now_s: f64) -> Result<StateMsg, Rejected> {
         let m = wire::decode_state(bytes, key_id).map_err(|r| self.count(key_id, r, now_s))?;
+        self.in_order(m, now_s)
+    }
+
+    /// Checks the order of a state already decoded (a simulator passing typed
+    /// messages): its session and sequence number against the sender's last.
+    pub fn in_order(&mut self, m: StateMsg, now_s: f64) -> Result<StateMsg, Rejected> {
+        let now = (m.session.unwrap_or(0), m.seq);
         if let Some(&last) = self.last_seq.get(&m.id)
-            && m.seq <= last
+            && now <= last
         {
+            let detail = if now.0 < last.0 {
+                format!("session {} after {}", now.0, last.0)
+            } else {
+                format!("seq {} after {}", m.seq, last.1)
+            };
             let reject = Reject {
                 reason: RejectReason::Replay,
-                detail: format!("seq {} after {last}", m.seq),
+                detail,
             };
-            return Err(self.count(key_id, reject, now_s));
+            return Err(self.count(m.id.as_str(), reject, now_s));
         }
-        self.last_seq.insert(m.id, m.seq);
+        self.last_seq.insert(m.id, now);
         Ok(m)
     }
 
@@ -92,6 +111,11 @@ impl Inbox {
         wire::decode_stop(bytes).map_err(|r| self.count(sender, r, now_s))
     }
 
+    /// Decodes a digest published on the key whose id segment is `key_id`.
+    pub fn digest(&mut self, key_id: &str, bytes: &[u8], now_s: f64) -> Result<DigestMsg, Rejected> {
+        wire::decode_digest(bytes, key_id).map_err(|r| self.count(key_id, r, now_s))
+    }
+
     /// Decodes an external pose from `sender`.
     pub fn pose_in(&mut self, sender: &str, bytes: &[u8], now_s: f64) -> Result<PoseInMsg, Rejected> {
         wire::decode_pose_in(bytes).map_err(|r| self.count(sender, r, now_s))
@@ -100,6 +124,22 @@ impl Inbox {
     /// Rejection counts per sender.
     pub fn rejects(&self) -> &BTreeMap<String, Counts> {
         &self.rejects
+    }
+
+    /// Rejections by reason, over all senders.
+    pub fn rejected_by_reason(&self) -> Counts {
+        let mut by_reason: Counts = Default::default();
+        for counts in self.rejects.values() {
+            for (total, n) in by_reason.iter_mut().zip(counts) {
+                *total += n;
+            }
+        }
+        by_reason
+    }
+
+    /// Rejections over all senders and reasons.
+    pub fn rejected(&self) -> u64 {
+        self.rejects.values().flat_map(|c| c.iter()).sum()
     }
 
     /// Rejections counted for `reason`, over all senders.
@@ -130,7 +170,30 @@ mod tests {
             heading_reference: None,
             extent: None,
             formation_reference_m: None,
+            session: None,
+            halt: None,
+            dropped: None,
         })
+    }
+
+    fn state_of(session: u64, seq: u64) -> Vec<u8> {
+        let mut m = wire::decode_state(&state(seq), "r1").unwrap();
+        m.session = Some(session);
+        encode_state(&m)
+    }
+
+    #[test]
+    fn a_new_session_is_heard_at_once_and_an_old_one_is_refused() {
+        let mut inbox = Inbox::new();
+        assert!(inbox.state("r1", &state_of(100, 4000), 0.0).is_ok());
+        assert!(
+            inbox.state("r1", &state_of(200, 1), 0.1).is_ok(),
+            "restarted: seq 1 of a newer session"
+        );
+        let r = inbox.state("r1", &state_of(100, 4001), 0.2).unwrap_err();
+        assert_eq!(r.reject.reason, RejectReason::Replay);
+        assert_eq!(r.reject.detail, "session 100 after 200");
+        assert!(inbox.state("r1", &state_of(200, 2), 0.3).is_ok());
     }
 
     #[test]

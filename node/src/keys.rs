@@ -51,6 +51,26 @@ impl Fleet {
         format!("mesh/{self}/stop")
     }
 
+    /// `mesh/<fleet>/relay/stop/<id>`: the stops and resumes robot `<id>` passes on.
+    pub fn relay_stop(&self, id: &RobotId) -> String {
+        format!("mesh/{self}/relay/stop/{id}")
+    }
+
+    /// `mesh/<fleet>/relay/stop/*`: every robot's relayed stops and resumes.
+    pub fn relay_stop_all(&self) -> String {
+        format!("mesh/{self}/relay/stop/*")
+    }
+
+    /// `mesh/<fleet>/digest/<id>`: robot `<id>`'s digest of the fleet.
+    pub fn digest(&self, id: &RobotId) -> String {
+        format!("mesh/{self}/digest/{id}")
+    }
+
+    /// `mesh/<fleet>/digest/*`: every robot's digest.
+    pub fn digest_all(&self) -> String {
+        format!("mesh/{self}/digest/*")
+    }
+
     /// `mesh/<fleet>/pose_in/<id>`: an external pose for a robot.
     pub fn pose_in(&self, id: &RobotId) -> String {
         format!("mesh/{self}/pose_in/{id}")
@@ -95,6 +115,8 @@ mod tests {
         assert_eq!(f.formation(), "mesh/lab/formation");
         assert_eq!(f.stop(), "mesh/lab/stop");
         assert_eq!(f.pose_in(&r), "mesh/lab/pose_in/r3");
+        assert_eq!(f.relay_stop(&r), "mesh/lab/relay/stop/r3");
+        assert_eq!(f.id_in("relay/stop", &f.relay_stop(&r)), Some("r3"));
         assert_eq!(f.id_in("state", "mesh/lab/state/r3"), Some("r3"));
         assert_eq!(f.id_in("state", "mesh/lab2/state/r3"), None);
         assert_eq!(f.id_in("state", "mesh/lab/alive/r3"), None);

@@ -16,7 +16,9 @@ pub mod base;
 pub mod clock;
 pub mod config;
 pub mod controller;
+pub mod core;
 pub mod create_base;
+pub mod digest;
 pub mod fleet;
 pub mod id;
 pub mod inbox;
@@ -24,10 +26,12 @@ pub mod keys;
 pub mod mesh;
 pub mod metrics;
 pub mod neighbours;
+pub mod operator;
 pub mod process;
 pub mod runtime;
 pub mod spatial;
 pub mod tls;
+pub mod watch;
 pub mod wire;
 
 /// The control law, from its own crate ([`mesh_law`]), so a robot bridge can use its

@@ -13,6 +13,7 @@ use mesh_node::controller::Formation;
 use mesh_node::create_base::CreateBase;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
+use mesh_node::operator::{FleetWatch, Row};
 use mesh_node::process::{init_logging, shutdown_signal};
 use mesh_node::runtime::{Node, NodeOptions};
 use mesh_node::tls::TlsArgs;
@@ -50,6 +51,10 @@ struct MeshArgs {
     /// Turn multicast scouting off (then only --connect and gossip find peers).
     #[arg(long)]
     no_multicast: bool,
+    /// Turn gossip autoconnect off: with --no-multicast the session links exactly to
+    /// the --connect endpoints (and whoever connects to it), as on a chain of radios.
+    #[arg(long)]
+    no_gossip: bool,
     // For `run`, the --tls-* flags replace [mesh.tls].
     #[command(flatten)]
     tls: TlsArgs,
@@ -100,7 +105,8 @@ enum Cmd {
         file: PathBuf,
         #[command(flatten)]
         mesh: MeshArgs,
-        /// Keep publishing for this long, s, so robots that connect meanwhile get it.
+        /// Keep publishing for this long, s, so robots that connect meanwhile get it;
+        /// then print how many robots hold it.
         #[arg(long, default_value_t = 2.0)]
         for_s: f64,
     },
@@ -111,7 +117,7 @@ enum Cmd {
         /// Why, for the robots' logs.
         #[arg(long, default_value = "operator")]
         reason: String,
-        /// Keep publishing for this long, s.
+        /// Keep publishing for this long, s; then print how many robots hold it.
         #[arg(long, default_value_t = 2.0)]
         for_s: f64,
     },
@@ -119,17 +125,22 @@ enum Cmd {
     Resume {
         #[command(flatten)]
         mesh: MeshArgs,
-        /// Keep publishing for this long, s.
+        /// Keep publishing for this long, s; then print how many robots hold it.
         #[arg(long, default_value_t = 2.0)]
         for_s: f64,
     },
-    /// List the live robots of the fleet: mode, neighbours, formation, rejections, bump.
+    /// List every robot of the connected fleet, heard directly or through the digests
+    /// robots relay: hop distance, age of the information, mode, neighbours, formation,
+    /// stop, drops and rejections, pose.
     List {
         #[command(flatten)]
         mesh: MeshArgs,
         /// Listen for this long before printing, s.
         #[arg(long, default_value_t = 2.0)]
         wait_s: f64,
+        /// Print JSON (an array of robots) instead of a table.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -164,6 +175,7 @@ fn operator_settings(mesh: &MeshArgs) -> anyhow::Result<MeshSettings> {
         listen: mesh.listen.clone(),
         connect: mesh.connect.clone(),
         multicast_scouting: !mesh.no_multicast,
+        gossip_autoconnect: !mesh.no_gossip,
         tls,
         ..MeshSettings::robot()
     })
@@ -204,6 +216,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
         listen: mesh.listen.clone(),
         connect: mesh.connect.clone(),
         no_multicast: mesh.no_multicast,
+        no_gossip: mesh.no_gossip,
         tls: mesh.tls.identity(),
     };
     let settings = cfg.mesh_settings(fleet, id, &overrides)?;
@@ -256,10 +269,25 @@ async fn run_on<B: Base + 'static>(
     Ok(())
 }
 
-async fn publish_for(mesh: &MeshArgs, key: String, bytes: Vec<u8>, for_s: f64) -> anyhow::Result<()> {
+/// What an operator command is acknowledged by: the robots that hold it.
+type Holds = fn(&Row, u64) -> bool;
+
+/// Puts `bytes` on `key` every 200 ms for `for_s`, watching the fleet meanwhile, and
+/// reports how many robots hold `mark` (the revision or epoch sent) by the end.
+async fn publish_for(
+    mesh: &MeshArgs,
+    key: String,
+    bytes: Vec<u8>,
+    for_s: f64,
+    mark: u64,
+    holds: Holds,
+) -> anyhow::Result<()> {
     anyhow::ensure!(for_s.is_finite() && for_s >= 0.0, "--for-s must be >= 0, got {for_s}");
+    let fleet = fleet(mesh, None)?;
     let session = mesh::open(&operator_settings(mesh)?).await?;
-    let deadline = Instant::now() + Duration::from_secs_f64(for_s);
+    let watch = FleetWatch::start(&session, fleet).await?;
+    let sent = Instant::now();
+    let deadline = sent + Duration::from_secs_f64(for_s);
     loop {
         session
             .put(&key, bytes.clone())
@@ -270,8 +298,18 @@ async fn publish_for(mesh: &MeshArgs, key: String, bytes: Vec<u8>, for_s: f64) -
         }
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
+    let (acked, known) = watch.acknowledged(sent, |r| holds(r, mark));
+    println!("acknowledged by {acked} of {known} robots known");
     session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
     Ok(())
+}
+
+/// Milliseconds since the Unix epoch: the default formation revision and the stop
+/// epoch, so a later command from any operator with a sane clock is newer.
+fn unix_ms() -> anyhow::Result<u64> {
+    Ok(std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)?
+        .as_millis() as u64)
 }
 
 fn load_formation(file: &PathBuf) -> anyhow::Result<Formation> {
@@ -279,9 +317,7 @@ fn load_formation(file: &PathBuf) -> anyhow::Result<Formation> {
     let f: FormationFile = toml::from_str(&text).with_context(|| format!("{}", file.display()))?;
     let rev = match f.rev {
         Some(rev) => rev,
-        None => std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)?
-            .as_millis() as u64,
+        None => unix_ms()?,
     };
     let mut offsets_m = BTreeMap::new();
     for (name, [x, y]) in f.offsets_m {
@@ -301,84 +337,43 @@ fn load_formation(file: &PathBuf) -> anyhow::Result<Formation> {
     })
 }
 
-#[derive(Default)]
-struct Seen {
-    alive: bool,
-    state: Option<wire::StateMsg>,
-}
-
-async fn list(mesh: &MeshArgs, wait_s: f64) -> anyhow::Result<()> {
+async fn list(mesh: &MeshArgs, wait_s: f64, json: bool) -> anyhow::Result<()> {
     anyhow::ensure!(
         wait_s.is_finite() && wait_s > 0.0,
         "--wait-s must be positive, got {wait_s}"
     );
     let fleet = fleet(mesh, None)?;
     let session = mesh::open(&operator_settings(mesh)?).await?;
-    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel();
-    let tx2 = tx.clone();
-    let f = fleet;
-    let _states = session
-        .declare_subscriber(fleet.state_all())
-        .callback(move |s| {
-            if let Some(id) = f.id_in("state", s.key_expr().as_str()) {
-                let _ = tx.send((id.to_owned(), Some(s.payload().to_bytes().into_owned())));
-            }
-        })
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    let _alive = session
-        .liveliness()
-        .declare_subscriber(fleet.alive_all())
-        .history(true)
-        .callback(move |s| {
-            if let Some(id) = f.id_in("alive", s.key_expr().as_str())
-                && s.kind() == zenoh::sample::SampleKind::Put
-            {
-                let _ = tx2.send((id.to_owned(), None));
-            }
-        })
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let watch = FleetWatch::start(&session, fleet).await?;
     tokio::time::sleep(Duration::from_secs_f64(wait_s)).await;
-    let mut seen: BTreeMap<String, Seen> = BTreeMap::new();
-    let mut inbox = mesh_node::inbox::Inbox::new();
-    while let Ok((id, bytes)) = rx.try_recv() {
-        let entry = seen.entry(id.clone()).or_default();
-        match bytes {
-            None => entry.alive = true,
-            Some(b) => {
-                if let Ok(m) = inbox.state(&id, &b, 0.0) {
-                    entry.state = Some(m);
-                }
-            }
-        }
-    }
+    let rows = watch.rows();
     session.close().await.map_err(|e| anyhow::anyhow!("{e}"))?;
-    println!(
-        "{:<12} {:<6} {:<10} {:>10} {:>6} {:>9} {:>7}  pose (x m, y m, heading deg)",
-        "robot", "alive", "mode", "neighbours", "rev", "rejected", "bump_s"
-    );
-    for (id, s) in &seen {
-        match &s.state {
-            Some(m) => println!(
-                "{:<12} {:<6} {:<10} {:>10} {:>6} {:>9} {:>7}  ({:.2}, {:.2}, {:.1})",
-                id,
-                if s.alive { "yes" } else { "no" },
-                m.mode.as_str(),
-                m.neighbours.map_or("-".to_owned(), |n| n.to_string()),
-                m.rev,
-                m.rejected.map_or("-".to_owned(), |n| n.to_string()),
-                m.bump_s.map_or("-".to_owned(), |b| format!("{b:.1}")),
-                m.pose.position_m.x,
-                m.pose.position_m.y,
-                m.pose.heading_rad.to_degrees()
-            ),
-            None => println!("{:<12} {:<6} (no state heard)", id, if s.alive { "yes" } else { "no" }),
-        }
+    if json {
+        println!("{}", serde_json::to_string_pretty(&rows)?);
+        return Ok(());
     }
-    let bad = inbox.rejects().values().flat_map(|c| c.iter()).sum::<u64>();
-    if bad > 0 {
-        println!("({bad} state messages could not be decoded)");
+    println!(
+        "{:<12} {:<5} {:>4} {:>6} {:<10} {:>10} {:>14} {:<7} {:>7} {:>8} {:>7}  pose (x m, y m, heading deg)",
+        "robot", "alive", "hops", "age_s", "mode", "neighbours", "rev", "stopped", "dropped", "rejected", "bump_s"
+    );
+    for r in &rows {
+        println!(
+            "{:<12} {:<5} {:>4} {:>6.1} {:<10} {:>10} {:>14} {:<7} {:>7} {:>8} {:>7}  ({:.2}, {:.2}, {:.1})",
+            r.id,
+            if r.alive { "yes" } else { "no" },
+            r.hops,
+            r.age_s,
+            r.mode,
+            r.neighbours,
+            r.rev,
+            if r.stopped { "yes" } else { "no" },
+            r.dropped,
+            r.rejected.map_or("-".to_owned(), |n| n.to_string()),
+            r.bump_s.map_or("-".to_owned(), |b| format!("{b:.1}")),
+            r.x_m,
+            r.y_m,
+            r.heading_deg
+        );
     }
     Ok(())
 }
@@ -413,26 +408,33 @@ async fn main() -> anyhow::Result<()> {
             let fleet = fleet(&mesh, None)?;
             let f = load_formation(&file)?;
             println!("formation rev {} to fleet {fleet}", f.rev);
-            publish_for(&mesh, fleet.formation(), wire::encode_formation(&f), for_s).await
+            let bytes = wire::encode_formation(&f);
+            publish_for(&mesh, fleet.formation(), bytes, for_s, f.rev, |r, rev| r.rev >= rev).await
         }
         Cmd::Stop { mesh, reason, for_s } => {
             let fleet = fleet(&mesh, None)?;
-            publish_for(
-                &mesh,
-                fleet.stop(),
-                wire::encode_stop(&StopMsg { stop: true, reason }),
-                for_s,
-            )
-            .await
+            let epoch = unix_ms()?;
+            let msg = StopMsg {
+                stop: true,
+                reason,
+                epoch: Some(epoch),
+            };
+            println!("stop epoch {epoch} to fleet {fleet}");
+            let holds: Holds = |r, epoch| r.stop_epoch >= epoch && r.stopped;
+            publish_for(&mesh, fleet.stop(), wire::encode_stop(&msg), for_s, epoch, holds).await
         }
         Cmd::Resume { mesh, for_s } => {
             let fleet = fleet(&mesh, None)?;
+            let epoch = unix_ms()?;
             let msg = StopMsg {
                 stop: false,
                 reason: "operator".into(),
+                epoch: Some(epoch),
             };
-            publish_for(&mesh, fleet.stop(), wire::encode_stop(&msg), for_s).await
+            println!("resume epoch {epoch} to fleet {fleet}");
+            let holds: Holds = |r, epoch| r.stop_epoch >= epoch && !r.stopped;
+            publish_for(&mesh, fleet.stop(), wire::encode_stop(&msg), for_s, epoch, holds).await
         }
-        Cmd::List { mesh, wait_s } => list(&mesh, wait_s).await,
+        Cmd::List { mesh, wait_s, json } => list(&mesh, wait_s, json).await,
     }
 }

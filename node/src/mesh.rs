@@ -1,7 +1,9 @@
 //! The zenoh side of a node: one peer-mode session, the robot's liveliness token, its
-//! state publisher, and subscribers for everything else of its fleet. Incoming samples
-//! are turned into [`Incoming`] events on a bounded channel; the node runtime decodes
-//! them (so nothing here interprets payloads), and a full channel drops and counts.
+//! state and relay publishers, and subscribers for everything else of its fleet.
+//! Incoming samples are turned into [`Incoming`] events on two bounded channels
+//! ([`Inbound`]): commands and liveliness on one, states and external poses on the
+//! other, so a flood of states never delays or drops a stop. The node core decodes them
+//! (nothing here interprets payloads); a full channel drops and counts.
 //!
 //! Zenoh peers in 1.10 do not relay for each other: a robot hears exactly the peers it
 //! has a direct session with, which is what "reachable" means here.
@@ -25,8 +27,12 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::sample::{Locality, SampleKind};
 
-/// How many incoming events may wait for the node before new ones are dropped.
+/// How many states and external poses may wait for the node before new ones are
+/// dropped.
 pub const INCOMING_CAPACITY: usize = 4096;
+/// How many commands (formations, stops, relayed stops) and liveliness changes may wait
+/// for the node before new ones are dropped.
+pub const CONTROL_CAPACITY: usize = 1024;
 
 /// Errors of the zenoh layer.
 #[derive(Debug, thiserror::Error)]
@@ -206,8 +212,22 @@ pub enum Incoming {
         /// Payload.
         bytes: Vec<u8>,
     },
-    /// A stop or resume sample.
+    /// A stop or resume sample from an operator.
     Stop {
+        /// Payload.
+        bytes: Vec<u8>,
+    },
+    /// A stop or resume a robot passed on, on `mesh/<fleet>/relay/stop/<key_id>`.
+    RelayStop {
+        /// The key's last segment.
+        key_id: String,
+        /// Payload.
+        bytes: Vec<u8>,
+    },
+    /// A digest on `mesh/<fleet>/digest/<key_id>`.
+    Digest {
+        /// The key's last segment.
+        key_id: String,
         /// Payload.
         bytes: Vec<u8>,
     },
@@ -221,43 +241,66 @@ pub enum Incoming {
 /// Wraps a sample's payload into the event of its key.
 type PayloadEvent = fn(Vec<u8>) -> Incoming;
 
+/// The two queues a node reads: commands first, then data.
+pub struct Inbound {
+    /// Formations, stops, relayed stops, liveliness.
+    pub control: mpsc::Receiver<Incoming>,
+    /// States and external poses.
+    pub data: mpsc::Receiver<Incoming>,
+}
+
+/// One bounded queue that drops and counts when full.
+#[derive(Clone)]
+struct Queue {
+    tx: mpsc::Sender<Incoming>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl Queue {
+    fn new(capacity: usize) -> (Self, mpsc::Receiver<Incoming>) {
+        let (tx, rx) = mpsc::channel(capacity);
+        (
+            Self {
+                tx,
+                dropped: Arc::new(AtomicU64::new(0)),
+            },
+            rx,
+        )
+    }
+
+    fn send(&self, event: Incoming) {
+        if self.tx.try_send(event).is_err() {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
 /// A robot's presence on the mesh: keep it alive as long as the robot is.
 pub struct MeshLink {
     session: zenoh::Session,
     fleet: Fleet,
     id: RobotId,
     state: zenoh::pubsub::Publisher<'static>,
+    relay_stop: zenoh::pubsub::Publisher<'static>,
+    digest: zenoh::pubsub::Publisher<'static>,
     formation_reply: Arc<Mutex<Option<Vec<u8>>>>,
-    dropped: Arc<AtomicU64>,
-    events: mpsc::Sender<Incoming>,
+    control: Queue,
+    data: Queue,
     _token: zenoh::liveliness::LivelinessToken,
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     _queryable: zenoh::query::Queryable<()>,
 }
 
 impl MeshLink {
-    /// Joins `fleet` as robot `id` on `session`: declares the token, the state
-    /// publisher, the subscribers and the formation queryable. Events arrive on the
-    /// returned receiver.
-    pub async fn join(
-        session: zenoh::Session,
-        fleet: Fleet,
-        id: RobotId,
-    ) -> Result<(Self, mpsc::Receiver<Incoming>), MeshError> {
-        let (tx, rx) = mpsc::channel(INCOMING_CAPACITY);
-        let dropped = Arc::new(AtomicU64::new(0));
-        let sender = |tx: &mpsc::Sender<Incoming>| {
-            let tx = tx.clone();
-            let dropped = dropped.clone();
-            move |event: Incoming| {
-                if tx.try_send(event).is_err() {
-                    dropped.fetch_add(1, Ordering::Relaxed);
-                }
-            }
-        };
+    /// Joins `fleet` as robot `id` on `session`: declares the token, the state and
+    /// relay publishers, the subscribers and the formation queryable. Events arrive on
+    /// the returned queues.
+    pub async fn join(session: zenoh::Session, fleet: Fleet, id: RobotId) -> Result<(Self, Inbound), MeshError> {
+        let (control, control_rx) = Queue::new(CONTROL_CAPACITY);
+        let (data, data_rx) = Queue::new(INCOMING_CAPACITY);
         let mut subscribers = Vec::new();
 
-        let send = sender(&tx);
+        let send = data.clone();
         let f = fleet;
         subscribers.push(
             session
@@ -265,7 +308,7 @@ impl MeshLink {
                 .allowed_origin(Locality::Remote)
                 .callback(move |sample| {
                     if let Some(key_id) = f.id_in("state", sample.key_expr().as_str()) {
-                        send(Incoming::State {
+                        send.send(Incoming::State {
                             key_id: key_id.to_owned(),
                             bytes: sample.payload().to_bytes().into_owned(),
                         });
@@ -274,22 +317,56 @@ impl MeshLink {
                 .await
                 .map_err(zerr)?,
         );
-        let payloads: [(String, PayloadEvent); 3] = [
-            (fleet.formation(), |bytes| Incoming::Formation { bytes }),
-            (fleet.stop(), |bytes| Incoming::Stop { bytes }),
-            (fleet.pose_in(&id), |bytes| Incoming::PoseIn { bytes }),
+        let send = data.clone();
+        let f = fleet;
+        subscribers.push(
+            session
+                .declare_subscriber(fleet.digest_all())
+                .allowed_origin(Locality::Remote)
+                .callback(move |sample| {
+                    if let Some(key_id) = f.id_in("digest", sample.key_expr().as_str()) {
+                        send.send(Incoming::Digest {
+                            key_id: key_id.to_owned(),
+                            bytes: sample.payload().to_bytes().into_owned(),
+                        });
+                    }
+                })
+                .await
+                .map_err(zerr)?,
+        );
+        let send = control.clone();
+        let f = fleet;
+        subscribers.push(
+            session
+                .declare_subscriber(fleet.relay_stop_all())
+                .allowed_origin(Locality::Remote)
+                .callback(move |sample| {
+                    if let Some(key_id) = f.id_in("relay/stop", sample.key_expr().as_str()) {
+                        send.send(Incoming::RelayStop {
+                            key_id: key_id.to_owned(),
+                            bytes: sample.payload().to_bytes().into_owned(),
+                        });
+                    }
+                })
+                .await
+                .map_err(zerr)?,
+        );
+        let payloads: [(String, PayloadEvent, &Queue); 3] = [
+            (fleet.formation(), |bytes| Incoming::Formation { bytes }, &control),
+            (fleet.stop(), |bytes| Incoming::Stop { bytes }, &control),
+            (fleet.pose_in(&id), |bytes| Incoming::PoseIn { bytes }, &data),
         ];
-        for (key, event) in payloads {
-            let send = sender(&tx);
+        for (key, event, queue) in payloads {
+            let send = queue.clone();
             subscribers.push(
                 session
                     .declare_subscriber(key)
-                    .callback(move |sample| send(event(sample.payload().to_bytes().into_owned())))
+                    .callback(move |sample| send.send(event(sample.payload().to_bytes().into_owned())))
                     .await
                     .map_err(zerr)?,
             );
         }
-        let send = sender(&tx);
+        let send = control.clone();
         let f = fleet;
         subscribers.push(
             session
@@ -299,7 +376,7 @@ impl MeshLink {
                 .callback(move |sample| {
                     if let Some(key_id) = f.id_in("alive", sample.key_expr().as_str()) {
                         let present = sample.kind() == SampleKind::Put;
-                        send(Incoming::Alive {
+                        send.send(Incoming::Alive {
                             key_id: key_id.to_owned(),
                             present,
                         });
@@ -333,6 +410,20 @@ impl MeshLink {
             .express(true)
             .await
             .map_err(zerr)?;
+        // A relayed stop is never dropped for congestion: it waits its turn.
+        let relay_stop = session
+            .declare_publisher(fleet.relay_stop(&id))
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::RealTime)
+            .express(true)
+            .await
+            .map_err(zerr)?;
+        let digest = session
+            .declare_publisher(fleet.digest(&id))
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::DataLow)
+            .await
+            .map_err(zerr)?;
         let token = session
             .liveliness()
             .declare_token(fleet.alive(&id))
@@ -344,20 +435,35 @@ impl MeshLink {
                 fleet,
                 id,
                 state,
+                relay_stop,
+                digest,
                 formation_reply,
-                dropped,
-                events: tx,
+                control,
+                data,
                 _token: token,
                 _subscribers: subscribers,
                 _queryable: queryable,
             },
-            rx,
+            Inbound {
+                control: control_rx,
+                data: data_rx,
+            },
         ))
     }
 
     /// Publishes this robot's encoded state (dropped, never queued, under congestion).
     pub async fn publish_state(&self, bytes: Vec<u8>) -> Result<(), MeshError> {
         self.state.put(bytes).await.map_err(zerr)
+    }
+
+    /// Passes an encoded stop or resume on to the neighbours.
+    pub async fn publish_relay_stop(&self, bytes: Vec<u8>) -> Result<(), MeshError> {
+        self.relay_stop.put(bytes).await.map_err(zerr)
+    }
+
+    /// Publishes this robot's encoded digest (dropped under congestion).
+    pub async fn publish_digest(&self, bytes: Vec<u8>) -> Result<(), MeshError> {
+        self.digest.put(bytes).await.map_err(zerr)
     }
 
     /// Sets what this robot answers to formation queries.
@@ -368,12 +474,12 @@ impl MeshLink {
     /// Asks every reachable peer, in the background, for the formation it holds; the
     /// replies arrive as [`Incoming::Formation`] events within `timeout`.
     pub fn spawn_formation_query(&self, timeout: Duration) {
-        let (session, fleet, events) = (self.session.clone(), self.fleet, self.events.clone());
+        let (session, fleet, events) = (self.session.clone(), self.fleet, self.control.clone());
         tokio::spawn(async move {
             match query_formation(&session, &fleet, timeout).await {
                 Ok(replies) => {
                     for bytes in replies {
-                        let _ = events.try_send(Incoming::Formation { bytes });
+                        events.send(Incoming::Formation { bytes });
                     }
                 }
                 Err(e) => tracing::debug!("formation query failed: {e}"),
@@ -381,9 +487,14 @@ impl MeshLink {
         });
     }
 
-    /// Events dropped because the node fell behind.
-    pub fn dropped_events(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
+    /// States and external poses dropped because the node fell behind.
+    pub fn dropped_data(&self) -> u64 {
+        self.data.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Commands and liveliness changes dropped because the node fell behind.
+    pub fn dropped_control(&self) -> u64 {
+        self.control.dropped.load(Ordering::Relaxed)
     }
 
     /// This robot's id.

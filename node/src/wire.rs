@@ -143,15 +143,76 @@ pub struct StateMsg {
     /// the frame of virtual positions (optional on the wire; sent while the robot
     /// regulates to the formation; `mesh_node::control::formation_reference`).
     pub formation_reference_m: Option<Vector2<f64>>,
+    /// The sender's session epoch: a robot restarted takes a higher one, so its new
+    /// states are not replays of the old session's (optional on the wire; absent
+    /// counts as 0).
+    pub session: Option<u64>,
+    /// The newest stop or resume the robot holds (optional on the wire): a robot that
+    /// hears a newer one from a neighbour takes it and passes it on.
+    pub halt: Option<Halt>,
+    /// States this robot's receive queue dropped so far (optional on the wire).
+    pub dropped: Option<u64>,
 }
 
-/// Stop all robots, or resume, as published on `mesh/<fleet>/stop`.
+/// A stop or resume with its epoch, as a robot holds and announces it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Halt {
+    /// The epoch the operator gave it: a higher one replaces a lower one.
+    pub epoch: u64,
+    /// True: stopped; false: running.
+    pub stopped: bool,
+}
+
+/// Stop all robots, or resume, as published on `mesh/<fleet>/stop` by an operator and
+/// passed on robot to robot on `mesh/<fleet>/relay/stop/<id>`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StopMsg {
     /// True: stop; false: resume.
     pub stop: bool,
     /// Why (free text, for logs).
     pub reason: String,
+    /// Its epoch (optional on the wire): a higher one replaces a lower one, and only a
+    /// message with an epoch travels beyond the robots that hear the operator.
+    pub epoch: Option<u64>,
+}
+
+/// Most robots one digest may carry.
+pub const MAX_DIGEST_ROBOTS: usize = 64;
+
+/// What a robot knows of another robot of its fleet, as a digest carries it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DigestEntry {
+    /// The robot.
+    pub id: RobotId,
+    /// Radio hops from the digest's sender (0: the sender itself).
+    pub hops: u32,
+    /// How old the information is at the sender, s.
+    pub age_s: f64,
+    /// Pose, world frame.
+    pub pose: Pose,
+    /// Mode.
+    pub mode: Mode,
+    /// Formation revision held.
+    pub rev: u64,
+    /// Stop or resume held.
+    pub halt: Halt,
+    /// Neighbours it used.
+    pub neighbours: u32,
+    /// States its receive queue dropped.
+    pub dropped: u64,
+}
+
+/// A robot's digest of its fleet, as published on `mesh/<fleet>/digest/<id>`: itself
+/// and a rotating share of the robots it knows of, so robots, `mesh-node list` and
+/// `mesh-viz` see robots they cannot hear.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DigestMsg {
+    /// Sender id (must match the key).
+    pub id: RobotId,
+    /// Sender's clock, s.
+    pub t_s: f64,
+    /// The robots, the sender first.
+    pub robots: Vec<DigestEntry>,
 }
 
 /// An external pose for one robot, as published on `mesh/<fleet>/pose_in/<id>`.
@@ -185,6 +246,12 @@ struct StateWire<'a> {
     ext: Option<[(f64, u32, u32); 4]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     fref: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sess: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    halt: Option<(u64, bool)>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    dropped: Option<u64>,
 }
 
 #[derive(Serialize)]
@@ -200,6 +267,18 @@ struct StopWire<'a> {
     v: u64,
     stop: bool,
     reason: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    epoch: Option<u64>,
+}
+
+type DigestEntryWire<'a> = (&'a str, u32, f64, [f64; 3], &'static str, u64, (u64, bool), u32, u64);
+
+#[derive(Serialize)]
+struct DigestWire<'a> {
+    v: u64,
+    id: &'a str,
+    t: f64,
+    robots: Vec<DigestEntryWire<'a>>,
 }
 
 #[derive(Serialize)]
@@ -232,6 +311,9 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         href: m.heading_reference.map(|z| [z.x, z.y]),
         ext: m.extent.map(|e| e.0.map(|x| (x.ahead_m, x.hops, x.origin))),
         fref: m.formation_reference_m.map(|c| [c.x, c.y]),
+        sess: m.session,
+        halt: m.halt.map(|h| (h.epoch, h.stopped)),
+        dropped: m.dropped,
     })
 }
 
@@ -258,6 +340,33 @@ pub fn encode_stop(m: &StopMsg) -> Vec<u8> {
         v: SCHEMA_VERSION,
         stop: m.stop,
         reason: &m.reason,
+        epoch: m.epoch,
+    })
+}
+
+/// Encodes a digest.
+pub fn encode_digest(m: &DigestMsg) -> Vec<u8> {
+    to_cbor(&DigestWire {
+        v: SCHEMA_VERSION,
+        id: m.id.as_str(),
+        t: m.t_s,
+        robots: m
+            .robots
+            .iter()
+            .map(|e| {
+                (
+                    e.id.as_str(),
+                    e.hops,
+                    e.age_s,
+                    [e.pose.position_m.x, e.pose.position_m.y, e.pose.heading_rad],
+                    e.mode.as_str(),
+                    e.rev,
+                    (e.halt.epoch, e.halt.stopped),
+                    e.neighbours,
+                    e.dropped,
+                )
+            })
+            .collect(),
     })
 }
 
@@ -458,6 +567,32 @@ fn extent(fields: &Fields, name: &str) -> Result<Extent, Reject> {
     Ok(out)
 }
 
+/// `halt`: `[epoch, stopped]`.
+fn halt(fields: &Fields, name: &str) -> Result<Halt, Reject> {
+    match fields.get(name)? {
+        Value::Array(items) if items.len() == 2 => {
+            let epoch = match &items[0] {
+                Value::Integer(i) => u64::try_from(*i).ok(),
+                _ => None,
+            };
+            match (epoch, &items[1]) {
+                (Some(epoch), Value::Bool(stopped)) => Ok(Halt {
+                    epoch,
+                    stopped: *stopped,
+                }),
+                _ => Err(reject(
+                    RejectReason::WrongType,
+                    format!("{name:?} is not [epoch, stopped]"),
+                )),
+            }
+        }
+        _ => Err(reject(
+            RejectReason::WrongType,
+            format!("{name:?} is not an array of 2"),
+        )),
+    }
+}
+
 /// A point within the coordinate range.
 fn point(fields: &Fields, name: &str) -> Result<Vector2<f64>, Reject> {
     let [x, y] = fields.numbers::<2>(name)?;
@@ -514,6 +649,9 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         heading_reference: f.optional("href", heading_reference)?,
         extent: f.optional("ext", extent)?,
         formation_reference_m: f.optional("fref", point)?,
+        session: f.optional("sess", Fields::u64)?,
+        halt: f.optional("halt", halt)?,
+        dropped: f.optional("dropped", Fields::u64)?,
     })
 }
 
@@ -560,6 +698,83 @@ pub fn decode_stop(bytes: &[u8]) -> Result<StopMsg, Reject> {
     Ok(StopMsg {
         stop: f.bool("stop")?,
         reason,
+        epoch: f.optional("epoch", Fields::u64)?,
+    })
+}
+
+fn digest_entry(v: &Value) -> Result<DigestEntry, Reject> {
+    const NAME: &str = "robots";
+    let shape = || {
+        reject(
+            RejectReason::WrongType,
+            "a \"robots\" item is not [id, hops, age, pose, mode, rev, halt, neighbours, dropped]",
+        )
+    };
+    let Value::Array(items) = v else { return Err(shape()) };
+    let [id, hops, age, pose, mode_name, rev, halt_value, neighbours, dropped] = items.as_slice() else {
+        return Err(shape());
+    };
+    let Value::Text(id) = id else { return Err(shape()) };
+    let id = RobotId::new(id).map_err(|e| reject(RejectReason::WrongType, format!("{NAME}: {e}")))?;
+    let [x, y, theta] = numbers::<3>(pose, NAME)?;
+    let Value::Text(mode_name) = mode_name else {
+        return Err(shape());
+    };
+    let integer = |v: &Value| match v {
+        Value::Integer(i) => u64::try_from(*i).map_err(|_| shape()),
+        _ => Err(shape()),
+    };
+    let halt = match halt_value {
+        Value::Array(h) => match h.as_slice() {
+            [epoch, Value::Bool(stopped)] => Halt {
+                epoch: integer(epoch)?,
+                stopped: *stopped,
+            },
+            _ => return Err(shape()),
+        },
+        _ => return Err(shape()),
+    };
+    let age_s = number(age, NAME)?;
+    if !(0.0..=MAX_COORDINATE_M).contains(&age_s) {
+        return Err(reject(RejectReason::OutOfRange, format!("{NAME}: age {age_s} s")));
+    }
+    Ok(DigestEntry {
+        id,
+        hops: small_integer(hops, NAME)?,
+        age_s,
+        pose: Pose::new(coordinate(x, NAME)?, coordinate(y, NAME)?, theta),
+        mode: mode(mode_name)?,
+        rev: integer(rev)?,
+        halt,
+        neighbours: small_integer(neighbours, NAME)?,
+        dropped: integer(dropped)?,
+    })
+}
+
+/// Decodes and validates a digest published on the key of robot `key_id`.
+pub fn decode_digest(bytes: &[u8], key_id: &str) -> Result<DigestMsg, Reject> {
+    let f = open(bytes)?;
+    let id_text = f.text("id")?;
+    if id_text != key_id {
+        return Err(reject(
+            RejectReason::IdMismatch,
+            format!("id {id_text:?} published on the key of {key_id:?}"),
+        ));
+    }
+    let id = RobotId::new(id_text).map_err(|e| reject(RejectReason::IdMismatch, e.to_string()))?;
+    let Value::Array(items) = f.get("robots")? else {
+        return Err(reject(RejectReason::WrongType, "\"robots\" is not an array"));
+    };
+    if items.len() > MAX_DIGEST_ROBOTS {
+        return Err(reject(
+            RejectReason::OutOfRange,
+            format!("{} robots in a digest, more than {MAX_DIGEST_ROBOTS}", items.len()),
+        ));
+    }
+    Ok(DigestMsg {
+        id,
+        t_s: f.number("t")?,
+        robots: items.iter().map(digest_entry).collect::<Result<_, _>>()?,
     })
 }
 
@@ -613,6 +828,12 @@ mod tests {
                 },
             ])),
             formation_reference_m: Some(Vector2::new(-3.5, 12.0)),
+            session: Some(1_765_000_000_123_456),
+            halt: Some(Halt {
+                epoch: 42,
+                stopped: true,
+            }),
+            dropped: Some(3),
         }
     }
 
@@ -664,8 +885,11 @@ mod tests {
         let s = StopMsg {
             stop: true,
             reason: "operator".into(),
+            epoch: Some(9),
         };
         assert_eq!(decode_stop(&encode_stop(&s)).unwrap(), s);
+        let legacy = StopMsg { epoch: None, ..s };
+        assert_eq!(decode_stop(&encode_stop(&legacy)).unwrap(), legacy);
         let p = PoseInMsg {
             t_s: 3.0,
             pose: Pose::new(1.0, 2.0, -1.0),
@@ -721,6 +945,110 @@ mod tests {
             ext(Value::Array(vec![Value::Float(0.1)])).unwrap_err().reason,
             RejectReason::WrongType
         );
+    }
+
+    fn digest() -> DigestMsg {
+        let entry = |id: &str, hops| DigestEntry {
+            id: RobotId::new(id).unwrap(),
+            hops,
+            age_s: 0.25 * f64::from(hops),
+            pose: Pose::new(1.0, -2.5, 0.5),
+            mode: Mode::Formation,
+            rev: 1_765_000_000_000,
+            halt: Halt {
+                epoch: 7,
+                stopped: hops == 2,
+            },
+            neighbours: 2,
+            dropped: 0,
+        };
+        DigestMsg {
+            id: RobotId::new("r3").unwrap(),
+            t_s: 4.5,
+            robots: vec![entry("r3", 0), entry("r4", 1), entry("r9", 2)],
+        }
+    }
+
+    #[test]
+    fn a_digest_round_trips_and_is_checked() {
+        let d = digest();
+        let bytes = encode_digest(&d);
+        assert_eq!(decode_digest(&bytes, "r3").unwrap(), d);
+        assert_eq!(
+            decode_digest(&bytes, "r4").unwrap_err().reason,
+            RejectReason::IdMismatch
+        );
+        let int = |i: i128| Value::Integer(i);
+        let small = Value::Array(vec![
+            Value::Text("a".into()),
+            int(1),
+            int(0),
+            Value::Array(vec![int(0), int(0), int(0)]),
+            Value::Text("hold".into()),
+            int(0),
+            Value::Array(vec![int(0), Value::Bool(false)]),
+            int(0),
+            int(0),
+        ]);
+        let many = |n: usize| {
+            map(vec![
+                ("v", int(1)),
+                ("id", Value::Text("r3".into())),
+                ("t", int(0)),
+                ("robots", Value::Array(vec![small.clone(); n])),
+            ])
+        };
+        assert_eq!(
+            decode_digest(&many(MAX_DIGEST_ROBOTS), "r3").unwrap().robots.len(),
+            MAX_DIGEST_ROBOTS
+        );
+        assert_eq!(
+            decode_digest(&many(MAX_DIGEST_ROBOTS + 1), "r3").unwrap_err().reason,
+            RejectReason::OutOfRange
+        );
+        let mut far = d.clone();
+        far.robots[1].pose.position_m.x = 2e6;
+        assert_eq!(
+            decode_digest(&encode_digest(&far), "r3").unwrap_err().reason,
+            RejectReason::OutOfRange
+        );
+        let short = map(vec![
+            ("v", Value::Integer(1)),
+            ("id", Value::Text("r3".into())),
+            ("t", Value::Float(1.0)),
+            (
+                "robots",
+                Value::Array(vec![Value::Array(vec![Value::Text("r4".into())])]),
+            ),
+        ]);
+        assert_eq!(decode_digest(&short, "r3").unwrap_err().reason, RejectReason::WrongType);
+    }
+
+    #[test]
+    fn the_session_and_halt_are_optional_and_checked() {
+        let plain = decode_state(&state_value("", None), "r3").unwrap();
+        assert_eq!((plain.session, plain.halt, plain.dropped), (None, None, None));
+        let halt = |v: Value| decode_state(&state_value("", Some(("halt", v))), "r3");
+        let h = halt(Value::Array(vec![Value::Integer(5), Value::Bool(false)]))
+            .unwrap()
+            .halt;
+        assert_eq!(
+            h,
+            Some(Halt {
+                epoch: 5,
+                stopped: false
+            })
+        );
+        for bad in [
+            Value::Array(vec![Value::Integer(-5), Value::Bool(true)]),
+            Value::Array(vec![Value::Integer(5), Value::Integer(1)]),
+            Value::Array(vec![Value::Integer(5)]),
+            Value::Bool(true),
+        ] {
+            assert_eq!(halt(bad).unwrap_err().reason, RejectReason::WrongType);
+        }
+        let sess = decode_state(&state_value("", Some(("sess", Value::Text("x".into())))), "r3");
+        assert_eq!(sess.unwrap_err().reason, RejectReason::WrongType);
     }
 
     #[test]

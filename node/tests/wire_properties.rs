@@ -16,9 +16,9 @@ use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::inbox::Inbox;
 use mesh_node::wire::{
-    MAX_COORDINATE_M, MAX_HEADING_REFERENCE, MAX_PAYLOAD_BYTES, PoseInMsg, RejectReason, StateMsg, StopMsg,
-    decode_formation, decode_pose_in, decode_state, decode_stop, encode_formation, encode_pose_in, encode_state,
-    encode_stop,
+    Halt, MAX_COORDINATE_M, MAX_HEADING_REFERENCE, MAX_PAYLOAD_BYTES, PoseInMsg, RejectReason, StateMsg, StopMsg,
+    decode_digest, decode_formation, decode_pose_in, decode_state, decode_stop, encode_digest, encode_formation,
+    encode_pose_in, encode_state, encode_stop,
 };
 use proptest::prelude::*;
 use std::f64::consts::PI;
@@ -57,6 +57,21 @@ fn check_every_decoder(bytes: &[u8]) {
     }
     if let Ok(m) = decode_stop(bytes) {
         assert_eq!(decode_stop(&encode_stop(&m)).unwrap(), m);
+    }
+    if let Ok(d) = decode_digest(bytes, "r1") {
+        for e in &d.robots {
+            assert!(e.age_s.is_finite() && e.age_s >= 0.0, "{d:?}");
+            check_pose(&e.pose);
+        }
+        let again = encode_digest(&d);
+        match decode_digest(&again, "r1") {
+            Ok(e) => assert_eq!(e, d),
+            // As for formations: compact numbers re-encoded as 9-byte floats may grow.
+            Err(r) => assert!(
+                r.reason == RejectReason::Oversized && again.len() > MAX_PAYLOAD_BYTES,
+                "{r}"
+            ),
+        }
     }
     if let Ok(m) = decode_pose_in(bytes) {
         assert!(m.t_s.is_finite(), "{m:?}");
@@ -274,6 +289,9 @@ proptest! {
                 heading_reference: Some(nalgebra::Vector2::new(0.6, -0.8)),
                 extent: Some(Extent::alone(7)),
                 formation_reference_m: Some(nalgebra::Vector2::new(1.0, -2.0)),
+                session: Some(77),
+                halt: Some(Halt { epoch: 5, stopped: true }),
+                dropped: Some(2),
             }),
             1 => encode_formation(&Formation {
                 rev: 5,
@@ -283,7 +301,7 @@ proptest! {
                     .map(|(id, x, y)| (RobotId::new(id).unwrap(), nalgebra::Vector2::new(x, y)))
                     .collect(),
             }),
-            2 => encode_stop(&StopMsg { stop: true, reason: "operator".into() }),
+            2 => encode_stop(&StopMsg { stop: true, reason: "operator".into(), epoch: Some(3) }),
             _ => encode_pose_in(&PoseInMsg { t_s: 2.0, pose: Pose::new(1.0, 2.0, -1.0) }),
         };
         for (at, value) in flips {
@@ -332,6 +350,9 @@ proptest! {
             heading_reference: Some(nalgebra::Vector2::new(1.0, 0.5)),
             extent: Some(Extent::alone(3)),
             formation_reference_m: None,
+            session: Some(seq / 2),
+            halt: None,
+            dropped: None,
         };
         let mut bytes = encode_state(&m);
         for (at, value) in flips {
@@ -363,7 +384,7 @@ proptest! {
         let heading_reference = href.map(|(x, y)| nalgebra::Vector2::new(x, y));
         let extent = ext.map(|e| Extent(e.map(|(ahead_m, hops, origin)| Extreme { ahead_m, hops, origin })));
         let formation_reference_m = heading_reference.map(|z| z * 1000.0);
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, heading_reference, extent, formation_reference_m };
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, heading_reference, extent, formation_reference_m, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

@@ -1,19 +1,19 @@
-//! The lockstep runner: every robot's controller ticks on one simulated clock, with the
-//! graph source in place of the network.
+//! The lockstep runner: every robot's [`NodeCore`], the same core a robot on zenoh runs,
+//! ticks on one simulated clock, with the graph source in place of the network.
 //!
 //! Each control tick at `t = k·T`:
-//! 1. formations due by `t` are applied to every controller (revision = position in the
-//!    file, from 1), as an operator's command would be;
+//! 1. formations due by `t` are handed to every core (revision = position in the file,
+//!    from 1), as an operator's command would be;
 //! 2. the fleet metrics are sampled on the true poses;
-//! 3. each robot measures its pose (plus seeded noise) and publishes its state: that
-//!    pose and the command it issued on the previous tick;
-//! 4. each robot's neighbour table gets the graph's links as reachability and the
-//!    linked robots' states (each lost with the radio's loss probability); its range
-//!    sensor sees every robot within the sensing radius `R` (true positions), as
-//!    obstacles only;
-//! 5. every controller steps (all from the same snapshot, so the robots' order does not
-//!    matter), and the commands are held for `T` while the unicycles are integrated in
-//!    steps of `dt`, checking separation and collisions at every step.
+//! 3. each core gets the graph's links as reachability, and its range sensor sees every
+//!    robot within the sensing radius `R` (true positions), as obstacles only;
+//! 4. every core ticks with its measured pose (plus seeded noise) on the states it was
+//!    delivered at the end of the previous tick (all from the same snapshot, so the
+//!    robots' order does not matter), and publishes its state;
+//! 5. each state is delivered, stamped `t`, to the cores linked to its sender (each
+//!    lost with the radio's loss probability), through the core's own order check;
+//! 6. the commands are held for `T` while the unicycles are integrated in steps of
+//!    `dt`, checking separation and collisions at every step.
 
 use crate::graph::GraphSource;
 use crate::metrics::RunMetrics;
@@ -22,9 +22,11 @@ use crate::scenario::{Graph, Scenario};
 use mesh_node::base::integrate_unicycle as integrate;
 use mesh_node::control::{Command, Mode, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation, SharedFormation};
-use mesh_node::neighbours::PeerState;
+use mesh_node::core::{NodeCore, NodeOptions, Output};
+use mesh_node::keys::Fleet;
 use mesh_node::spatial::Grid;
-use mesh_node::{Controller, Pose, RobotId};
+use mesh_node::wire::StateMsg;
+use mesh_node::{Pose, RobotId};
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -85,10 +87,16 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
         .map(|(c, r)| Obstacle::circle(*c, *r))
         .collect();
     let ids: Vec<RobotId> = scenario.robots.iter().map(|r| r.id).collect();
-    let mut controllers: Vec<Controller> = ids
+    let fleet = Fleet::new("lockstep").map_err(|e| Box::new(e) as ObserverError)?;
+    let mut cores: Vec<NodeCore> = ids
         .iter()
         .map(|id| {
-            let mut c = Controller::new(*id, config);
+            let options = NodeOptions {
+                controller: config,
+                digest: false,
+                ..NodeOptions::new(fleet, *id)
+            };
+            let mut c = NodeCore::new(options, 1);
             c.set_static_obstacles(statics.clone());
             c
         })
@@ -104,7 +112,7 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
     let mut graph = GraphSource::new(&scenario.graph, n);
     let mut grid = Grid::default();
     let mut link_ids: Vec<RobotId> = Vec::new();
-    let mut published: Vec<PeerState> = Vec::with_capacity(n);
+    let mut published: Vec<Option<StateMsg>> = vec![None; n];
     let mut sensed: Vec<Obstacle> = Vec::new();
 
     let mut next_formation = 0usize;
@@ -123,8 +131,8 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 offsets_m: ids.iter().copied().zip(change.offsets_m.iter().copied()).collect(),
             };
             let shared = SharedFormation::new(formation);
-            for c in &mut controllers {
-                c.apply_formation(shared.clone());
+            for c in &mut cores {
+                c.apply_formation(t_s, shared.clone(), None);
             }
             metrics.formation_started(rev, change.objective, t_s);
             next_formation += 1;
@@ -143,35 +151,11 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                     m.heading_rad = mesh_node::control::angle::wrap(m.heading_rad + noise.sample(&mut rng));
                 }
             }
-            published.clear();
-            published.extend(
-                measured
-                    .iter()
-                    .zip(&commands)
-                    .zip(&controllers)
-                    .map(|((pose, cmd), c)| PeerState {
-                        pose: *pose,
-                        commanded_speed_mps: cmd.v_mps,
-                        commanded_turn_radps: cmd.w_radps,
-                        mode: cmd.mode,
-                        formation_rev: metrics.formation_count() as u64,
-                        bump_s: c.bump_s(t_s),
-                        heading_reference: c.heading_reference(),
-                        extent: c.extent(),
-                        formation_reference_m: c.formation_reference_m(t_s),
-                    }),
-            );
             // `grid` is still built over `positions`: the last integration step rebuilt it.
-            for (i, c) in controllers.iter_mut().enumerate() {
+            for (i, c) in cores.iter_mut().enumerate() {
                 link_ids.clear();
                 link_ids.extend(links[i].iter().map(|&j| ids[j]));
-                let table = c.table_mut();
-                table.set_reachable_exactly(&link_ids);
-                for &j in &links[i] {
-                    if loss_probability == 0.0 || rng.random::<f64>() >= loss_probability {
-                        table.record(ids[j], published[j], t_s);
-                    }
-                }
+                c.set_reachable_exactly(&link_ids);
                 sensed.clear();
                 grid.for_each_within(&positions, positions[i], gains.sensing_radius_m, |j, _| {
                     if j != i {
@@ -180,8 +164,24 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 });
                 c.set_sensed_robots(sensed.drain(..));
             }
-            for (i, c) in controllers.iter_mut().enumerate() {
-                commands[i] = c.step(t_s, measured[i]);
+            for (i, c) in cores.iter_mut().enumerate() {
+                commands[i] = c.tick(t_s, Some(measured[i]));
+                while let Some(out) = c.poll_output() {
+                    // A lockstep fleet has no operator stops and formations come on
+                    // schedule: only the state goes out.
+                    if let Output::State(m) = out {
+                        published[i] = Some(m);
+                    }
+                }
+            }
+            for (i, c) in cores.iter_mut().enumerate() {
+                for &j in &links[i] {
+                    if let Some(m) = published[j]
+                        && (loss_probability == 0.0 || rng.random::<f64>() >= loss_probability)
+                    {
+                        c.handle_state(t_s, m);
+                    }
+                }
             }
             metrics.modes(&commands);
         }

@@ -175,6 +175,14 @@ impl Child {
         self.signal("-TERM", timeout)
     }
 
+    /// Freezes it (SIGSTOP): its sockets stay open and it says nothing, as a hung host
+    /// or a robot whose radio dropped looks to its peers.
+    pub fn freeze(&self) {
+        let _ = Command::new("kill")
+            .args(["-STOP", &self.child.id().to_string()])
+            .status();
+    }
+
     /// Sends SIGINT (Ctrl-C) and waits up to `timeout` for it to exit; true if it did.
     pub fn interrupt(&mut self, timeout: std::time::Duration) -> bool {
         self.signal("-INT", timeout)

@@ -87,13 +87,24 @@ impl Net {
 
     /// Starts a workspace binary inside `host`, stderr to `log`, stdout piped if asked.
     pub fn spawn(&self, host: &str, name: &str, args: &[String], log: &Path, piped: bool) -> std::process::Child {
+        let out = if piped { Stdio::piped() } else { Stdio::null() };
+        self.spawn_with(host, name, args, log, out)
+    }
+
+    /// Starts a workspace binary inside `host`, stderr to `log`, stdout to the file `out`.
+    pub fn spawn_to(&self, host: &str, name: &str, args: &[String], log: &Path, out: &Path) -> std::process::Child {
+        let file = std::fs::File::create(out).unwrap_or_else(|e| panic!("cannot create {}: {e}", out.display()));
+        self.spawn_with(host, name, args, log, file.into())
+    }
+
+    fn spawn_with(&self, host: &str, name: &str, args: &[String], log: &Path, out: Stdio) -> std::process::Child {
         let err = std::fs::File::create(log).unwrap_or_else(|e| panic!("cannot create {}: {e}", log.display()));
         Command::new(&self.script)
             .env("PREFIX", &self.prefix)
             .args(["exec", host])
             .arg(crate::binary(name))
             .args(args)
-            .stdout(if piped { Stdio::piped() } else { Stdio::null() })
+            .stdout(out)
             .stderr(err)
             .spawn()
             .unwrap_or_else(|e| panic!("cannot start {name} in {host}: {e}"))

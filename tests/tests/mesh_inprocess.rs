@@ -158,6 +158,9 @@ async fn a_rogue_session_changes_nothing_and_every_rejection_is_counted() {
         heading_reference: None,
         extent: None,
         formation_reference_m: None,
+        session: None,
+        halt: None,
+        dropped: None,
     };
     let nan = wire::encode_state(&valid(ghost, 1, f64::NAN));
     let mismatch = wire::encode_state(&valid(real, 1_000_000, 0.5));
@@ -252,6 +255,7 @@ async fn stop_halts_within_two_periods_and_resume_continues() {
     let stop = wire::encode_stop(&StopMsg {
         stop: true,
         reason: "test".into(),
+        epoch: Some(1),
     });
     operator.session.put(fleet.stop(), stop).await.unwrap();
     let two_periods = Duration::from_millis(200);
@@ -300,6 +304,7 @@ async fn stop_halts_within_two_periods_and_resume_continues() {
     let resume = wire::encode_stop(&StopMsg {
         stop: false,
         reason: "test".into(),
+        epoch: Some(2),
     });
     operator.session.put(fleet.stop(), resume).await.unwrap();
     assert!(
@@ -438,4 +443,75 @@ async fn a_late_joiner_gets_the_formation_as_it_was_sent() {
     assert_eq!(got, bytes);
     assert_eq!(wire::decode_formation(&got).unwrap(), sent);
     node.shut_down().await;
+}
+
+/// A session floods robot r0's state queue (heavy malformed states on the keys of 300
+/// made-up ids, as fast as it can put them, a bounded number) while the fleet drives; a stop put in the middle
+/// of the flood must still halt every robot within two control periods, because stops
+/// do not wait in the state queue. The flood must really fill it: r0 counts drops.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stop_is_applied_while_the_state_queue_is_flooded() {
+    let fleet = Fleet::new("flood").unwrap();
+    let mut nodes = start_fleet("flood", &["r0", "r1", "r2"], &starts()).await;
+    let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
+    let f = triangle();
+    assert!(
+        command(&operator, fleet.formation(), wire::encode_formation(&f), || nodes
+            .iter()
+            .all(|n| n.status().formation_rev == 3))
+        .await
+    );
+    let moving = |nodes: &[Running]| nodes.iter().all(|n| n.base.held_command() != (0.0, 0.0));
+    assert!(wait_for(Duration::from_secs(10), || moving(&nodes)).await);
+
+    let flooder = mesh_node::mesh::open(&MeshSettings::explicit(
+        vec![endpoint(free_port())],
+        vec![endpoint(nodes[0].port)],
+    ))
+    .await
+    .unwrap();
+    // Each a CBOR map of about 3 kB that a robot must parse whole before it can say
+    // what is wrong with it (no `seq`, ...), so the flood outpaces the robot.
+    let mut heavy = vec![0xa3, 0x61, b'v', 0x01, 0x62, b'i', b'd', 0x62, b'f', b'0', 0x64];
+    heavy.extend_from_slice(b"junk");
+    heavy.extend_from_slice(&[0x99, 0x0b, 0xb8]);
+    heavy.extend(std::iter::repeat_n(0u8, 3000));
+    assert!(wire::decode_state(&heavy, "f0").is_err_and(|r| r.reason == RejectReason::MissingField));
+    let payloads: Vec<(String, Vec<u8>)> = (0..300u64)
+        .map(|k| (fleet.state(&RobotId::new(&format!("f{k}")).unwrap()), heavy.clone()))
+        .collect();
+    let flood = tokio::spawn(async move {
+        for _ in 0..2000 {
+            for (key, bytes) in &payloads {
+                let _ = flooder.put(key, bytes.clone()).await;
+            }
+        }
+        flooder.close().await.unwrap();
+    });
+    assert!(
+        wait_for(Duration::from_secs(20), || nodes[0].status().dropped_states > 0).await,
+        "the flood never filled r0's state queue: {:?}",
+        nodes[0].status()
+    );
+    let stop = wire::encode_stop(&StopMsg {
+        stop: true,
+        reason: "flood".into(),
+        epoch: Some(1),
+    });
+    operator.session.put(fleet.stop(), stop).await.unwrap();
+    let halted = wait_for(Duration::from_millis(200), || {
+        nodes.iter().all(|n| n.base.held_command() == (0.0, 0.0))
+    })
+    .await;
+    let flooding = !flood.is_finished();
+    assert!(
+        halted,
+        "{:?}",
+        nodes.iter().map(|n| n.base.held_command()).collect::<Vec<_>>()
+    );
+    assert!(flooding, "the flood ended before the stop was checked");
+    flood.abort();
+    for n in &mut nodes {
+        n.shut_down().await;
+    }
 }

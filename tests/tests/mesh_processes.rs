@@ -1,5 +1,7 @@
 //! `mesh-node` processes on loopback: discovery, convergence, a peer killed without
-//! goodbye and brought back, and a late joiner that learns the formation by query.
+//! goodbye and brought back, a late joiner that learns the formation by query, and a
+//! robot restarted within its lease (killed, or frozen and left frozen) that is heard
+//! again at once.
 //! Every robot listens on its own 127.0.0.1 port; multicast is off; robots find the
 //! rest through gossip from one seed.
 
@@ -182,4 +184,81 @@ async fn a_killed_peer_leaves_and_is_taken_back_and_learns_the_formation() {
     })
     .await;
     assert!(back, "not taken back: {:?}", watcher.snapshot().get("r3"));
+}
+
+/// Robot `b` is restarted 0.1 s after its old process was killed or frozen (a frozen
+/// one keeps its links open until its lease runs out, 1 s later): robot `a` must take
+/// the new `b` as its neighbour again at once, keep it when the old session's token
+/// goes, and reject none of its states as replays.
+async fn restart_within_the_lease(fleet: &str, freeze: bool) {
+    let dir = Scratch::new(fleet);
+    let robot = |id: &str, start| Robot {
+        id: id.into(),
+        port: free_port(),
+        start,
+        process: None,
+    };
+    let (a, mut b) = (robot("a", (0.0, 0.0, 0.0)), robot("b", (1.5, 0.0, 0.0)));
+    let _a = spawn(fleet, &a, None, &dir);
+    let mut old_b = spawn(fleet, &b, Some(a.port), &dir);
+    let w = Watcher::new(Fleet::new(fleet).unwrap(), vec![endpoint(a.port)]).await;
+    let a_says = |w: &Watcher, n: u32| {
+        w.snapshot()
+            .get("a")
+            .is_some_and(|m| m.neighbours == Some(n) && m.rejected == Some(0))
+    };
+    assert!(
+        wait_for(Duration::from_secs(15), || a_says(&w, 1)).await,
+        "{:?}",
+        w.snapshot()
+    );
+
+    if freeze {
+        old_b.freeze();
+    } else {
+        old_b.kill();
+    }
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    b.port = free_port();
+    let restarted = std::time::Instant::now();
+    let _new_b = spawn(fleet, &b, Some(a.port), &dir);
+    // The old b's last state must go stale first (the neighbour timeout is 0.3 s), so
+    // that a neighbour seen from here on is the new b.
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    assert!(
+        wait_for(Duration::from_secs(3), || a_says(&w, 1)).await,
+        "a must hear the new b at once: {:?}\n{}",
+        w.snapshot(),
+        std::fs::read_to_string(dir.path("a.log")).unwrap_or_default()
+    );
+    let heard_after = restarted.elapsed();
+    // Past the old session's lease: its token goes, and the new b must stay.
+    let until = std::time::Instant::now() + Duration::from_secs(3);
+    while std::time::Instant::now() < until {
+        let seq = w.snapshot().get("a").map(|m| m.seq);
+        assert!(
+            wait_for(Duration::from_secs(1), || w.snapshot().get("a").map(|m| m.seq) > seq).await,
+            "a stopped publishing"
+        );
+        assert!(
+            a_says(&w, 1),
+            "a lost the new b or rejected its states: {:?}\n{}",
+            w.snapshot().get("a"),
+            std::fs::read_to_string(dir.path("a.log")).unwrap_or_default()
+        );
+    }
+    eprintln!(
+        "restart ({}): a heard the new b {heard_after:?} after it started",
+        if freeze { "frozen" } else { "killed" }
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_robot_restarted_within_200_ms_is_heard_again_at_once() {
+    restart_within_the_lease("restart-kill", false).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_robot_restarted_while_its_old_process_is_frozen_is_heard_again_at_once() {
+    restart_within_the_lease("restart-freeze", true).await;
 }

@@ -1,5 +1,6 @@
-//! `mesh-viz` against a simulated mesh on loopback: it records every robot, and no
-//! robot counts it as a neighbour.
+//! `mesh-viz` against a simulated mesh on loopback: it records every robot, no robot
+//! counts it as a neighbour, and, started after the formation was commanded, it learns
+//! the formation from the robots and records the formation error.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
@@ -33,12 +34,14 @@ at_s = 0.0
 offsets_m = { a = [0.0, 0.0], b = [1.0, 0.0], c = [1.0, 1.0], d = [0.0, 1.0] }
 "#;
 
-/// Each robot's neighbour count and feed-forward bump as `mesh-node list` prints them.
-fn neighbour_counts(port: u16) -> Vec<(String, String, String)> {
+/// Each robot's neighbour count and feed-forward bump as `mesh-node list --json` gives
+/// them.
+fn neighbour_counts(port: u16) -> Vec<(String, u64, Option<f64>)> {
     let out = run(
         "mesh-node",
         &[
             "list",
+            "--json",
             "--fleet",
             "watched",
             "--no-multicast",
@@ -48,12 +51,14 @@ fn neighbour_counts(port: u16) -> Vec<(String, String, String)> {
             "1.5",
         ],
     );
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .skip(1)
-        .filter_map(|l| {
-            let cols: Vec<&str> = l.split_whitespace().collect();
-            (cols.len() > 6).then(|| (cols[0].to_owned(), cols[3].to_owned(), cols[6].to_owned()))
+    let rows: Vec<serde_json::Value> = serde_json::from_slice(&out.stdout).unwrap_or_default();
+    rows.iter()
+        .map(|r| {
+            (
+                r["id"].as_str().unwrap_or_default().to_owned(),
+                r["neighbours"].as_u64().unwrap_or(0),
+                r["bump_s"].as_f64(),
+            )
         })
         .collect()
 }
@@ -78,11 +83,11 @@ fn the_observer_records_every_robot_and_is_nobodys_neighbour() {
     .collect();
     let _sim = Child::spawn("sim-mesh", &args, dir.path("sim.log"));
     // Three neighbours each, so each regulates to the formation and says where its bump is.
-    let all_three = |counts: &[(String, String, String)]| {
+    let all_three = |counts: &[(String, u64, Option<f64>)]| {
         counts.len() == 4
             && counts
                 .iter()
-                .all(|(_, n, bump_s)| n == "3" && bump_s.parse::<f64>().is_ok_and(f64::is_finite))
+                .all(|(_, n, bump_s)| *n == 3 && bump_s.is_some_and(f64::is_finite))
     };
     let deadline = Instant::now() + Duration::from_secs(30);
     let mut before = neighbour_counts(port);
@@ -121,4 +126,9 @@ fn the_observer_records_every_robot_and_is_nobodys_neighbour() {
         rec.rows
     );
     assert_eq!(rec.last_robot_positions.len(), 4, "every robot recorded");
+    assert!(
+        rec.rows.get("/metrics/formation_error_m").copied().unwrap_or(0) > 0,
+        "started after the formation, the observer must learn it: {:?}",
+        rec.rows
+    );
 }

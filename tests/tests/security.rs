@@ -139,6 +139,9 @@ fn state(id: RobotId, seq: u64, x: f64) -> StateMsg {
         heading_reference: None,
         extent: None,
         formation_reference_m: None,
+        session: None,
+        halt: None,
+        dropped: None,
     }
 }
 
@@ -153,6 +156,7 @@ async fn inject(session: &zenoh::Session, fleet: Fleet, rounds: u64) -> u64 {
     let stop = wire::encode_stop(&StopMsg {
         stop: true,
         reason: "rogue".into(),
+        epoch: Some(u64::MAX),
     });
     let far = wire::encode_pose_in(&PoseInMsg {
         t_s: 0.0,
@@ -500,6 +504,7 @@ async fn only_the_operator_identity_commands_the_fleet() {
             wire::encode_stop(&StopMsg {
                 stop: true,
                 reason: "robot r9".into(),
+                epoch: None,
             }),
         ),
         (fleet.formation(), b"not a formation".to_vec()),

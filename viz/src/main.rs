@@ -90,18 +90,9 @@ async fn main() -> anyhow::Result<()> {
         ..MeshSettings::robot()
     };
     let session = mesh::open(&settings).await?;
-    let mut observer = Observer::join(&session, fleet)
-        .await
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut observer = Observer::join(&session, fleet).await?;
     // Learn the formation held now, as a late joiner does (a query, not a publication).
-    for bytes in mesh::query_formation(&session, &fleet, Duration::from_secs(1))
-        .await
-        .unwrap_or_default()
-    {
-        if let Ok(f) = mesh_node::wire::decode_formation(&bytes) {
-            tracing::info!(rev = f.rev, "formation held by the fleet");
-        }
-    }
+    observer.learn_formation(Duration::from_secs(1));
     tracing::info!(%fleet, "observing");
 
     let start = Instant::now();

@@ -1,20 +1,27 @@
 //! The passive observer: it joins a fleet as a zenoh peer that declares no liveliness
-//! token and publishes nothing (so no robot counts it as a neighbour), listens to state,
-//! formation, stop and liveliness, and turns what it heard into fleet views at a fixed
-//! rate. Links between robots are not on the wire (a state carries only the neighbour
+//! token and publishes nothing (so no robot counts it as a neighbour), watches states,
+//! digests, formations, stops and liveliness ([`mesh_node::watch::Watch`]), and turns
+//! what it heard into fleet views at a fixed rate. Robots it cannot hear come from the
+//! digests the robots relay, so attached to any one robot it shows the whole connected
+//! fleet. Links between robots are not on the wire (a state carries only the neighbour
 //! count), so the observer's views have none.
 
 use mesh_node::RobotId;
-use mesh_node::control::{Command, Objective, Pose};
+use mesh_node::control::{Command, Objective};
 use mesh_node::controller::Formation;
-use mesh_node::inbox::Inbox;
+use mesh_node::digest::FleetTable;
 use mesh_node::keys::Fleet;
 use mesh_node::metrics::{formation_error_m, heading_spread_rad, min_separation_m};
 use mesh_node::spatial::Grid;
+use mesh_node::watch::{Watch, Watched};
 use mesh_node::wire::StateMsg;
 use nalgebra::Vector2;
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// A robot known only from digests is drawn while its news is younger than this, s.
+pub const DIGEST_FRESH_S: f64 = 3.0;
 
 /// Something the observer heard that belongs in the event log.
 #[derive(Debug, Clone, PartialEq)]
@@ -23,7 +30,7 @@ pub enum Heard {
     Joined(String),
     /// A robot's token went.
     Left(String),
-    /// A formation was published.
+    /// A formation was published, or learnt from the robots.
     Formation(u64),
     /// Stop (true) or resume (false), with the reason.
     Stop(bool, String),
@@ -34,17 +41,63 @@ pub enum Heard {
 #[derive(Default)]
 struct Shared {
     states: BTreeMap<RobotId, StateMsg>,
+    table: FleetTable,
     alive: BTreeSet<RobotId>,
     formation: Option<Formation>,
+    stop_epoch: Option<u64>,
     heard: Vec<Heard>,
-    inbox: Inbox,
+}
+
+impl Shared {
+    fn take(&mut self, w: Watched, now_s: f64) {
+        match w {
+            Watched::State(m) => {
+                self.table.heard_state(&m, now_s);
+                self.states.insert(m.id, m);
+            }
+            Watched::Digest(d) => self.table.heard_digest(&d, None, now_s),
+            Watched::Alive { id, present: true } => {
+                if self.alive.insert(id) {
+                    self.heard.push(Heard::Joined(id.to_string()));
+                }
+            }
+            Watched::Alive { id, present: false } => {
+                self.alive.remove(&id);
+                self.states.remove(&id);
+                self.heard.push(Heard::Left(id.to_string()));
+            }
+            Watched::Formation(f) => {
+                if self.formation.as_ref().is_none_or(|held| f.rev > held.rev) {
+                    self.heard.push(Heard::Formation(f.rev));
+                    self.formation = Some(f);
+                }
+            }
+            // Each robot passes a stop on: log it once per epoch.
+            Watched::Stop(m) => {
+                if m.epoch.is_none() || m.epoch > self.stop_epoch {
+                    self.stop_epoch = m.epoch.or(self.stop_epoch);
+                    self.heard.push(Heard::Stop(m.stop, m.reason));
+                }
+            }
+            Watched::Rejected {
+                sender,
+                reason,
+                log_now,
+            } => {
+                if log_now {
+                    self.heard.push(Heard::Rejected(sender, reason));
+                }
+            }
+        }
+    }
 }
 
 /// What the observer holds of a fleet.
 pub struct Observer {
     fleet: Fleet,
     shared: Arc<Mutex<Shared>>,
-    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    started: Instant,
+    watch: Watch,
     grid: Grid,
 }
 
@@ -54,92 +107,43 @@ fn lock(shared: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
 
 impl Observer {
     /// Starts listening to `fleet` on `session`.
-    pub async fn join(session: &zenoh::Session, fleet: Fleet) -> Result<Self, zenoh::Error> {
+    pub async fn join(session: &zenoh::Session, fleet: Fleet) -> Result<Self, mesh_node::mesh::MeshError> {
         let shared: Arc<Mutex<Shared>> = Arc::default();
-        let mut subscribers = Vec::new();
+        let started = Instant::now();
         let s = shared.clone();
-        subscribers.push(
-            session
-                .declare_subscriber(fleet.state_all())
-                .callback(move |sample| {
-                    let Some(id) = fleet.id_in("state", sample.key_expr().as_str()) else {
-                        return;
-                    };
-                    let bytes = sample.payload().to_bytes();
-                    let mut sh = lock(&s);
-                    match sh.inbox.state(id, &bytes, 0.0) {
-                        Ok(m) => {
-                            sh.states.insert(m.id, m);
-                        }
-                        Err(r) if r.log_now => sh.heard.push(Heard::Rejected(r.sender, r.reject.reason.as_str())),
-                        Err(_) => {}
-                    }
-                })
-                .await?,
-        );
-        let s = shared.clone();
-        subscribers.push(
-            session
-                .declare_subscriber(fleet.formation())
-                .callback(move |sample| {
-                    let bytes = sample.payload().to_bytes();
-                    let mut sh = lock(&s);
-                    match sh.inbox.formation("formation", &bytes, 0.0) {
-                        Ok(f) if sh.formation.as_ref().is_none_or(|held| f.rev > held.rev) => {
-                            sh.heard.push(Heard::Formation(f.rev));
-                            sh.formation = Some(f);
-                        }
-                        Ok(_) => {}
-                        Err(r) => sh.heard.push(Heard::Rejected(r.sender, r.reject.reason.as_str())),
-                    }
-                })
-                .await?,
-        );
-        let s = shared.clone();
-        subscribers.push(
-            session
-                .declare_subscriber(fleet.stop())
-                .callback(move |sample| {
-                    let bytes = sample.payload().to_bytes();
-                    let mut sh = lock(&s);
-                    match sh.inbox.stop("stop", &bytes, 0.0) {
-                        Ok(m) => sh.heard.push(Heard::Stop(m.stop, m.reason)),
-                        Err(r) => sh.heard.push(Heard::Rejected(r.sender, r.reject.reason.as_str())),
-                    }
-                })
-                .await?,
-        );
-        let s = shared.clone();
-        subscribers.push(
-            session
-                .liveliness()
-                .declare_subscriber(fleet.alive_all())
-                .history(true)
-                .callback(move |sample| {
-                    let Some(id) = fleet.id_in("alive", sample.key_expr().as_str()) else {
-                        return;
-                    };
-                    let Ok(robot) = RobotId::new(id) else { return };
-                    let mut sh = lock(&s);
-                    if sample.kind() == zenoh::sample::SampleKind::Put {
-                        if sh.alive.insert(robot) {
-                            sh.heard.push(Heard::Joined(id.to_owned()));
-                        }
-                    } else {
-                        sh.alive.remove(&robot);
-                        sh.states.remove(&robot);
-                        sh.inbox.forget(&robot);
-                        sh.heard.push(Heard::Left(id.to_owned()));
-                    }
-                })
-                .await?,
-        );
+        let watch = Watch::start(
+            session,
+            fleet,
+            Arc::new(move |w| lock(&s).take(w, started.elapsed().as_secs_f64())),
+        )
+        .await?;
         Ok(Self {
             fleet,
             shared,
-            _subscribers: subscribers,
+            started,
+            watch,
             grid: Grid::default(),
         })
+    }
+
+    /// Asks the robots, in the background, for the formation they hold, every
+    /// `every` until one answers (the session's links may take a moment to come up), so
+    /// an observer started after the last formation command draws the slots and the
+    /// formation error.
+    pub fn learn_formation(&self, every: Duration) {
+        let (querier, shared) = (self.watch.querier(), self.shared.clone());
+        tokio::spawn(async move {
+            while lock(&shared).formation.is_none() {
+                match querier.query_formation(every).await {
+                    Ok(Some(f)) => tracing::info!(rev = f.rev, "formation held by the fleet"),
+                    Ok(None) => tokio::time::sleep(every).await,
+                    Err(e) => {
+                        tracing::warn!("formation query failed: {e}");
+                        tokio::time::sleep(every).await;
+                    }
+                }
+            }
+        });
     }
 
     /// The fleet watched.
@@ -156,19 +160,29 @@ impl Observer {
     /// with a state) in id order, their last states, the formation heard (offsets only
     /// when it places every robot), and the metrics.
     pub fn with_view<R>(&mut self, step: u64, t_s: f64, f: impl FnOnce(&mesh_node::fleet::FleetView<'_>) -> R) -> R {
+        let now_s = self.started.elapsed().as_secs_f64();
         let (ids, poses, commands, formation) = {
             let sh = lock(&self.shared);
-            let robots: Vec<&StateMsg> = sh.states.values().filter(|m| sh.alive.contains(&m.id)).collect();
-            let ids: Vec<RobotId> = robots.iter().map(|m| m.id).collect();
-            let poses: Vec<Pose> = robots.iter().map(|m| m.pose).collect();
-            let commands: Vec<Command> = robots
-                .iter()
-                .map(|m| Command {
-                    v_mps: m.cmd_v_mps,
-                    w_radps: m.cmd_w_radps,
-                    mode: m.mode,
-                })
-                .collect();
+            let (mut ids, mut poses, mut commands) = (Vec::new(), Vec::new(), Vec::new());
+            for (id, k) in sh.table.robots() {
+                // Heard directly: its own state, while its token stands. Otherwise: the
+                // digests' news, while it is fresh (no speeds: they do not carry them).
+                let (pose, command) = match sh.states.get(id) {
+                    Some(m) if sh.alive.contains(id) => (
+                        m.pose,
+                        Command {
+                            v_mps: m.cmd_v_mps,
+                            w_radps: m.cmd_w_radps,
+                            mode: m.mode,
+                        },
+                    ),
+                    _ if k.hops > 1 && k.age_s(now_s) <= DIGEST_FRESH_S => (k.entry.pose, Command::still(k.entry.mode)),
+                    _ => continue,
+                };
+                ids.push(*id);
+                poses.push(pose);
+                commands.push(command);
+            }
             (ids, poses, commands, sh.formation.clone())
         };
         let (rev, objective) = formation

@@ -9,8 +9,9 @@ use crate::control::{
 };
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
+use foldhash::HashMap as FastMap;
 use nalgebra::Vector2;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::sync::Arc;
 
 /// A formation to hold: revision, objective and every robot's offset.
@@ -27,7 +28,7 @@ pub struct Formation {
 /// A formation with its offsets indexed for lookup, cheap to clone and share: a
 /// simulator hands one to every robot instead of a copy each.
 #[derive(Debug, Clone, Default)]
-pub struct SharedFormation(Arc<(Formation, HashMap<RobotId, Vector2<f64>>)>);
+pub struct SharedFormation(Arc<(Formation, FastMap<RobotId, Vector2<f64>>)>);
 
 impl SharedFormation {
     /// Indexes `formation`.
@@ -150,6 +151,12 @@ impl Controller {
     /// The formation held.
     pub fn formation(&self) -> &Formation {
         self.formation.formation()
+    }
+
+    /// The formation held, to share with another robot (a simulator's transport
+    /// answering a formation query).
+    pub fn shared_formation(&self) -> &SharedFormation {
+        &self.formation
     }
 
     /// Stops (the next tick commands zero and holds) or resumes.

@@ -120,6 +120,8 @@ pub struct NodeStatus {
     pub rejected: Counts,
     /// States the receive queue dropped.
     pub dropped_states: u64,
+    /// Payload bytes put on the mesh so far (filled in by the zenoh driver).
+    pub sent_bytes: crate::mesh::SentBytes,
     /// Reachable peers whose last state was older than 1.5 control periods on this tick.
     pub late_peers: usize,
     /// Ticks run.
@@ -132,6 +134,7 @@ pub type StateFilter = Box<dyn FnMut(&StateMsg) -> bool + Send>;
 
 /// What the core asks its driver to do.
 #[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)] // a state goes out every tick: boxing it would allocate every tick
 pub enum Output {
     /// Command the base now, between ticks (a stop halts at once).
     Command(Command),
@@ -329,7 +332,7 @@ impl NodeCore {
     pub fn handle(&mut self, now_s: f64, incoming: Incoming) {
         match incoming {
             Incoming::State { key_id, bytes } => match self.inbox.state(&key_id, &bytes, now_s) {
-                Ok(m) => self.take_state(now_s, m),
+                Ok(m) => self.take_state(now_s, &m),
                 Err(r) => self.rejected(now_s, r),
             },
             Incoming::Alive { key_id, present } => {
@@ -367,13 +370,12 @@ impl NodeCore {
         }
     }
 
-    /// Takes a state already decoded (a simulator passing typed messages); it goes
-    /// through the same order check as an encoded one.
-    pub fn handle_state(&mut self, now_s: f64, m: StateMsg) {
-        match self.inbox.in_order(m, now_s) {
-            Ok(m) => self.take_state(now_s, m),
-            Err(r) => self.rejected(now_s, r),
-        }
+    /// Takes a state already decoded and in order: from a simulated transport that
+    /// passes typed messages and cannot replay or reorder them. (What comes off the wire
+    /// goes through [`NodeCore::handle`], whose inbox decodes it and checks its session
+    /// and sequence number.)
+    pub fn handle_state(&mut self, now_s: f64, m: &StateMsg) {
+        self.take_state(now_s, m);
     }
 
     /// A liveliness token of `id` appeared or went. Tokens are counted per id: the
@@ -394,12 +396,12 @@ impl NodeCore {
         self.controller.table_mut().set_reachable(id, reachable);
     }
 
-    fn take_state(&mut self, now_s: f64, m: StateMsg) {
+    fn take_state(&mut self, now_s: f64, m: &StateMsg) {
         if m.id == self.options.id {
             return;
         }
         if let Some(filter) = self.filter.as_mut()
-            && !filter(&m)
+            && !filter(m)
         {
             self.filtered += 1;
             return;
@@ -417,7 +419,7 @@ impl NodeCore {
         };
         self.controller.table_mut().record(m.id, state, now_s);
         if self.options.digest {
-            self.fleet.heard_state(&m, now_s);
+            self.fleet.heard_state(m, now_s);
         }
         if let Some(h) = m.halt
             && h.epoch > self.halt.epoch
@@ -578,6 +580,7 @@ impl NodeCore {
             halt: self.halt,
             rejected: self.inbox.rejected_by_reason(),
             dropped_states: self.dropped_states,
+            sent_bytes: Default::default(),
             late_peers: table.late_reachable(at_s, 1.5 * self.options.controller.period_s),
             ticks: self.ticks,
         }
@@ -866,8 +869,12 @@ mod tests {
             m.session = Some(session);
             m
         };
-        core.handle_state(0.1, state(400, 1));
-        core.handle_state(0.2, state(1, 2));
+        let bytes = |m: StateMsg| Incoming::State {
+            key_id: "r1".into(),
+            bytes: wire::encode_state(&m),
+        };
+        core.handle(0.1, bytes(state(400, 1)));
+        core.handle(0.2, bytes(state(1, 2)));
         assert_eq!(
             core.inbox().total(crate::wire::RejectReason::Replay),
             0,

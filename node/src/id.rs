@@ -8,7 +8,7 @@ pub const MAX_ID_LEN: usize = 32;
 
 /// A robot identifier. Small, `Copy`, and ordered by its text, so tables keyed by it
 /// iterate in a stable order.
-#[derive(Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy)]
 pub struct RobotId {
     len: u8,
     bytes: [u8; MAX_ID_LEN],
@@ -58,10 +58,40 @@ impl RobotId {
     }
 }
 
+impl RobotId {
+    /// The id as four words: big-endian, so that comparing them compares the text (ASCII
+    /// only, no NUL, and zero padding after the text sorts a prefix first). Tables look
+    /// ids up for every state heard: four word compares, not a byte-wise `memcmp`.
+    fn words(&self) -> [u64; 4] {
+        let mut w = [0u64; 4];
+        for (word, chunk) in w.iter_mut().zip(self.bytes.chunks_exact(8)) {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(chunk);
+            *word = u64::from_be_bytes(b);
+        }
+        w
+    }
+}
+
+impl PartialEq for RobotId {
+    fn eq(&self, other: &Self) -> bool {
+        self.words() == other.words()
+    }
+}
+
+impl Eq for RobotId {}
+
+impl std::hash::Hash for RobotId {
+    fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
+        for w in self.words() {
+            state.write_u64(w);
+        }
+    }
+}
+
 impl Ord for RobotId {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        // ASCII only, so byte order is text order.
-        self.bytes[..usize::from(self.len)].cmp(&other.bytes[..usize::from(other.len)])
+        self.words().cmp(&other.words())
     }
 }
 
@@ -127,5 +157,26 @@ mod tests {
         let a = RobotId::new("r10").unwrap();
         let b = RobotId::new("r2").unwrap();
         assert!(a < b, "ordering must follow the text, as a BTreeMap of strings would");
+        let texts = [
+            "a",
+            "a-",
+            "aB",
+            "ab",
+            "b",
+            "r1",
+            "r10",
+            "r2",
+            "Z",
+            "_",
+            &"y".repeat(32),
+            &"y".repeat(31),
+        ];
+        for x in texts {
+            for y in texts {
+                let (i, j) = (RobotId::new(x).unwrap(), RobotId::new(y).unwrap());
+                assert_eq!(i.cmp(&j), x.cmp(y), "{x} vs {y}");
+                assert_eq!(i == j, x == y);
+            }
+        }
     }
 }

@@ -11,6 +11,7 @@
 use crate::controller::Formation;
 use crate::id::RobotId;
 use crate::wire::{self, DigestMsg, PoseInMsg, Reject, RejectReason, StateMsg, StopMsg};
+use foldhash::HashMap as FastMap;
 use std::collections::BTreeMap;
 
 /// At most this many distinct senders get their own counters; the rest share one.
@@ -26,7 +27,8 @@ pub type Counts = [u64; RejectReason::ALL.len()];
 /// Decoder state for one node.
 #[derive(Debug, Default, Clone)]
 pub struct Inbox {
-    last_seq: BTreeMap<RobotId, (u64, u64)>,
+    // Looked up for every state heard: a fast hash, not an ordered map.
+    last_seq: FastMap<RobotId, (u64, u64)>,
     rejects: BTreeMap<String, Counts>,
     last_logged_s: BTreeMap<String, f64>,
 }
@@ -70,29 +72,37 @@ impl Inbox {
     /// Decodes a state published on the key whose id segment is `key_id`, at `now_s`.
     pub fn state(&mut self, key_id: &str, bytes: &[u8], now_s: f64) -> Result<StateMsg, Rejected> {
         let m = wire::decode_state(bytes, key_id).map_err(|r| self.count(key_id, r, now_s))?;
-        self.in_order(m, now_s)
+        self.in_order(&m, now_s)?;
+        Ok(m)
     }
 
     /// Checks the order of a state already decoded (a simulator passing typed
     /// messages): its session and sequence number against the sender's last.
-    pub fn in_order(&mut self, m: StateMsg, now_s: f64) -> Result<StateMsg, Rejected> {
+    fn in_order(&mut self, m: &StateMsg, now_s: f64) -> Result<(), Rejected> {
         let now = (m.session.unwrap_or(0), m.seq);
-        if let Some(&last) = self.last_seq.get(&m.id)
-            && now <= last
-        {
-            let detail = if now.0 < last.0 {
-                format!("session {} after {}", now.0, last.0)
-            } else {
-                format!("seq {} after {}", m.seq, last.1)
-            };
-            let reject = Reject {
-                reason: RejectReason::Replay,
-                detail,
-            };
-            return Err(self.count(m.id.as_str(), reject, now_s));
-        }
-        self.last_seq.insert(m.id, now);
-        Ok(m)
+        let last = match self.last_seq.entry(m.id) {
+            std::collections::hash_map::Entry::Vacant(v) => {
+                v.insert(now);
+                return Ok(());
+            }
+            std::collections::hash_map::Entry::Occupied(mut o) => {
+                if now > *o.get() {
+                    o.insert(now);
+                    return Ok(());
+                }
+                *o.get()
+            }
+        };
+        let detail = if now.0 < last.0 {
+            format!("session {} after {}", now.0, last.0)
+        } else {
+            format!("seq {} after {}", m.seq, last.1)
+        };
+        let reject = Reject {
+            reason: RejectReason::Replay,
+            detail,
+        };
+        Err(self.count(m.id.as_str(), reject, now_s))
     }
 
     /// Forgets a sender's last sequence number (its session ended; a new one starts

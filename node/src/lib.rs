@@ -2,9 +2,12 @@
 //!
 //! This crate owns everything one robot runs: the Jin & Gans (2017) control law as pure
 //! functions ([`control`]), the table of peers the robot hears ([`neighbours`]), the
-//! [`controller::Controller`] that ties them into one control tick, the fleet metrics
-//! every tool reports ([`metrics`]), and the uniform grid used to find nearby robots
-//! ([`spatial`]).
+//! [`controller::Controller`] that ties them into one control tick, the sans-I/O node
+//! core ([`core::NodeCore`]: inbox, controller, formation and stop state, digests; what
+//! the zenoh driver [`runtime::Node`], the lockstep simulator and the soak all run), the
+//! fleet digest ([`digest`]), the passive watcher ([`watch`], [`operator`]), the fleet
+//! metrics every tool reports ([`metrics`]), and the uniform grid used to find nearby
+//! robots ([`spatial`]).
 //!
 //! It must not know about the simulator or the viewer: those feed it poses and neighbour
 //! states and take its commands. Its robot bases are a simulated unicycle

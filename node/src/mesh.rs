@@ -241,6 +241,26 @@ pub enum Incoming {
 /// Wraps a sample's payload into the event of its key.
 type PayloadEvent = fn(Vec<u8>) -> Incoming;
 
+/// Payload bytes a robot has put on the mesh, by kind (the session's own framing not
+/// counted).
+#[derive(Debug, Default)]
+struct Sent {
+    states: AtomicU64,
+    digests: AtomicU64,
+    relays: AtomicU64,
+}
+
+/// Payload bytes a robot has put so far, by kind.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SentBytes {
+    /// States.
+    pub states: u64,
+    /// Digests.
+    pub digests: u64,
+    /// Relayed stops and resumes.
+    pub relays: u64,
+}
+
 /// The two queues a node reads: commands first, then data.
 pub struct Inbound {
     /// Formations, stops, relayed stops, liveliness.
@@ -286,6 +306,7 @@ pub struct MeshLink {
     formation_reply: Arc<Mutex<Option<Vec<u8>>>>,
     control: Queue,
     data: Queue,
+    sent: Sent,
     _token: zenoh::liveliness::LivelinessToken,
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     _queryable: zenoh::query::Queryable<()>,
@@ -440,6 +461,7 @@ impl MeshLink {
                 formation_reply,
                 control,
                 data,
+                sent: Sent::default(),
                 _token: token,
                 _subscribers: subscribers,
                 _queryable: queryable,
@@ -453,17 +475,29 @@ impl MeshLink {
 
     /// Publishes this robot's encoded state (dropped, never queued, under congestion).
     pub async fn publish_state(&self, bytes: Vec<u8>) -> Result<(), MeshError> {
+        self.sent.states.fetch_add(bytes.len() as u64, Ordering::Relaxed);
         self.state.put(bytes).await.map_err(zerr)
     }
 
     /// Passes an encoded stop or resume on to the neighbours.
     pub async fn publish_relay_stop(&self, bytes: Vec<u8>) -> Result<(), MeshError> {
+        self.sent.relays.fetch_add(bytes.len() as u64, Ordering::Relaxed);
         self.relay_stop.put(bytes).await.map_err(zerr)
     }
 
     /// Publishes this robot's encoded digest (dropped under congestion).
     pub async fn publish_digest(&self, bytes: Vec<u8>) -> Result<(), MeshError> {
+        self.sent.digests.fetch_add(bytes.len() as u64, Ordering::Relaxed);
         self.digest.put(bytes).await.map_err(zerr)
+    }
+
+    /// Payload bytes put so far: states, digests and relayed stops.
+    pub fn sent_bytes(&self) -> SentBytes {
+        SentBytes {
+            states: self.sent.states.load(Ordering::Relaxed),
+            digests: self.sent.digests.load(Ordering::Relaxed),
+            relays: self.sent.relays.load(Ordering::Relaxed),
+        }
     }
 
     /// Sets what this robot answers to formation queries.

@@ -144,7 +144,11 @@ impl<B: Base, C: Clock> Node<B, C> {
         self.core.set_dropped_states(self.link.dropped_data());
         let cmd = self.core.tick(now_s, pose);
         self.base.command(cmd.v_mps, cmd.w_radps);
-        *self.status.lock().unwrap_or_else(|p| p.into_inner()) = self.core.status();
+        let status = crate::core::NodeStatus {
+            sent_bytes: self.link.sent_bytes(),
+            ..self.core.status()
+        };
+        *self.status.lock().unwrap_or_else(|p| p.into_inner()) = status;
         self.carry_out().await
     }
 

@@ -18,6 +18,7 @@ use zenoh::sample::SampleKind;
 
 /// Something a watcher heard, decoded.
 #[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)] // states are most of what is heard: boxing each would allocate each
 pub enum Watched {
     /// A robot's state.
     State(StateMsg),

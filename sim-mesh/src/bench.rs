@@ -87,6 +87,7 @@ pub fn fleet(robots: usize, ticks: u64, seed: u64) -> Scenario {
         obstacles: Vec::new(),
         position_stddev_m: 0.0,
         heading_stddev_rad: 0.0,
+        operator_reach: None,
     }
 }
 

@@ -7,7 +7,7 @@ use mesh_viz::logger::DrawOptions;
 use sim_mesh::observers::{Fanout, Interrupt, Interrupted, Progress, Recorder};
 use sim_mesh::scenario::Scenario;
 use sim_mesh::trace::TraceWriter;
-use sim_mesh::{TickObserver, run};
+use sim_mesh::{Delivery, TickObserver, run_with};
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal};
 use std::path::PathBuf;
@@ -63,6 +63,11 @@ struct RunArgs {
     /// How the robots talk.
     #[arg(long, value_enum, default_value = "lockstep")]
     mesh: MeshKind,
+    /// With --mesh lockstep: pass every state through the real codec (encoded by its
+    /// sender, decoded and checked by each receiver's inbox) instead of as a typed
+    /// message; the report is the same, the run slower.
+    #[arg(long)]
+    encoded: bool,
     /// With --mesh zenoh: an endpoint (e.g. tcp/127.0.0.1:7447) where outside clients can
     /// join the simulated mesh.
     #[arg(long, value_name = "ENDPOINT")]
@@ -198,6 +203,10 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         args.tls_dir.is_none() || args.mesh == MeshKind::Zenoh,
         "--tls-dir needs --mesh zenoh"
     );
+    anyhow::ensure!(
+        !args.encoded || args.mesh == MeshKind::Lockstep,
+        "--encoded needs --mesh lockstep"
+    );
     let rrd = match (&args.rrd, args.no_rrd) {
         (_, true) => None,
         (Some(path), false) => Some(path.clone()),
@@ -255,7 +264,14 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
             args.tls_dir.as_deref(),
             &mut all,
         )),
-        MeshKind::Lockstep => run(&sc, &mut all),
+        MeshKind::Lockstep => {
+            let delivery = if args.encoded {
+                Delivery::Encoded
+            } else {
+                Delivery::Typed
+            };
+            run_with(&sc, &mut all, delivery)
+        }
     };
     drop(all);
     drop(progress);

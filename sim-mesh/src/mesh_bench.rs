@@ -52,6 +52,11 @@ pub struct MeshBenchRow {
     pub killed_noticed_s: Option<f64>,
     /// Time until a frozen (silent) peer left every node's neighbours, s.
     pub frozen_noticed_s: Option<f64>,
+    /// Payload bytes each node put per second over the window (states, digests and
+    /// relays), mean over the nodes.
+    pub sent_bytes_per_peer_per_s: f64,
+    /// Of which digests.
+    pub digest_bytes_per_peer_per_s: f64,
 }
 
 fn endpoint(port: u16) -> String {
@@ -148,6 +153,13 @@ pub async fn measure(
     if let Ok(mut v) = samples.lock() {
         v.clear();
     }
+    let sent = |statuses: &[StatusHandle]| {
+        statuses.iter().fold((0u64, 0u64), |(all, digests), s| {
+            let b = s.lock().map(|s| s.sent_bytes).unwrap_or_default();
+            (all + b.states + b.digests + b.relays, digests + b.digests)
+        })
+    };
+    let sent0 = sent(&statuses);
     let (cpu0, t0) = (cpu_seconds(), Instant::now());
     let (mut node_ticks, mut late_ticks) = (0u64, 0u64);
     let mut seen: Vec<u64> = statuses
@@ -166,6 +178,10 @@ pub async fn measure(
         }
     }
     let cpu_per_peer_percent = 100.0 * (cpu_seconds() - cpu0) / t0.elapsed().as_secs_f64() / peers as f64;
+    let sent1 = sent(&statuses);
+    let per_peer_per_s = |bytes: u64| bytes as f64 / t0.elapsed().as_secs_f64() / peers as f64;
+    let sent_bytes_per_peer_per_s = per_peer_per_s(sent1.0 - sent0.0);
+    let digest_bytes_per_peer_per_s = per_peer_per_s(sent1.1 - sent0.1);
     let rss_per_peer_mib = rss_mib() / peers as f64;
     drop(subscriber);
     let mut lat = samples.lock().map(|v| v.clone()).unwrap_or_default();
@@ -221,6 +237,8 @@ pub async fn measure(
         },
         killed_noticed_s,
         frozen_noticed_s,
+        sent_bytes_per_peer_per_s,
+        digest_bytes_per_peer_per_s,
     })
 }
 
@@ -228,11 +246,11 @@ pub async fn measure(
 pub fn table(rows: &[MeshBenchRow]) -> String {
     let opt = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.3}"));
     let mut out = String::from(
-        "peers  discovery s  latency p50 ms  p99 ms  samples  cpu/peer %  rss/peer MiB  stale ticks %  killed noticed s  frozen noticed s\n",
+        "peers  discovery s  latency p50 ms  p99 ms  samples  cpu/peer %  rss/peer MiB  stale ticks %  killed noticed s  frozen noticed s  sent B/s/peer  digest B/s/peer\n",
     );
     for r in rows {
         out += &format!(
-            "{:>5}  {:>11}  {:>14.2}  {:>6.2}  {:>7}  {:>10.2}  {:>12.1}  {:>13.2}  {:>16}  {:>16}\n",
+            "{:>5}  {:>11}  {:>14.2}  {:>6.2}  {:>7}  {:>10.2}  {:>12.1}  {:>13.2}  {:>16}  {:>16}  {:>13.0}  {:>15.0}\n",
             r.peers,
             opt(r.discovery_s),
             r.latency_p50_ms,
@@ -242,7 +260,9 @@ pub fn table(rows: &[MeshBenchRow]) -> String {
             r.rss_per_peer_mib,
             100.0 * r.stale_tick_fraction,
             opt(r.killed_noticed_s),
-            opt(r.frozen_noticed_s)
+            opt(r.frozen_noticed_s),
+            r.sent_bytes_per_peer_per_s,
+            r.digest_bytes_per_peer_per_s
         );
     }
     let held = rows

@@ -2,8 +2,9 @@
 //! ticks on one simulated clock, with the graph source in place of the network.
 //!
 //! Each control tick at `t = k·T`:
-//! 1. formations due by `t` are handed to every core (revision = position in the file,
-//!    from 1), as an operator's command would be;
+//! 1. formations due by `t` are handed to the cores the operator reaches (revision =
+//!    position in the file, from 1; every core unless the scenario's `operator_reach`
+//!    names some), as an operator's command would be;
 //! 2. the fleet metrics are sampled on the true poses;
 //! 3. each core gets the graph's links as reachability, and its range sensor sees every
 //!    robot within the sensing radius `R` (true positions), as obstacles only;
@@ -11,7 +12,9 @@
 //!    delivered at the end of the previous tick (all from the same snapshot, so the
 //!    robots' order does not matter), and publishes its state;
 //! 5. each state is delivered, stamped `t`, to the cores linked to its sender (each
-//!    lost with the radio's loss probability), through the core's own order check;
+//!    lost with the radio's loss probability), as a typed message or, with
+//!    [`Delivery::Encoded`], encoded and decoded by the real codec; a core that asks
+//!    for a formation (it heard of a newer one) gets the newest its links hold;
 //! 6. the commands are held for `T` while the unicycles are integrated in steps of
 //!    `dt`, checking separation and collisions at every step.
 
@@ -24,6 +27,7 @@ use mesh_node::control::{Command, Mode, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation, SharedFormation};
 use mesh_node::core::{NodeCore, NodeOptions, Output};
 use mesh_node::keys::Fleet;
+use mesh_node::mesh::Incoming;
 use mesh_node::spatial::Grid;
 use mesh_node::wire::StateMsg;
 use mesh_node::{Pose, RobotId};
@@ -59,8 +63,28 @@ impl TickObserver for NoObserver {
     }
 }
 
-/// Runs `scenario` to its end in lockstep and reports.
+/// How the simulated transport hands states to the cores.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Delivery {
+    /// As typed messages (fast).
+    #[default]
+    Typed,
+    /// Encoded by the sender and decoded, checked and ordered by the receiver's inbox,
+    /// as on zenoh.
+    Encoded,
+}
+
+/// Runs `scenario` to its end in lockstep, typed messages, and reports.
 pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Report, ObserverError> {
+    run_with(scenario, observer, Delivery::Typed)
+}
+
+/// Runs `scenario` to its end in lockstep with states delivered as `delivery` says.
+pub fn run_with(
+    scenario: &Scenario,
+    observer: &mut dyn TickObserver,
+    delivery: Delivery,
+) -> Result<Report, ObserverError> {
     let n = scenario.robots.len();
     let period_s = scenario.control_period_s;
     let ticks = ((scenario.duration_s / period_s).round() as u64).max(1);
@@ -113,6 +137,8 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
     let mut grid = Grid::default();
     let mut link_ids: Vec<RobotId> = Vec::new();
     let mut published: Vec<Option<StateMsg>> = vec![None; n];
+    let mut encoded: Vec<Vec<u8>> = vec![Vec::new(); n];
+    let mut asking = vec![false; n];
     let mut sensed: Vec<Obstacle> = Vec::new();
 
     let mut next_formation = 0usize;
@@ -131,8 +157,13 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
                 offsets_m: ids.iter().copied().zip(change.offsets_m.iter().copied()).collect(),
             };
             let shared = SharedFormation::new(formation);
-            for c in &mut cores {
-                c.apply_formation(t_s, shared.clone(), None);
+            match &scenario.operator_reach {
+                Some(reach) => reach
+                    .iter()
+                    .for_each(|&i| cores[i].apply_formation(t_s, shared.clone(), None)),
+                None => cores
+                    .iter_mut()
+                    .for_each(|c| c.apply_formation(t_s, shared.clone(), None)),
             }
             metrics.formation_started(rev, change.objective, t_s);
             next_formation += 1;
@@ -166,21 +197,52 @@ pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Repor
             }
             for (i, c) in cores.iter_mut().enumerate() {
                 commands[i] = c.tick(t_s, Some(measured[i]));
+                asking[i] = false;
                 while let Some(out) = c.poll_output() {
-                    // A lockstep fleet has no operator stops and formations come on
-                    // schedule: only the state goes out.
-                    if let Output::State(m) = out {
-                        published[i] = Some(m);
+                    match out {
+                        Output::State(m) => {
+                            if delivery == Delivery::Encoded {
+                                encoded[i] = mesh_node::wire::encode_state(&m);
+                            }
+                            published[i] = Some(m);
+                        }
+                        Output::QueryFormation => asking[i] = true,
+                        // No operator stops in a scenario, no one reads digests.
+                        _ => {}
                     }
                 }
             }
             for (i, c) in cores.iter_mut().enumerate() {
                 for &j in &links[i] {
-                    if let Some(m) = published[j]
+                    if let Some(m) = &published[j]
                         && (loss_probability == 0.0 || rng.random::<f64>() >= loss_probability)
                     {
-                        c.handle_state(t_s, m);
+                        match delivery {
+                            Delivery::Typed => c.handle_state(t_s, m),
+                            Delivery::Encoded => c.handle(
+                                t_s,
+                                Incoming::State {
+                                    key_id: ids[j].to_string(),
+                                    bytes: encoded[j].clone(),
+                                },
+                            ),
+                        }
                     }
+                }
+                while let Some(out) = c.poll_output() {
+                    asking[i] |= out == Output::QueryFormation;
+                }
+            }
+            // Formation queries, answered by the links with the newest they hold.
+            for i in (0..n).filter(|&i| asking[i]) {
+                let newest = links[i]
+                    .iter()
+                    .map(|&j| cores[j].controller().shared_formation())
+                    .max_by_key(|f| f.formation().rev)
+                    .cloned();
+                if let Some(f) = newest {
+                    cores[i].apply_formation(t_s, f, None);
+                    while cores[i].poll_output().is_some() {}
                 }
             }
             metrics.modes(&commands);

@@ -87,6 +87,10 @@ pub struct ScenarioFile {
     /// Seeded noise on the poses robots measure.
     #[serde(default)]
     pub noise: NoiseFile,
+    /// The robots the operator's formations reach directly; the others get them robot
+    /// to robot, over the graph. Default: every robot.
+    #[serde(default)]
+    pub operator_reach: Vec<String>,
 }
 
 fn default_duration_s() -> f64 {
@@ -268,6 +272,8 @@ pub struct Scenario {
     pub position_stddev_m: f64,
     /// Heading noise, rad.
     pub heading_stddev_rad: f64,
+    /// Indices of the robots the operator's formations reach directly; `None`: all.
+    pub operator_reach: Option<Vec<usize>>,
 }
 
 fn finite(field: &str, value: f64) -> Result<f64, ScenarioError> {
@@ -501,6 +507,14 @@ impl ScenarioFile {
         {
             gains.link_range_m = Some(range_m);
         }
+        let mut reach = Vec::new();
+        for (k, name) in self.operator_reach.iter().enumerate() {
+            let i = RobotId::new(name)
+                .ok()
+                .and_then(|id| index.get(&id).copied())
+                .ok_or_else(|| invalid(format!("operator_reach[{k}]"), format!("no robot has id {name:?}")))?;
+            reach.push(i);
+        }
         Ok(Scenario {
             name: self.name.unwrap_or_else(|| default_name.to_owned()),
             duration_s,
@@ -515,6 +529,7 @@ impl ScenarioFile {
             obstacles,
             position_stddev_m: non_negative("noise.position_stddev_m", self.noise.position_stddev_m)?,
             heading_stddev_rad: non_negative("noise.heading_stddev_rad", self.noise.heading_stddev_rad)?,
+            operator_reach: (!reach.is_empty()).then_some(reach),
         })
     }
 }

@@ -112,6 +112,7 @@ impl Layout {
             formations,
             obstacles,
             noise: NoiseFile::default(),
+            operator_reach: Vec::new(),
         }
     }
 }

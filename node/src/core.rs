@@ -44,6 +44,10 @@ pub struct NodeOptions {
     /// Keep a fleet table and publish a digest every [`DIGEST_PERIOD_S`] (a lockstep
     /// simulation, with no one to read them, turns this off).
     pub digest: bool,
+    /// Log events and keep this many of the latest for inspection (a lockstep
+    /// simulation of a thousand robots, whose neighbours change all the time, keeps 0
+    /// and logs nothing).
+    pub event_history: usize,
 }
 
 impl NodeOptions {
@@ -56,6 +60,7 @@ impl NodeOptions {
             external_pose_timeout_s: 0.5,
             formation_query_timeout_s: 1.0,
             digest: true,
+            event_history: EVENT_HISTORY,
         }
     }
 }
@@ -290,6 +295,9 @@ impl NodeCore {
     }
 
     fn event(&mut self, at_s: f64, e: NodeEvent) {
+        if self.options.event_history == 0 {
+            return;
+        }
         let id = self.options.id;
         match &e {
             NodeEvent::NeighbourGained { peer } => tracing::info!(robot = %id, %peer, "neighbour gained"),
@@ -301,7 +309,7 @@ impl NodeCore {
             NodeEvent::Resumed => tracing::info!(robot = %id, "resumed"),
             NodeEvent::Rejected { .. } => {}
         }
-        if self.events.len() == EVENT_HISTORY {
+        while self.events.len() >= self.options.event_history {
             self.events.pop_front();
         }
         self.events.push_back((at_s, e));
@@ -597,6 +605,10 @@ impl NodeCore {
                 .map(|(id, _, _)| id),
         );
         if self.scratch == self.neighbours {
+            return;
+        }
+        if self.options.event_history == 0 {
+            std::mem::swap(&mut self.scratch, &mut self.neighbours);
             return;
         }
         let (now, before) = (std::mem::take(&mut self.scratch), std::mem::take(&mut self.neighbours));

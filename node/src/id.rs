@@ -58,44 +58,42 @@ impl RobotId {
     }
 }
 
-impl RobotId {
-    /// The id as four words: big-endian, so that comparing them compares the text (ASCII
-    /// only, no NUL, and zero padding after the text sorts a prefix first). Tables look
-    /// ids up for every state heard: four word compares, not a byte-wise `memcmp`.
-    fn words(&self) -> [u64; 4] {
-        let mut w = [0u64; 4];
-        for (word, chunk) in w.iter_mut().zip(self.bytes.chunks_exact(8)) {
-            let mut b = [0u8; 8];
-            b.copy_from_slice(chunk);
-            *word = u64::from_be_bytes(b);
-        }
-        w
-    }
-}
-
+// Tables look ids up for every state heard, so these are inlined word compares, not
+// byte-wise `memcmp` calls. Ids are ASCII without NUL and zero-padded, so comparing the
+// padded arrays compares the texts (a prefix sorts first) and equal arrays are equal ids.
 impl PartialEq for RobotId {
+    #[inline]
     fn eq(&self, other: &Self) -> bool {
-        self.words() == other.words()
+        self.bytes == other.bytes
     }
 }
 
 impl Eq for RobotId {}
 
 impl std::hash::Hash for RobotId {
+    #[inline]
     fn hash<H: std::hash::Hasher>(&self, state: &mut H) {
-        for w in self.words() {
-            state.write_u64(w);
-        }
+        state.write(&self.bytes);
     }
 }
 
 impl Ord for RobotId {
+    #[inline]
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.words().cmp(&other.words())
+        let word = |id: &Self, k: usize| {
+            let mut b = [0u8; 8];
+            b.copy_from_slice(&id.bytes[8 * k..8 * k + 8]);
+            u64::from_be_bytes(b)
+        };
+        (0..MAX_ID_LEN / 8)
+            .map(|k| word(self, k).cmp(&word(other, k)))
+            .find(|o| o.is_ne())
+            .unwrap_or(std::cmp::Ordering::Equal)
     }
 }
 
 impl PartialOrd for RobotId {
+    #[inline]
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
         Some(self.cmp(other))
     }

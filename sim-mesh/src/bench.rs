@@ -10,7 +10,7 @@
 //! medians, per robot per tick, is the cost of recording.
 
 use crate::memory::peak_rss_mib;
-use crate::run::{NoObserver, run};
+use crate::run::{NoObserver, RunOptions, run_with};
 use crate::scenario::{FormationChange, Graph, Robot, Scenario};
 use mesh_node::RobotId;
 use mesh_node::control::{DriveLimits, Gains, Objective};
@@ -32,6 +32,8 @@ pub struct BenchRow {
     pub ticks: u64,
     /// Runs measured.
     pub repeats: usize,
+    /// Threads that ticked the robots.
+    pub threads: usize,
     /// Median robot-control-steps per second.
     pub steps_per_s_median: f64,
     /// Slowest run's robot-control-steps per second.
@@ -94,8 +96,13 @@ pub fn fleet(robots: usize, ticks: u64, seed: u64) -> Scenario {
 fn measure_rates(
     scenario: &crate::scenario::Scenario,
     repeats: usize,
+    threads: usize,
     recording: Option<&std::path::Path>,
 ) -> Result<Vec<f64>, crate::run::ObserverError> {
+    let options = RunOptions {
+        threads,
+        ..RunOptions::default()
+    };
     let mut rates = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {
         let mut recorder = match recording {
@@ -114,8 +121,8 @@ fn measure_rates(
         };
         let started = Instant::now();
         let report = match recorder.as_mut() {
-            Some(r) => run(scenario, r)?,
-            None => run(scenario, &mut NoObserver)?,
+            Some(r) => run_with(scenario, r, options)?,
+            None => run_with(scenario, &mut NoObserver, options)?,
         };
         // The recording's cost includes getting it onto the disk.
         drop(recorder);
@@ -131,15 +138,16 @@ pub fn measure(
     robots: usize,
     ticks: u64,
     repeats: usize,
+    threads: usize,
     record_dir: Option<&std::path::Path>,
 ) -> Result<BenchRow, crate::run::ObserverError> {
     let scenario = fleet(robots, ticks, 1);
-    let rates = measure_rates(&scenario, repeats, None)?;
+    let rates = measure_rates(&scenario, repeats, threads, None)?;
     let median = rates[rates.len() / 2];
     let (recording_ns_per_robot_step, recording_bytes) = match record_dir {
         Some(dir) => {
             let path = dir.join(format!("bench-{robots}.rrd"));
-            let with = measure_rates(&scenario, repeats, Some(&path))?;
+            let with = measure_rates(&scenario, repeats, threads, Some(&path))?;
             let with_median = with[with.len() / 2];
             let bytes = std::fs::metadata(&path).map(|m| m.len()).ok();
             (Some(1e9 / with_median - 1e9 / median), bytes)
@@ -150,6 +158,7 @@ pub fn measure(
         robots,
         ticks,
         repeats: rates.len(),
+        threads,
         steps_per_s_median: median,
         steps_per_s_min: rates[0],
         steps_per_s_max: rates[rates.len() - 1],
@@ -163,7 +172,7 @@ pub fn measure(
 /// The table printed for a set of rows.
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = String::from(
-        "robots  ticks  runs  robot-steps/s (median)  spread (min..max)        ns/robot-step  recording ns/robot-tick  rrd bytes  peak RSS MiB\n",
+        "robots  threads  ticks  runs  robot-steps/s (median)  spread (min..max)        ns/robot-step  recording ns/robot-tick  rrd bytes  peak RSS MiB\n",
     );
     for r in rows {
         let rec = r
@@ -171,8 +180,9 @@ pub fn table(rows: &[BenchRow]) -> String {
             .map_or("-".to_owned(), |v| format!("{v:.0}"));
         let bytes = r.recording_bytes.map_or("-".to_owned(), |v| v.to_string());
         out += &format!(
-            "{:>6}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}  {:>23}  {:>9}  {:>12.1}\n",
+            "{:>6}  {:>7}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}  {:>23}  {:>9}  {:>12.1}\n",
             r.robots,
+            r.threads,
             r.ticks,
             r.repeats,
             r.steps_per_s_median,

@@ -24,5 +24,5 @@ pub mod sweep;
 pub mod trace;
 
 pub use report::Report;
-pub use run::{Delivery, NoObserver, TickObserver, TickView, run, run_with};
+pub use run::{Delivery, NoObserver, RunOptions, TickObserver, TickView, run, run_with};
 pub use scenario::{Scenario, ScenarioError};

@@ -7,7 +7,7 @@ use mesh_viz::logger::DrawOptions;
 use sim_mesh::observers::{Fanout, Interrupt, Interrupted, Progress, Recorder};
 use sim_mesh::scenario::Scenario;
 use sim_mesh::trace::TraceWriter;
-use sim_mesh::{Delivery, TickObserver, run_with};
+use sim_mesh::{Delivery, RunOptions, TickObserver, run_with};
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal};
 use std::path::PathBuf;
@@ -68,6 +68,10 @@ struct RunArgs {
     /// message; the report is the same, the run slower.
     #[arg(long)]
     encoded: bool,
+    /// With --mesh lockstep: threads that tick the robots (the report is the same for
+    /// any count).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
     /// With --mesh zenoh: an endpoint (e.g. tcp/127.0.0.1:7447) where outside clients can
     /// join the simulated mesh.
     #[arg(long, value_name = "ENDPOINT")]
@@ -141,6 +145,9 @@ enum Cmd {
         /// Lockstep: also measure the cost of recording, writing the .rrd files here.
         #[arg(long, value_name = "DIR")]
         record_dir: Option<PathBuf>,
+        /// Lockstep: threads that tick the robots.
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+        threads: u16,
     },
     /// Stress sweep: seeded random scenarios of every class (docs/robustness.md) run in
     /// lockstep with default gains; prints success, convergence time, collisions, graph
@@ -270,7 +277,8 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
             } else {
                 Delivery::Typed
             };
-            run_with(&sc, &mut all, delivery)
+            let threads = usize::from(args.threads);
+            run_with(&sc, &mut all, RunOptions { delivery, threads })
         }
     };
     drop(all);
@@ -428,6 +436,7 @@ fn main() -> anyhow::Result<ExitCode> {
             repeats,
             json,
             record_dir,
+            threads,
             ..
         } => {
             anyhow::ensure!(ticks > 0 && repeats > 0, "--ticks and --repeats must be positive");
@@ -435,7 +444,7 @@ fn main() -> anyhow::Result<ExitCode> {
             for n in robots {
                 anyhow::ensure!(n > 0, "--robots sizes must be positive");
                 rows.push(
-                    sim_mesh::bench::measure(n, ticks, repeats, record_dir.as_deref())
+                    sim_mesh::bench::measure(n, ticks, repeats, usize::from(threads), record_dir.as_deref())
                         .map_err(|e| anyhow::anyhow!(e))?,
                 );
             }

@@ -74,17 +74,81 @@ pub enum Delivery {
     Encoded,
 }
 
-/// Runs `scenario` to its end in lockstep, typed messages, and reports.
-pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Report, ObserverError> {
-    run_with(scenario, observer, Delivery::Typed)
+/// How a lockstep run is carried out (none of it changes the report).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RunOptions {
+    /// How states cross the simulated transport.
+    pub delivery: Delivery,
+    /// Threads that tick the cores and deliver their states: each takes a contiguous
+    /// share of the robots; everything random is drawn on the calling thread, in the
+    /// order one thread would draw it, so the report is the same for any count.
+    pub threads: usize,
 }
 
-/// Runs `scenario` to its end in lockstep with states delivered as `delivery` says.
+impl Default for RunOptions {
+    fn default() -> Self {
+        Self {
+            delivery: Delivery::Typed,
+            threads: 1,
+        }
+    }
+}
+
+/// What one robot's core put out on a tick, and its scratch space (kept between ticks,
+/// so a tick allocates nothing).
+#[derive(Clone)]
+struct Outbox {
+    command: Command,
+    state: Option<StateMsg>,
+    encoded: Vec<u8>,
+    asking: bool,
+    link_ids: Vec<RobotId>,
+    sensed: Vec<Obstacle>,
+}
+
+/// Runs `work(i, a[i], b[i])` for every `i`, on up to `threads` threads each taking a
+/// contiguous share (on this thread alone when `threads` is 1 or a share would be
+/// small).
+fn for_each_robot<A: Send, B: Send>(
+    threads: usize,
+    a: &mut [A],
+    b: &mut [B],
+    work: impl Fn(usize, &mut A, &mut B) + Sync,
+) {
+    const SMALLEST_SHARE: usize = 32;
+    let n = a.len();
+    let threads = threads.min(n / SMALLEST_SHARE).max(1);
+    if threads == 1 {
+        for (i, (x, y)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+            work(i, x, y);
+        }
+        return;
+    }
+    let share = n.div_ceil(threads);
+    std::thread::scope(|scope| {
+        for (c, (xs, ys)) in a.chunks_mut(share).zip(b.chunks_mut(share)).enumerate() {
+            let work = &work;
+            scope.spawn(move || {
+                for (k, (x, y)) in xs.iter_mut().zip(ys.iter_mut()).enumerate() {
+                    work(c * share + k, x, y);
+                }
+            });
+        }
+    });
+}
+
+/// Runs `scenario` to its end in lockstep, typed messages on one thread, and reports.
+pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Report, ObserverError> {
+    run_with(scenario, observer, RunOptions::default())
+}
+
+/// Runs `scenario` to its end in lockstep as `options` say.
 pub fn run_with(
     scenario: &Scenario,
     observer: &mut dyn TickObserver,
-    delivery: Delivery,
+    options: RunOptions,
 ) -> Result<Report, ObserverError> {
+    let RunOptions { delivery, threads } = options;
     let n = scenario.robots.len();
     let period_s = scenario.control_period_s;
     let ticks = ((scenario.duration_s / period_s).round() as u64).max(1);
@@ -118,6 +182,7 @@ pub fn run_with(
             let options = NodeOptions {
                 controller: config,
                 digest: false,
+                event_history: 0,
                 ..NodeOptions::new(fleet, *id)
             };
             let mut c = NodeCore::new(options, 1);
@@ -135,11 +200,20 @@ pub fn run_with(
     let mut commands = vec![Command::still(Mode::Hold); n];
     let mut graph = GraphSource::new(&scenario.graph, n);
     let mut grid = Grid::default();
-    let mut link_ids: Vec<RobotId> = Vec::new();
-    let mut published: Vec<Option<StateMsg>> = vec![None; n];
-    let mut encoded: Vec<Vec<u8>> = vec![Vec::new(); n];
-    let mut asking = vec![false; n];
-    let mut sensed: Vec<Obstacle> = Vec::new();
+    let mut outboxes = vec![
+        Outbox {
+            command: Command::still(Mode::Hold),
+            state: None,
+            encoded: Vec::new(),
+            asking: false,
+            link_ids: Vec::new(),
+            sensed: Vec::new(),
+        };
+        n
+    ];
+    let mut asked_again = vec![false; n];
+    let mut held = commands.clone();
+    let (mut kept, mut kept_from) = (Vec::<bool>::new(), Vec::<usize>::with_capacity(n + 1));
 
     let mut next_formation = 0usize;
     let mut metrics = RunMetrics::new(contact_m);
@@ -183,58 +257,71 @@ pub fn run_with(
                 }
             }
             // `grid` is still built over `positions`: the last integration step rebuilt it.
-            for (i, c) in cores.iter_mut().enumerate() {
-                link_ids.clear();
-                link_ids.extend(links[i].iter().map(|&j| ids[j]));
-                c.set_reachable_exactly(&link_ids);
-                sensed.clear();
+            // Every core senses the others moving at the speeds of the last tick.
+            held.copy_from_slice(&commands);
+            for_each_robot(threads, &mut cores, &mut outboxes, |i, c, out| {
+                out.link_ids.clear();
+                out.link_ids.extend(links[i].iter().map(|&j| ids[j]));
+                c.set_reachable_exactly(&out.link_ids);
+                let sensed = &mut out.sensed;
                 grid.for_each_within(&positions, positions[i], gains.sensing_radius_m, |j, _| {
                     if j != i {
-                        sensed.push(Obstacle::robot_at(&poses[j], commands[j].v_mps));
+                        sensed.push(Obstacle::robot_at(&poses[j], held[j].v_mps));
                     }
                 });
                 c.set_sensed_robots(sensed.drain(..));
-            }
-            for (i, c) in cores.iter_mut().enumerate() {
-                commands[i] = c.tick(t_s, Some(measured[i]));
-                asking[i] = false;
-                while let Some(out) = c.poll_output() {
-                    match out {
+                out.command = c.tick(t_s, Some(measured[i]));
+                out.asking = false;
+                while let Some(o) = c.poll_output() {
+                    match o {
                         Output::State(m) => {
                             if delivery == Delivery::Encoded {
-                                encoded[i] = mesh_node::wire::encode_state(&m);
+                                out.encoded = mesh_node::wire::encode_state(&m);
                             }
-                            published[i] = Some(m);
+                            out.state = Some(m);
                         }
-                        Output::QueryFormation => asking[i] = true,
+                        Output::QueryFormation => out.asking = true,
                         // No operator stops in a scenario, no one reads digests.
                         _ => {}
                     }
                 }
+            });
+            for (c, out) in commands.iter_mut().zip(&outboxes) {
+                *c = out.command;
             }
-            for (i, c) in cores.iter_mut().enumerate() {
-                for &j in &links[i] {
-                    if let Some(m) = &published[j]
-                        && (loss_probability == 0.0 || rng.random::<f64>() >= loss_probability)
-                    {
-                        match delivery {
-                            Delivery::Typed => c.handle_state(t_s, m),
-                            Delivery::Encoded => c.handle(
-                                t_s,
-                                Incoming::State {
-                                    key_id: ids[j].to_string(),
-                                    bytes: encoded[j].clone(),
-                                },
-                            ),
-                        }
+            // Which states get through the radio, drawn here in robot order.
+            kept.clear();
+            kept_from.clear();
+            for (i, near) in links.iter().enumerate() {
+                kept_from.push(kept.len());
+                for &j in near {
+                    let sent = outboxes[j].state.is_some();
+                    kept.push(sent && (loss_probability == 0.0 || rng.random::<f64>() >= loss_probability));
+                }
+                debug_assert_eq!(kept.len() - kept_from[i], near.len());
+            }
+            let outboxes_now = &outboxes;
+            for_each_robot(threads, &mut cores, &mut asked_again, |i, c, asked| {
+                for (&j, _) in links[i].iter().zip(&kept[kept_from[i]..]).filter(|(_, k)| **k) {
+                    let Some(m) = &outboxes_now[j].state else { continue };
+                    match delivery {
+                        Delivery::Typed => c.handle_state(t_s, m),
+                        Delivery::Encoded => c.handle(
+                            t_s,
+                            Incoming::State {
+                                key_id: ids[j].to_string(),
+                                bytes: outboxes_now[j].encoded.clone(),
+                            },
+                        ),
                     }
                 }
-                while let Some(out) = c.poll_output() {
-                    asking[i] |= out == Output::QueryFormation;
+                *asked = false;
+                while let Some(o) = c.poll_output() {
+                    *asked |= o == Output::QueryFormation;
                 }
-            }
+            });
             // Formation queries, answered by the links with the newest they hold.
-            for i in (0..n).filter(|&i| asking[i]) {
+            for i in (0..n).filter(|&i| outboxes[i].asking || asked_again[i]) {
                 let newest = links[i]
                     .iter()
                     .map(|&j| cores[j].controller().shared_formation())

@@ -1,13 +1,14 @@
 //! The lockstep simulator runs the robots' own `NodeCore`: its reports are the same
-//! whether states cross as typed messages or through the real codec and inbox, and a
-//! formation the operator hands to one robot reaches a whole chain only because the
-//! cores pass it on (a lockstep path that went around the core would leave the far
-//! robots holding nothing).
+//! whether states cross as typed messages or through the real codec and inbox, and
+//! whatever the number of threads ticking the cores; and a formation the operator hands
+//! to one robot reaches a whole chain only because the cores pass it on (a lockstep
+//! path that went around the core would leave the far robots holding nothing).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
 use mesh_node::metrics::CONVERGED_FORMATION_ERROR_M;
-use sim_mesh::{Delivery, NoObserver, Scenario, run_with};
+use sim_mesh::scenario::Graph;
+use sim_mesh::{Delivery, NoObserver, RunOptions, Scenario, run_with};
 use std::path::PathBuf;
 
 fn scenario(name: &str) -> Scenario {
@@ -18,8 +19,9 @@ fn scenario(name: &str) -> Scenario {
     Scenario::load(&path).unwrap()
 }
 
-fn report(sc: &Scenario, delivery: Delivery) -> String {
-    serde_json::to_string(&run_with(sc, &mut NoObserver, delivery).unwrap()).unwrap()
+fn report(sc: &Scenario, delivery: Delivery, threads: usize) -> String {
+    let options = RunOptions { delivery, threads };
+    serde_json::to_string(&run_with(sc, &mut NoObserver, options).unwrap()).unwrap()
 }
 
 #[test]
@@ -28,8 +30,30 @@ fn typed_and_encoded_states_give_the_same_report() {
         let mut sc = scenario(name);
         sc.position_stddev_m = 0.005;
         sc.duration_s = 20.0;
-        assert_eq!(report(&sc, Delivery::Typed), report(&sc, Delivery::Encoded), "{name}");
+        assert_eq!(
+            report(&sc, Delivery::Typed, 1),
+            report(&sc, Delivery::Encoded, 1),
+            "{name}"
+        );
     }
+}
+
+#[test]
+fn any_thread_count_gives_the_same_report_byte_for_byte() {
+    // 200 robots on a lossy radio with noisy poses: every random draw must come in the
+    // same order whatever the threads.
+    let mut sc = sim_mesh::bench::fleet(200, 60, 7);
+    sc.graph = Graph::Radio {
+        range_m: sim_mesh::bench::RADIO_RANGE_M,
+        loss_probability: 0.2,
+    };
+    sc.position_stddev_m = 0.01;
+    sc.heading_stddev_rad = 0.01;
+    let one = report(&sc, Delivery::Typed, 1);
+    for threads in [2, 3] {
+        assert_eq!(one, report(&sc, Delivery::Typed, threads), "{threads} threads");
+    }
+    assert_eq!(one, report(&sc, Delivery::Encoded, 2), "encoded, 2 threads");
 }
 
 /// Twelve robots on a line whose graph is the chain r0 - r1 - ... - r11; the operator
@@ -63,7 +87,7 @@ fn a_formation_handed_to_one_robot_reaches_the_far_end_of_a_chain() {
     let sc = Scenario::load(&path).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
     assert_eq!(sc.operator_reach, Some(vec![0]));
-    let r = run_with(&sc, &mut NoObserver, Delivery::Typed).unwrap();
+    let r = run_with(&sc, &mut NoObserver, RunOptions::default()).unwrap();
     let error_m = r.final_formation_error_m.unwrap();
     assert!(
         error_m < CONVERGED_FORMATION_ERROR_M,

@@ -16,6 +16,7 @@
 
 pub mod access;
 pub mod base;
+pub mod cli;
 pub mod clock;
 pub mod config;
 pub mod controller;

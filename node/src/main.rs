@@ -2,21 +2,20 @@
 
 use anyhow::{Context, bail};
 use bridge_create::driver::MAX_WHEEL_SPEED_MPS;
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Parser, Subcommand, ValueEnum};
 use mesh_node::RobotId;
 use mesh_node::base::Base;
 use mesh_node::base::SimBase;
+use mesh_node::cli::MeshArgs;
 use mesh_node::clock::MonotonicClock;
 use mesh_node::config::{CreateModel, MeshOverrides, RobotConfig};
 use mesh_node::control::{DriveLimits, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::create_base::CreateBase;
-use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::operator::{FleetWatch, Row};
 use mesh_node::process::{init_logging, shutdown_signal};
 use mesh_node::runtime::{Node, NodeOptions};
-use mesh_node::tls::TlsArgs;
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
 use serde::Deserialize;
@@ -36,29 +35,6 @@ struct Cli {
 // arenas keep much of it (the soak in docs/reliability.md).
 #[global_allocator]
 static ALLOCATOR: tikv_jemallocator::Jemalloc = tikv_jemallocator::Jemalloc;
-
-#[derive(Args, Clone)]
-struct MeshArgs {
-    /// Fleet name ([A-Za-z0-9_-]{1,32}); all keys live under mesh/<fleet>/.
-    #[arg(long)]
-    fleet: Option<String>,
-    /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).
-    #[arg(long)]
-    listen: Vec<String>,
-    /// Endpoint to connect to (repeatable).
-    #[arg(long)]
-    connect: Vec<String>,
-    /// Turn multicast scouting off (then only --connect and gossip find peers).
-    #[arg(long)]
-    no_multicast: bool,
-    /// Turn gossip autoconnect off: with --no-multicast the session links exactly to
-    /// the --connect endpoints (and whoever connects to it), as on a chain of radios.
-    #[arg(long)]
-    no_gossip: bool,
-    // For `run`, the --tls-* flags replace [mesh.tls].
-    #[command(flatten)]
-    tls: TlsArgs,
-}
 
 #[derive(Clone, Copy, ValueEnum)]
 enum BaseKind {
@@ -158,29 +134,6 @@ struct FormationFile {
     offsets_m: BTreeMap<String, [f64; 2]>,
 }
 
-fn fleet(mesh: &MeshArgs, from_config: Option<&str>) -> anyhow::Result<Fleet> {
-    let name = mesh
-        .fleet
-        .as_deref()
-        .or(from_config)
-        .context("--fleet is required (or `fleet` in the config)")?;
-    Fleet::new(name).with_context(|| format!("--fleet {name:?}"))
-}
-
-/// An operator command's session: a robot's defaults, the flags' endpoints, and the
-/// flags' TLS identity (checked first, so a bad file is named before zenoh starts).
-fn operator_settings(mesh: &MeshArgs) -> anyhow::Result<MeshSettings> {
-    let tls = mesh.tls.checked_identity()?;
-    Ok(MeshSettings {
-        listen: mesh.listen.clone(),
-        connect: mesh.connect.clone(),
-        multicast_scouting: !mesh.no_multicast,
-        gossip_autoconnect: !mesh.no_gossip,
-        tls,
-        ..MeshSettings::robot()
-    })
-}
-
 /// What `run` was asked for.
 struct RunArgs {
     mesh: MeshArgs,
@@ -206,7 +159,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
         Some(path) => RobotConfig::load(path)?,
         None => RobotConfig::default(),
     };
-    let fleet = fleet(&mesh, cfg.fleet.as_deref())?;
+    let fleet = mesh.fleet(cfg.fleet.as_deref())?;
     let id_text = id
         .as_deref()
         .or(cfg.id.as_deref())
@@ -283,8 +236,8 @@ async fn publish_for(
     holds: Holds,
 ) -> anyhow::Result<()> {
     anyhow::ensure!(for_s.is_finite() && for_s >= 0.0, "--for-s must be >= 0, got {for_s}");
-    let fleet = fleet(mesh, None)?;
-    let session = mesh::open(&operator_settings(mesh)?).await?;
+    let fleet = mesh.fleet(None)?;
+    let session = mesh::open(&mesh.settings()?).await?;
     let watch = FleetWatch::start(&session, fleet).await?;
     let sent = Instant::now();
     let deadline = sent + Duration::from_secs_f64(for_s);
@@ -342,8 +295,8 @@ async fn list(mesh: &MeshArgs, wait_s: f64, json: bool) -> anyhow::Result<()> {
         wait_s.is_finite() && wait_s > 0.0,
         "--wait-s must be positive, got {wait_s}"
     );
-    let fleet = fleet(mesh, None)?;
-    let session = mesh::open(&operator_settings(mesh)?).await?;
+    let fleet = mesh.fleet(None)?;
+    let session = mesh::open(&mesh.settings()?).await?;
     let watch = FleetWatch::start(&session, fleet).await?;
     tokio::time::sleep(Duration::from_secs_f64(wait_s)).await;
     let rows = watch.rows();
@@ -405,14 +358,14 @@ async fn main() -> anyhow::Result<()> {
             .await
         }
         Cmd::Formation { file, mesh, for_s } => {
-            let fleet = fleet(&mesh, None)?;
+            let fleet = mesh.fleet(None)?;
             let f = load_formation(&file)?;
             println!("formation rev {} to fleet {fleet}", f.rev);
             let bytes = wire::encode_formation(&f);
             publish_for(&mesh, fleet.formation(), bytes, for_s, f.rev, |r, rev| r.rev >= rev).await
         }
         Cmd::Stop { mesh, reason, for_s } => {
-            let fleet = fleet(&mesh, None)?;
+            let fleet = mesh.fleet(None)?;
             let epoch = unix_ms()?;
             let msg = StopMsg {
                 stop: true,
@@ -424,7 +377,7 @@ async fn main() -> anyhow::Result<()> {
             publish_for(&mesh, fleet.stop(), wire::encode_stop(&msg), for_s, epoch, holds).await
         }
         Cmd::Resume { mesh, for_s } => {
-            let fleet = fleet(&mesh, None)?;
+            let fleet = mesh.fleet(None)?;
             let epoch = unix_ms()?;
             let msg = StopMsg {
                 stop: false,

@@ -222,9 +222,9 @@ pub async fn wait_for(timeout: std::time::Duration, mut condition: impl FnMut() 
     }
 }
 
-/// A passive test session that watches a fleet: the latest state of every robot and
-/// which liveliness tokens are present. It declares no token and never publishes, so
-/// no robot counts it as a neighbour.
+/// A passive test session that watches a fleet (through `mesh_node::watch`): the latest
+/// state of every robot and which liveliness tokens are present. It declares no token
+/// and never publishes, so no robot counts it as a neighbour.
 pub struct Watcher {
     /// The session (tests may also publish with it, as an operator or a rogue).
     pub session: zenoh::Session,
@@ -232,7 +232,7 @@ pub struct Watcher {
     pub states: std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<String, mesh_node::wire::StateMsg>>>,
     /// Ids whose liveliness token is present.
     pub alive: std::sync::Arc<std::sync::Mutex<std::collections::BTreeSet<String>>>,
-    _subscribers: (zenoh::pubsub::Subscriber<()>, zenoh::pubsub::Subscriber<()>),
+    _watch: mesh_node::watch::Watch,
 }
 
 impl Watcher {
@@ -244,48 +244,39 @@ impl Watcher {
 
     /// Opens its session with `settings` (e.g. with a TLS identity).
     pub async fn with_settings(fleet: mesh_node::keys::Fleet, settings: &mesh_node::mesh::MeshSettings) -> Self {
+        use mesh_node::watch::Watched;
         let session = mesh_node::mesh::open(settings)
             .await
             .unwrap_or_else(|e| panic!("watcher session: {e}"));
         let states: std::sync::Arc<std::sync::Mutex<std::collections::BTreeMap<String, mesh_node::wire::StateMsg>>> =
             Default::default();
         let alive: std::sync::Arc<std::sync::Mutex<std::collections::BTreeSet<String>>> = Default::default();
-        let (s, f) = (states.clone(), fleet);
-        let sub_states = session
-            .declare_subscriber(fleet.state_all())
-            .callback(move |sample| {
-                if let Some(id) = f.id_in("state", sample.key_expr().as_str())
-                    && let Ok(m) = mesh_node::wire::decode_state(&sample.payload().to_bytes(), id)
-                    && let Ok(mut map) = s.lock()
-                {
-                    map.insert(id.to_owned(), m);
+        let (s, a) = (states.clone(), alive.clone());
+        let on = std::sync::Arc::new(move |w: Watched| match w {
+            Watched::State(m) => {
+                if let Ok(mut map) = s.lock() {
+                    map.insert(m.id.to_string(), m);
                 }
-            })
-            .await
-            .unwrap_or_else(|e| panic!("{e}"));
-        let a = alive.clone();
-        let sub_alive = session
-            .liveliness()
-            .declare_subscriber(fleet.alive_all())
-            .history(true)
-            .callback(move |sample| {
-                if let Some(id) = f.id_in("alive", sample.key_expr().as_str())
-                    && let Ok(mut set) = a.lock()
-                {
-                    if sample.kind() == zenoh::sample::SampleKind::Put {
-                        set.insert(id.to_owned());
+            }
+            Watched::Alive { id, present } => {
+                if let Ok(mut set) = a.lock() {
+                    if present {
+                        set.insert(id.to_string());
                     } else {
-                        set.remove(id);
+                        set.remove(id.as_str());
                     }
                 }
-            })
+            }
+            _ => {}
+        });
+        let watch = mesh_node::watch::Watch::start(&session, fleet, on)
             .await
             .unwrap_or_else(|e| panic!("{e}"));
         Self {
             session,
             states,
             alive,
-            _subscribers: (sub_states, sub_alive),
+            _watch: watch,
         }
     }
 

@@ -1,11 +1,9 @@
 //! `mesh-viz`: watch a live fleet in the Rerun viewer, or record it.
 
-use anyhow::Context;
 use clap::Parser;
-use mesh_node::keys::Fleet;
-use mesh_node::mesh::{self, MeshSettings};
+use mesh_node::cli::MeshArgs;
+use mesh_node::mesh;
 use mesh_node::process::{init_logging, shutdown_signal};
-use mesh_node::tls::TlsArgs;
 use mesh_viz::MeshLogger;
 use mesh_viz::logger::DrawOptions;
 use mesh_viz::observer::{Heard, Observer};
@@ -19,21 +17,10 @@ use std::time::{Duration, Instant};
 #[derive(Parser)]
 #[command(version, about)]
 struct Cli {
-    /// The fleet to watch.
-    #[arg(long)]
-    fleet: String,
-    /// Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable); gossip finds
-    /// the rest of the fleet from there.
-    #[arg(long)]
-    connect: Vec<String>,
-    /// Zenoh endpoint to listen on (repeatable).
-    #[arg(long)]
-    listen: Vec<String>,
-    /// Turn multicast scouting off.
-    #[arg(long)]
-    no_multicast: bool,
+    /// The fleet to watch (required) and how to reach it: from any one robot, the
+    /// robots' digests show the whole connected fleet.
     #[command(flatten)]
-    tls: TlsArgs,
+    mesh: MeshArgs,
     /// Record into this .rrd file.
     #[arg(long, value_name = "FILE.rrd")]
     rrd: Option<PathBuf>,
@@ -58,7 +45,7 @@ struct Cli {
 async fn main() -> anyhow::Result<()> {
     init_logging();
     let cli = Cli::parse();
-    let fleet = Fleet::new(&cli.fleet).with_context(|| format!("--fleet {:?}", cli.fleet))?;
+    let fleet = cli.mesh.fleet(None)?;
     anyhow::ensure!(
         cli.rate_hz.is_finite() && cli.rate_hz > 0.0,
         "--rate-hz must be positive"
@@ -81,14 +68,7 @@ async fn main() -> anyhow::Result<()> {
             ..DrawOptions::default()
         },
     );
-    let tls = cli.tls.checked_identity()?;
-    let settings = MeshSettings {
-        listen: cli.listen.clone(),
-        connect: cli.connect.clone(),
-        multicast_scouting: !cli.no_multicast,
-        tls,
-        ..MeshSettings::robot()
-    };
+    let settings = cli.mesh.settings()?;
     let session = mesh::open(&settings).await?;
     let mut observer = Observer::join(&session, fleet).await?;
     // Learn the formation held now, as a late joiner does (a query, not a publication).

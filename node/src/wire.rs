@@ -317,19 +317,12 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
     })
 }
 
-fn objective_name(o: Objective) -> &'static str {
-    match o {
-        Objective::Formation => "formation",
-        Objective::Heading => "heading",
-    }
-}
-
 /// Encodes a formation message.
 pub fn encode_formation(f: &Formation) -> Vec<u8> {
     to_cbor(&FormationWire {
         v: SCHEMA_VERSION,
         rev: f.rev,
-        mode: objective_name(f.objective),
+        mode: f.objective.as_str(),
         offsets: f.offsets_m.iter().map(|(id, o)| (id.as_str(), [o.x, o.y])).collect(),
     })
 }
@@ -605,19 +598,7 @@ fn pose(fields: &Fields) -> Result<Pose, Reject> {
 }
 
 fn mode(name: &str) -> Result<Mode, Reject> {
-    Ok(match name {
-        "formation" => Mode::Formation,
-        "heading" => Mode::Heading,
-        "avoid" => Mode::Avoid,
-        "hold" => Mode::Hold,
-        "stopped" => Mode::Stopped,
-        other => {
-            return Err(reject(
-                RejectReason::WrongType,
-                format!("mode {other:?} is not a known mode"),
-            ));
-        }
-    })
+    Mode::from_name(name).ok_or_else(|| reject(RejectReason::WrongType, format!("mode {name:?} is not a known mode")))
 }
 
 /// Decodes and validates a state message published on the key of robot `key_id`.
@@ -658,16 +639,9 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
 /// Decodes and validates a formation message.
 pub fn decode_formation(bytes: &[u8]) -> Result<Formation, Reject> {
     let f = open(bytes)?;
-    let objective = match f.text("mode")? {
-        "formation" => Objective::Formation,
-        "heading" => Objective::Heading,
-        other => {
-            return Err(reject(
-                RejectReason::WrongType,
-                format!("formation mode {other:?} is not known"),
-            ));
-        }
-    };
+    let name = f.text("mode")?;
+    let objective = Objective::from_name(name)
+        .ok_or_else(|| reject(RejectReason::WrongType, format!("formation mode {name:?} is not known")))?;
     let Value::Map(entries) = f.get("offsets")? else {
         return Err(reject(RejectReason::WrongType, "\"offsets\" is not a map"));
     };

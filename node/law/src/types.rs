@@ -61,6 +61,9 @@ pub enum Mode {
 }
 
 impl Mode {
+    /// Every mode.
+    pub const ALL: [Mode; 5] = [Mode::Formation, Mode::Heading, Mode::Avoid, Mode::Hold, Mode::Stopped];
+
     /// The wire name.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -70,6 +73,28 @@ impl Mode {
             Mode::Hold => "hold",
             Mode::Stopped => "stopped",
         }
+    }
+
+    /// The mode of a wire name.
+    pub fn from_name(name: &str) -> Option<Mode> {
+        Mode::ALL.into_iter().find(|m| m.as_str() == name)
+    }
+}
+
+impl Objective {
+    /// The name on the wire and in files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Objective::Formation => "formation",
+            Objective::Heading => "heading",
+        }
+    }
+
+    /// The objective of a name.
+    pub fn from_name(name: &str) -> Option<Objective> {
+        [Objective::Formation, Objective::Heading]
+            .into_iter()
+            .find(|o| o.as_str() == name)
     }
 }
 

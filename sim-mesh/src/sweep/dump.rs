@@ -3,7 +3,7 @@
 //! `sim-mesh run FILE`. Numbers are written so that they read back to the same `f64`.
 
 use crate::scenario::{EdgeFile, GraphFile, ScenarioFile};
-use mesh_node::control::{DriveLimits, Gains, Objective};
+use mesh_node::control::{DriveLimits, Gains};
 use std::fmt::Write;
 
 /// A TOML basic string.
@@ -104,10 +104,7 @@ pub fn to_toml(file: &ScenarioFile) -> Result<String, toml::ser::Error> {
         ));
     }
     for f in &file.formations {
-        let objective = match f.objective {
-            Objective::Formation => "formation",
-            Objective::Heading => "heading",
-        };
+        let objective = f.objective.as_str();
         line(format!(
             "\n[[formations]]\nat_s = {}\nobjective = \"{objective}\"",
             number(f.at_s)

@@ -11,7 +11,7 @@ use anyhow::Context;
 /// How a tool joins a fleet's mesh.
 #[derive(clap::Args, Clone, Debug)]
 pub struct MeshArgs {
-    /// Fleet name ([A-Za-z0-9_-]{1,32}); all keys live under mesh/<fleet>/.
+    /// Fleet name ([A-Za-z0-9_-]{1,32}); all keys live under mesh/FLEET/.
     #[arg(long)]
     pub fleet: Option<String>,
     /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).

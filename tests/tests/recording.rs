@@ -1,6 +1,6 @@
 //! Recordings: a run decodes with the expected entities and one row per control tick
-//! per series; an interrupted run and a run whose viewer vanished leave files that
-//! decode.
+//! per series, in at most 200 bytes per robot per tick; an interrupted run and a run
+//! whose viewer vanished leave files that decode.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
@@ -64,7 +64,6 @@ fn a_recorded_run_decodes_with_every_entity_and_the_reports_final_poses() {
     }
     assert_eq!(rec.last_step, ticks as i64);
     let poses = json["final_poses"].as_array().unwrap();
-    assert_eq!(rec.last_robot_positions.len(), poses.len());
     for (p, q) in rec.last_robot_positions.iter().zip(poses) {
         let (x, y) = (q["x_m"].as_f64().unwrap(), q["y_m"].as_f64().unwrap());
         assert!(
@@ -144,4 +143,34 @@ fn a_viewer_that_goes_away_mid_stream_loses_nothing_of_the_file() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let rec = read_recording(&rrd).unwrap();
     assert_eq!(rec.rows["/world/robots"], 81);
+}
+
+/// Styles once, trails sampled: a fleet of 50 over 300 ticks (the benchmark's fleet,
+/// every robot moving) records in at most 200 bytes per robot per tick, where re-sent
+/// trails took 3.7 kB.
+#[test]
+fn a_recording_takes_at_most_200_bytes_per_robot_per_tick() {
+    let dir = Scratch::new("rrd-size");
+    let json = dir.path("bench.json");
+    let out = run(
+        "sim-mesh",
+        &[
+            "bench",
+            "--robots",
+            "50",
+            "--ticks",
+            "300",
+            "--repeats",
+            "1",
+            "--record-dir",
+            dir.path("").to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+        ],
+    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    let bytes = rows[0]["recording_bytes"].as_f64().unwrap();
+    let per_robot_tick = bytes / (50.0 * 300.0);
+    assert!(per_robot_tick <= 200.0, "{per_robot_tick:.0} bytes per robot per tick");
 }

@@ -6,14 +6,15 @@
 //! passive `mesh-viz` observer that watches a live mesh. It must not know how the
 //! views were produced: the simulator and the observer both feed it.
 //!
-//! Entities (one batched call per entity per tick, never one per robot):
+//! Entities (one batched call per entity per tick, never one per robot; colours, labels
+//! and radii only when the robots change, since they stay in force for later ticks):
 //!
 //! | path | what |
 //! | --- | --- |
 //! | `world/robots` | robot positions, one colour per robot, ids as labels |
 //! | `world/avoiding` | the robots in avoidance mode, highlighted in yellow |
 //! | `world/headings` | heading arrows |
-//! | `world/trails` | bounded trails |
+//! | `world/trails` | bounded trails, sampled and logged every `trail_every_ticks` |
 //! | `world/links` | neighbour edges as they switch |
 //! | `world/slots` | the formation's target slots (translation-aligned, as the formation error) |
 //! | `world/obstacles` | static obstacles (static) |

@@ -29,13 +29,17 @@ pub struct DrawOptions {
     pub body_radius_m: f64,
     /// Positions kept per trail.
     pub trail_len: usize,
+    /// A trail takes a position, and the trails are logged, every this many ticks (the
+    /// trails are most of a recording's bytes: every logged trail is whole).
+    pub trail_every_ticks: u64,
 }
 
 impl Default for DrawOptions {
     fn default() -> Self {
         Self {
             body_radius_m: 0.17,
-            trail_len: 600,
+            trail_len: 60,
+            trail_every_ticks: 10,
         }
     }
 }
@@ -49,6 +53,7 @@ pub struct MeshLogger {
     links: BTreeSet<(usize, usize)>,
     rev: u64,
     stopped: Vec<bool>,
+    styled: bool,
 }
 
 fn xy(p: nalgebra::Vector2<f64>) -> [f32; 2] {
@@ -66,6 +71,7 @@ impl MeshLogger {
             links: BTreeSet::new(),
             rev: 0,
             stopped: Vec::new(),
+            styled: false,
         }
     }
 
@@ -104,6 +110,7 @@ impl MeshLogger {
         self.trails = vec![VecDeque::with_capacity(self.options.trail_len.min(4096)); ids.len()];
         self.stopped = vec![false; ids.len()];
         self.links.clear();
+        self.styled = false;
         let names: Vec<String> = ids.iter().map(|id| id.to_string()).collect();
         let colors: Vec<rerun::Color> = (0..ids.len())
             .map(colors::robot)
@@ -144,13 +151,18 @@ impl MeshLogger {
             .collect();
         let body = self.options.body_radius_m as f32;
 
-        rec.log(
-            "world/robots",
-            &rerun::Points2D::new(positions.iter().copied())
+        // Colours, labels and radii only when the robots change (they stay in force,
+        // latest-at, for the ticks after); positions every tick.
+        let styled = std::mem::replace(&mut self.styled, true);
+        let robots = rerun::Points2D::update_fields().with_positions(positions.iter().copied());
+        let robots = match styled {
+            true => robots,
+            false => robots
                 .with_radii([body])
                 .with_colors(robot_colors.iter().copied())
                 .with_labels(v.ids.iter().map(|id| id.to_string())),
-        )?;
+        };
+        rec.log("world/robots", &robots)?;
         let avoiding: Vec<[f32; 2]> = v
             .commands
             .iter()
@@ -167,27 +179,35 @@ impl MeshLogger {
                 .with_draw_order(-1.0),
         )?;
         let arrow_m = (2.0 * body).max(0.2);
-        rec.log(
-            "world/headings",
-            &rerun::Arrows2D::from_vectors(v.poses.iter().map(|p| {
+        let headings = rerun::Arrows2D::update_fields()
+            .with_vectors(v.poses.iter().map(|p| {
                 let (s, c) = p.heading_rad.sin_cos();
                 [c as f32 * arrow_m, s as f32 * arrow_m]
             }))
-            .with_origins(positions.iter().copied())
-            .with_colors(robot_colors.iter().copied()),
-        )?;
-        for (trail, p) in self.trails.iter_mut().zip(&positions) {
-            if trail.len() == self.options.trail_len.max(1) {
-                trail.pop_front();
+            .with_origins(positions.iter().copied());
+        let headings = match styled {
+            true => headings,
+            false => headings.with_colors(robot_colors.iter().copied()),
+        };
+        rec.log("world/headings", &headings)?;
+        if !styled || v.step % self.options.trail_every_ticks.max(1) == 0 {
+            for (trail, p) in self.trails.iter_mut().zip(&positions) {
+                if trail.len() == self.options.trail_len.max(1) {
+                    trail.pop_front();
+                }
+                trail.push_back(*p);
             }
-            trail.push_back(*p);
+            let strips = self.trails.iter().zip(&positions).map(|(t, now)| {
+                // Up to where the robot is now, so the trail meets its dot.
+                t.iter().copied().chain(std::iter::once(*now)).collect::<Vec<_>>()
+            });
+            let trails = rerun::LineStrips2D::update_fields().with_strips(strips);
+            let trails = match styled {
+                true => trails,
+                false => trails.with_colors(robot_colors.iter().copied()).with_radii([0.01f32]),
+            };
+            rec.log("world/trails", &trails)?;
         }
-        rec.log(
-            "world/trails",
-            &rerun::LineStrips2D::new(self.trails.iter().map(|t| t.iter().copied().collect::<Vec<_>>()))
-                .with_colors(robot_colors.iter().copied())
-                .with_radii([0.01f32]),
-        )?;
         let links: BTreeSet<(usize, usize)> = v
             .links
             .iter()

@@ -190,7 +190,7 @@ impl MeshLogger {
             false => headings.with_colors(robot_colors.iter().copied()),
         };
         rec.log("world/headings", &headings)?;
-        if !styled || v.step % self.options.trail_every_ticks.max(1) == 0 {
+        if !styled || v.step.is_multiple_of(self.options.trail_every_ticks.max(1)) {
             for (trail, p) in self.trails.iter_mut().zip(&positions) {
                 if trail.len() == self.options.trail_len.max(1) {
                     trail.pop_front();

@@ -240,6 +240,8 @@ pub enum Incoming {
 
 /// Wraps a sample's payload into the event of its key.
 type PayloadEvent = fn(Vec<u8>) -> Incoming;
+/// Wraps a sample's payload and the id at the end of its key into the event of its key.
+type KeyedEvent = fn(String, Vec<u8>) -> Incoming;
 
 /// Payload bytes a robot has put on the mesh, by kind (the session's own framing not
 /// counted).
@@ -321,57 +323,42 @@ impl MeshLink {
         let (data, data_rx) = Queue::new(INCOMING_CAPACITY);
         let mut subscribers = Vec::new();
 
-        let send = data.clone();
-        let f = fleet;
-        subscribers.push(
-            session
-                .declare_subscriber(fleet.state_all())
-                .allowed_origin(Locality::Remote)
-                .callback(move |sample| {
-                    if let Some(key_id) = f.id_in("state", sample.key_expr().as_str()) {
-                        send.send(Incoming::State {
-                            key_id: key_id.to_owned(),
-                            bytes: sample.payload().to_bytes().into_owned(),
-                        });
-                    }
-                })
-                .await
-                .map_err(zerr)?,
-        );
-        let send = data.clone();
-        let f = fleet;
-        subscribers.push(
-            session
-                .declare_subscriber(fleet.digest_all())
-                .allowed_origin(Locality::Remote)
-                .callback(move |sample| {
-                    if let Some(key_id) = f.id_in("digest", sample.key_expr().as_str()) {
-                        send.send(Incoming::Digest {
-                            key_id: key_id.to_owned(),
-                            bytes: sample.payload().to_bytes().into_owned(),
-                        });
-                    }
-                })
-                .await
-                .map_err(zerr)?,
-        );
-        let send = control.clone();
-        let f = fleet;
-        subscribers.push(
-            session
-                .declare_subscriber(fleet.relay_stop_all())
-                .allowed_origin(Locality::Remote)
-                .callback(move |sample| {
-                    if let Some(key_id) = f.id_in("relay/stop", sample.key_expr().as_str()) {
-                        send.send(Incoming::RelayStop {
-                            key_id: key_id.to_owned(),
-                            bytes: sample.payload().to_bytes().into_owned(),
-                        });
-                    }
-                })
-                .await
-                .map_err(zerr)?,
-        );
+        // Keys that end in the sender's id: states, digests, relayed stops.
+        let keyed: [(&'static str, String, KeyedEvent, &Queue); 3] = [
+            (
+                "state",
+                fleet.state_all(),
+                |key_id, bytes| Incoming::State { key_id, bytes },
+                &data,
+            ),
+            (
+                "digest",
+                fleet.digest_all(),
+                |key_id, bytes| Incoming::Digest { key_id, bytes },
+                &data,
+            ),
+            (
+                "relay/stop",
+                fleet.relay_stop_all(),
+                |key_id, bytes| Incoming::RelayStop { key_id, bytes },
+                &control,
+            ),
+        ];
+        for (kind, key, event, queue) in keyed {
+            let send = queue.clone();
+            subscribers.push(
+                session
+                    .declare_subscriber(key)
+                    .allowed_origin(Locality::Remote)
+                    .callback(move |sample| {
+                        if let Some(key_id) = fleet.id_in(kind, sample.key_expr().as_str()) {
+                            send.send(event(key_id.to_owned(), sample.payload().to_bytes().into_owned()));
+                        }
+                    })
+                    .await
+                    .map_err(zerr)?,
+            );
+        }
         let payloads: [(String, PayloadEvent, &Queue); 3] = [
             (fleet.formation(), |bytes| Incoming::Formation { bytes }, &control),
             (fleet.stop(), |bytes| Incoming::Stop { bytes }, &control),

@@ -601,9 +601,8 @@ fn mode(name: &str) -> Result<Mode, Reject> {
     Mode::from_name(name).ok_or_else(|| reject(RejectReason::WrongType, format!("mode {name:?} is not a known mode")))
 }
 
-/// Decodes and validates a state message published on the key of robot `key_id`.
-pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
-    let f = open(bytes)?;
+/// The `id` of a message published on the key of robot `key_id`: it must be that id.
+fn sender(f: &Fields, key_id: &str) -> Result<RobotId, Reject> {
     let id_text = f.text("id")?;
     if id_text != key_id {
         return Err(reject(
@@ -611,7 +610,13 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
             format!("id {id_text:?} published on the key of {key_id:?}"),
         ));
     }
-    let id = RobotId::new(id_text).map_err(|e| reject(RejectReason::IdMismatch, e.to_string()))?;
+    RobotId::new(id_text).map_err(|e| reject(RejectReason::IdMismatch, e.to_string()))
+}
+
+/// Decodes and validates a state message published on the key of robot `key_id`.
+pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
+    let f = open(bytes)?;
+    let id = sender(&f, key_id)?;
     let [cmd_v_mps, cmd_w_radps] = f.numbers::<2>("cmd")?;
     Ok(StateMsg {
         id,
@@ -728,14 +733,7 @@ fn digest_entry(v: &Value) -> Result<DigestEntry, Reject> {
 /// Decodes and validates a digest published on the key of robot `key_id`.
 pub fn decode_digest(bytes: &[u8], key_id: &str) -> Result<DigestMsg, Reject> {
     let f = open(bytes)?;
-    let id_text = f.text("id")?;
-    if id_text != key_id {
-        return Err(reject(
-            RejectReason::IdMismatch,
-            format!("id {id_text:?} published on the key of {key_id:?}"),
-        ));
-    }
-    let id = RobotId::new(id_text).map_err(|e| reject(RejectReason::IdMismatch, e.to_string()))?;
+    let id = sender(&f, key_id)?;
     let Value::Array(items) = f.get("robots")? else {
         return Err(reject(RejectReason::WrongType, "\"robots\" is not an array"));
     };

@@ -20,7 +20,8 @@
 //! | `world/obstacles` | static obstacles (static) |
 //! | `metrics/formation_error_m`, `metrics/heading_spread_rad`, `metrics/min_separation_m` | fleet metrics |
 //! | `plots/v_mps`, `plots/w_radps` | every robot's commanded speeds, one series per robot |
-//! | `events` | neighbour links gained and lost, formation switches, stop and resume, rejections |
+//! | `events` | formation switches, the fleet formed (or no longer), stop and resume, joins and leaves, rejections |
+//! | `links` | neighbour links gained and lost (DEBUG: on a switching graph, every tick) |
 //!
 //! Timelines: `sim_time` (seconds) and `step` (control ticks).
 

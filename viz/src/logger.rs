@@ -4,6 +4,7 @@ use crate::colors;
 use mesh_node::RobotId;
 use mesh_node::control::{Mode, Objective};
 use mesh_node::fleet::FleetView;
+use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
 use rerun::RecordingStream;
 use std::collections::{BTreeSet, VecDeque};
 use std::time::Duration;
@@ -54,6 +55,7 @@ pub struct MeshLogger {
     rev: u64,
     stopped: Vec<bool>,
     styled: bool,
+    formed: bool,
 }
 
 fn xy(p: nalgebra::Vector2<f64>) -> [f32; 2] {
@@ -72,6 +74,7 @@ impl MeshLogger {
             rev: 0,
             stopped: Vec::new(),
             styled: false,
+            formed: false,
         }
     }
 
@@ -260,6 +263,23 @@ impl MeshLogger {
             };
             events.push(format!("formation rev {} ({kind})", v.formation_rev));
             self.rev = v.formation_rev;
+            self.formed = false;
+        }
+        let formed = v.heading_spread_rad < CONVERGED_HEADING_SPREAD_RAD
+            && match v.objective {
+                Objective::Formation => v.formation_error_m.is_some_and(|e| e < CONVERGED_FORMATION_ERROR_M),
+                Objective::Heading => true,
+            };
+        if formed != self.formed && n > 1 {
+            events.push(match formed {
+                true => format!(
+                    "formed: error {} m, heading spread {:.2} deg",
+                    v.formation_error_m.map_or("-".to_owned(), |e| format!("{e:.3}")),
+                    v.heading_spread_rad.to_degrees()
+                ),
+                false => "no longer formed".to_owned(),
+            });
+            self.formed = formed;
         }
         let name = |i: usize| v.ids[i].to_string();
         let gained: Vec<String> = links
@@ -271,16 +291,19 @@ impl MeshLogger {
             .difference(&links)
             .map(|&(i, j)| format!("-{}-{}", name(i), name(j)))
             .collect();
+        // Link changes go to their own log: on a switching graph they come every tick
+        // and would bury what an operator looks for in the events.
         if !gained.is_empty() || !lost.is_empty() {
             let changes = gained.len() + lost.len();
-            if changes <= 12 {
-                events.push(format!(
-                    "links {}",
-                    gained.into_iter().chain(lost).collect::<Vec<_>>().join(" ")
-                ));
+            let text = if changes <= 12 {
+                format!("links {}", gained.into_iter().chain(lost).collect::<Vec<_>>().join(" "))
             } else {
-                events.push(format!("links: {changes} changed ({} now)", links.len()));
-            }
+                format!("links: {changes} changed ({} now)", links.len())
+            };
+            rec.log(
+                "links",
+                &rerun::TextLog::new(text).with_level(rerun::TextLogLevel::DEBUG),
+            )?;
         }
         self.links = links;
         for (i, c) in v.commands.iter().enumerate() {

@@ -19,6 +19,9 @@ use nalgebra::Vector2;
 use std::time::Duration;
 use tokio::sync::oneshot;
 
+/// The flood test takes the machine's two cores: it runs alone, the others side by side.
+static CORES: tokio::sync::RwLock<()> = tokio::sync::RwLock::const_new(());
+
 struct Running {
     id: RobotId,
     port: u16,
@@ -122,6 +125,7 @@ fn converged(nodes: &[Running], f: &Formation) -> bool {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_rogue_session_changes_nothing_and_every_rejection_is_counted() {
+    let _cores = CORES.read().await;
     let fleet = Fleet::new("rogue").unwrap();
     let mut nodes = start_fleet("rogue", &["r0", "r1", "r2"], &starts()).await;
     let rogue = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
@@ -236,6 +240,7 @@ async fn a_rogue_session_changes_nothing_and_every_rejection_is_counted() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stop_halts_within_two_periods_and_resume_continues() {
+    let _cores = CORES.read().await;
     let fleet = Fleet::new("halt").unwrap();
     let mut nodes = start_fleet("halt", &["r0", "r1", "r2"], &starts()).await;
     let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
@@ -327,6 +332,7 @@ async fn stop_halts_within_two_periods_and_resume_continues() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_fleets_on_one_network_do_not_see_each_other() {
+    let _cores = CORES.read().await;
     let a0 = start("alpha", "a0", Pose::new(0.0, 0.0, 0.0), vec![]).await;
     let a1 = start("alpha", "a1", Pose::new(1.0, 0.0, 0.0), vec![endpoint(a0.port)]).await;
     let b0 = start(
@@ -372,6 +378,7 @@ async fn two_fleets_on_one_network_do_not_see_each_other() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_external_pose_replaces_the_bases_own() {
+    let _cores = CORES.read().await;
     let fleet = Fleet::new("posein").unwrap();
     let mut node = start("posein", "p0", Pose::new(0.0, 0.0, 0.0), vec![]).await;
     let source = Watcher::new(fleet, vec![endpoint(node.port)]).await;
@@ -400,6 +407,7 @@ async fn an_external_pose_replaces_the_bases_own() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_late_joiner_gets_the_formation_as_it_was_sent() {
+    let _cores = CORES.read().await;
     use cbor4ii::core::Value;
     // 400 offsets written compactly, as small integers: 3.6 kB, under the 4 kB limit.
     // Re-encoded with 9-byte floats it would be about 10 kB, refused by every receiver.
@@ -451,6 +459,7 @@ async fn a_late_joiner_gets_the_formation_as_it_was_sent() {
 /// do not wait in the state queue. The flood must really fill it: r0 counts drops.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stop_is_applied_while_the_state_queue_is_flooded() {
+    let _cores = CORES.write().await;
     let fleet = Fleet::new("flood").unwrap();
     let mut nodes = start_fleet("flood", &["r0", "r1", "r2"], &starts()).await;
     let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
@@ -499,17 +508,23 @@ async fn a_stop_is_applied_while_the_state_queue_is_flooded() {
         epoch: Some(1),
     });
     operator.session.put(fleet.stop(), stop).await.unwrap();
+    // The flooded robot halts within two control periods, its queue full as it is.
     let halted = wait_for(Duration::from_millis(200), || {
-        nodes.iter().all(|n| n.base.held_command() == (0.0, 0.0))
+        nodes[0].base.held_command() == (0.0, 0.0)
     })
     .await;
     let flooding = !flood.is_finished();
+    assert!(halted, "r0 under the flood: {:?}", nodes[0].base.held_command());
+    assert!(flooding, "the flood ended before the stop was checked");
+    // The others share this process's two cores with the flood: they halt too.
     assert!(
-        halted,
+        wait_for(Duration::from_secs(2), || nodes
+            .iter()
+            .all(|n| n.base.held_command() == (0.0, 0.0)))
+        .await,
         "{:?}",
         nodes.iter().map(|n| n.base.held_command()).collect::<Vec<_>>()
     );
-    assert!(flooding, "the flood ended before the stop was checked");
     flood.abort();
     for n in &mut nodes {
         n.shut_down().await;

@@ -125,6 +125,9 @@ pub struct NodeStatus {
     pub rejected: Counts,
     /// States the receive queue dropped.
     pub dropped_states: u64,
+    /// Commands and liveliness changes the receive queue dropped (filled in by the zenoh
+    /// driver).
+    pub dropped_commands: u64,
     /// Payload bytes put on the mesh so far (filled in by the zenoh driver).
     pub sent_bytes: crate::mesh::SentBytes,
     /// Reachable peers whose last state was older than 1.5 control periods on this tick.
@@ -223,11 +226,6 @@ impl NodeCore {
         &self.options
     }
 
-    /// This robot's session epoch.
-    pub fn session(&self) -> u64 {
-        self.session
-    }
-
     /// The controller (formation held, neighbour table, last command).
     pub fn controller(&self) -> &Controller {
         &self.controller
@@ -241,11 +239,6 @@ impl NodeCore {
     /// The stop or resume held.
     pub fn halt(&self) -> Halt {
         self.halt
-    }
-
-    /// The robots of the fleet this robot knows of, directly or from digests.
-    pub fn fleet(&self) -> &FleetTable {
-        &self.fleet
     }
 
     /// Recent events with the time they happened, s.
@@ -588,6 +581,7 @@ impl NodeCore {
             halt: self.halt,
             rejected: self.inbox.rejected_by_reason(),
             dropped_states: self.dropped_states,
+            dropped_commands: 0,
             sent_bytes: Default::default(),
             late_peers: table.late_reachable(at_s, 1.5 * self.options.controller.period_s),
             ticks: self.ticks,

@@ -70,11 +70,6 @@ impl<B: Base, C: Clock> Node<B, C> {
         self.core.set_static_obstacles(obstacles);
     }
 
-    /// The core this driver runs.
-    pub fn core(&self) -> &NodeCore {
-        &self.core
-    }
-
     /// The controller (formation held, neighbour table, last command).
     pub fn controller(&self) -> &Controller {
         self.core.controller()
@@ -146,6 +141,7 @@ impl<B: Base, C: Clock> Node<B, C> {
         self.base.command(cmd.v_mps, cmd.w_radps);
         let status = crate::core::NodeStatus {
             sent_bytes: self.link.sent_bytes(),
+            dropped_commands: self.link.dropped_control(),
             ..self.core.status()
         };
         *self.status.lock().unwrap_or_else(|p| p.into_inner()) = status;

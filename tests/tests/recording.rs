@@ -93,9 +93,12 @@ fn an_interrupted_run_leaves_a_recording_that_decodes() {
     .map(|s| s.to_string())
     .collect();
     let mut sim = Child::spawn("sim-mesh", &args, dir.path("sim.log"));
+    // Interrupted once robots are in the file (a file cut short decodes up to the cut).
     let deadline = Instant::now() + Duration::from_secs(30);
-    while std::fs::metadata(&rrd).map(|m| m.len()).unwrap_or(0) < 20_000 && Instant::now() < deadline {
-        std::thread::sleep(Duration::from_millis(100));
+    let robots_in =
+        |p: &std::path::Path| read_recording(p).is_ok_and(|r| r.rows.get("/world/robots").copied().unwrap_or(0) > 0);
+    while !robots_in(&rrd) && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(200));
     }
     assert!(
         sim.interrupt(Duration::from_secs(30)),

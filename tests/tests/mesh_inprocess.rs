@@ -102,6 +102,29 @@ fn starts() -> Vec<Pose> {
     ]
 }
 
+/// Fleet `name` of three robots, an operator session linked to all, the triangle
+/// commanded and every robot driving.
+async fn driving_triangle(name: &str) -> (Fleet, Vec<Running>, Watcher) {
+    let fleet = Fleet::new(name).unwrap();
+    let nodes = start_fleet(name, &["r0", "r1", "r2"], &starts()).await;
+    let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
+    assert!(
+        command(
+            &operator,
+            fleet.formation(),
+            wire::encode_formation(&triangle()),
+            || nodes.iter().all(|n| n.status().formation_rev == 3)
+        )
+        .await
+    );
+    let moving = |nodes: &[Running]| nodes.iter().all(|n| n.base.held_command() != (0.0, 0.0));
+    assert!(
+        wait_for(Duration::from_secs(10), || moving(&nodes)).await,
+        "robots must be driving before the stop"
+    );
+    (fleet, nodes, operator)
+}
+
 async fn command(watcher: &Watcher, key: String, bytes: Vec<u8>, until: impl Fn() -> bool) -> bool {
     // Repeat the put until it has taken effect (a new session's links take a moment).
     for _ in 0..50 {
@@ -241,21 +264,8 @@ async fn a_rogue_session_changes_nothing_and_every_rejection_is_counted() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stop_halts_within_two_periods_and_resume_continues() {
     let _cores = CORES.read().await;
-    let fleet = Fleet::new("halt").unwrap();
-    let mut nodes = start_fleet("halt", &["r0", "r1", "r2"], &starts()).await;
-    let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
+    let (fleet, mut nodes, operator) = driving_triangle("halt").await;
     let f = triangle();
-    assert!(
-        command(&operator, fleet.formation(), wire::encode_formation(&f), || nodes
-            .iter()
-            .all(|n| n.status().formation_rev == 3))
-        .await
-    );
-    let moving = |nodes: &[Running]| nodes.iter().all(|n| n.base.held_command() != (0.0, 0.0));
-    assert!(
-        wait_for(Duration::from_secs(10), || moving(&nodes)).await,
-        "robots must be driving before the stop"
-    );
 
     let stop = wire::encode_stop(&StopMsg {
         stop: true,
@@ -454,24 +464,14 @@ async fn a_late_joiner_gets_the_formation_as_it_was_sent() {
 }
 
 /// A session floods robot r0's state queue (heavy malformed states on the keys of 300
-/// made-up ids, as fast as it can put them, a bounded number) while the fleet drives; a stop put in the middle
-/// of the flood must still halt every robot within two control periods, because stops
-/// do not wait in the state queue. The flood must really fill it: r0 counts drops.
+/// made-up ids, as fast as it can put them, a bounded number) while the fleet drives; a
+/// stop put in the middle of the flood must still halt r0 within two control periods,
+/// because stops do not wait in the state queue. The flood must really fill it: r0
+/// counts drops.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_stop_is_applied_while_the_state_queue_is_flooded() {
     let _cores = CORES.write().await;
-    let fleet = Fleet::new("flood").unwrap();
-    let mut nodes = start_fleet("flood", &["r0", "r1", "r2"], &starts()).await;
-    let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
-    let f = triangle();
-    assert!(
-        command(&operator, fleet.formation(), wire::encode_formation(&f), || nodes
-            .iter()
-            .all(|n| n.status().formation_rev == 3))
-        .await
-    );
-    let moving = |nodes: &[Running]| nodes.iter().all(|n| n.base.held_command() != (0.0, 0.0));
-    assert!(wait_for(Duration::from_secs(10), || moving(&nodes)).await);
+    let (fleet, mut nodes, operator) = driving_triangle("flood").await;
 
     let flooder = mesh_node::mesh::open(&MeshSettings::explicit(
         vec![endpoint(free_port())],

@@ -13,7 +13,6 @@ use crate::mesh::MeshError;
 use crate::wire::{DigestMsg, StateMsg, StopMsg};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
-use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::sample::SampleKind;
 
 /// Something a watcher heard, decoded.
@@ -179,28 +178,17 @@ impl Querier {
     /// each answer is handed on as [`Watched::Formation`] (so a watcher started after the
     /// last formation command learns it) and the highest revision is returned.
     pub async fn query_formation(&self, timeout: Duration) -> Result<Option<Formation>, MeshError> {
-        let replies = self
-            .session
-            .get(self.fleet.formation())
-            .target(QueryTarget::All)
-            .consolidation(ConsolidationMode::None)
-            .timeout(timeout)
-            .await
-            .map_err(zerr)?;
         let mut best: Option<Formation> = None;
-        while let Ok(reply) = replies.recv_async().await {
-            if let Ok(sample) = reply.result() {
-                let bytes = sample.payload().to_bytes();
-                let decoded = self
-                    .inbox
-                    .lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .formation("formation", &bytes, 0.0);
-                if let Ok(f) = decoded {
-                    (self.on)(Watched::Formation(f.clone()));
-                    if best.as_ref().is_none_or(|b| f.rev > b.rev) {
-                        best = Some(f);
-                    }
+        for bytes in crate::mesh::query_formation(&self.session, &self.fleet, timeout).await? {
+            let decoded = self
+                .inbox
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .formation("formation", &bytes, 0.0);
+            if let Ok(f) = decoded {
+                (self.on)(Watched::Formation(f.clone()));
+                if best.as_ref().is_none_or(|b| f.rev > b.rev) {
+                    best = Some(f);
                 }
             }
         }

@@ -12,20 +12,32 @@
 //! from an operator or in a neighbour's state or relay, applies it on arrival and passes
 //! it on at once ([`Output::RelayStop`]); one that hears of a newer formation revision
 //! asks its peers for it ([`Output::QueryFormation`]) and then answers queries with it.
+//!
+//! With an [`Authority`] (a fleet under access control) a command counts only with an
+//! operator's signature, and it travels as the bytes that arrived: a robot relays a
+//! signed stop verbatim and answers queries with the signed formation. A newer halt
+//! announced in a state is then not obeyed (a robot could forge it); instead a robot
+//! that sees a neighbour announce an older epoch than its own puts its signed stop
+//! again, at most once per [`STOP_REPEAT_S`].
 
 use crate::RobotId;
+use crate::authority::{Authority, CommandKind};
 use crate::control::{Command, Mode, Obstacle, Pose};
 use crate::controller::{Controller, ControllerConfig, SharedFormation};
 use crate::digest::{DIGEST_PERIOD_S, FleetTable};
-use crate::inbox::{Counts, Inbox, Rejected};
+use crate::inbox::{Arrived, Counts, Inbox, Rejected};
 use crate::keys::Fleet;
 use crate::mesh::Incoming;
 use crate::neighbours::{PeerState, Standing};
-use crate::wire::{DigestEntry, DigestMsg, Halt, StateMsg, StopMsg};
+use crate::controller::Formation;
+use crate::wire::{self, DigestEntry, DigestMsg, Halt, StateMsg, StopMsg};
 use std::collections::{BTreeMap, VecDeque};
 
 /// How many recent events a node keeps for inspection.
 pub const EVENT_HISTORY: usize = 256;
+/// Under an [`Authority`], a robot puts its signed stop again for a lagging neighbour at
+/// most this often, s.
+pub const STOP_REPEAT_S: f64 = 1.0;
 
 /// How a node is set up.
 #[derive(Debug, Clone, PartialEq)]
@@ -48,6 +60,9 @@ pub struct NodeOptions {
     /// simulation of a thousand robots, whose neighbours change all the time, keeps 0
     /// and logs nothing).
     pub event_history: usize,
+    /// Accept formations, stops and resumes only signed by an operator (see the module
+    /// docs); `None`: any well-formed command counts.
+    pub authority: Option<Authority>,
 }
 
 impl NodeOptions {
@@ -61,6 +76,7 @@ impl NodeOptions {
             formation_query_timeout_s: 1.0,
             digest: true,
             event_history: EVENT_HISTORY,
+            authority: None,
         }
     }
 }
@@ -148,8 +164,9 @@ pub enum Output {
     Command(Command),
     /// Publish this state (once per tick with a pose).
     State(StateMsg),
-    /// Pass this stop or resume on to the neighbours, at once.
-    RelayStop(StopMsg),
+    /// Put these bytes on this robot's `relay/stop` key, at once: a newer stop or resume
+    /// passed on to the neighbours (exactly as it arrived when it came signed).
+    RelayStop(Vec<u8>),
     /// Publish this digest.
     Digest(DigestMsg),
     /// Ask the reachable peers for the formation they hold; the replies come back
@@ -168,6 +185,8 @@ pub struct NodeCore {
     inbox: Inbox,
     seq: u64,
     halt: Halt,
+    /// The held stop or resume as it is relayed, and when it was last put again.
+    held_stop: Option<(Vec<u8>, Option<f64>)>,
     newest_rev_heard: u64,
     last_query_s: Option<f64>,
     token_counts: BTreeMap<RobotId, u32>,
@@ -196,6 +215,7 @@ impl NodeCore {
             inbox: Inbox::new(),
             seq: 0,
             halt: Halt::default(),
+            held_stop: None,
             newest_rev_heard: 0,
             last_query_s: None,
             token_counts: BTreeMap::new(),
@@ -344,16 +364,16 @@ impl NodeCore {
                 }
             }
             Incoming::Formation { bytes } => match self.inbox.formation("formation", &bytes, now_s) {
-                Ok(f) => self.apply_formation(now_s, f.into(), Some(bytes)),
+                Ok(a) => self.take_formation(now_s, a, bytes),
                 Err(r) => self.rejected(now_s, r),
             },
             Incoming::Stop { bytes } => match self.inbox.stop("stop", &bytes, now_s) {
-                Ok(m) => self.take_stop(now_s, m),
+                Ok(a) => self.take_stop(now_s, "stop", a, bytes),
                 Err(r) => self.rejected(now_s, r),
             },
             Incoming::RelayStop { key_id, bytes } => match self.inbox.stop(&key_id, &bytes, now_s) {
                 // Only a stop with an epoch travels: one without is the operator's to one hop.
-                Ok(m) if m.epoch.is_some() => self.take_stop(now_s, m),
+                Ok(a) if a.command.epoch.is_some() => self.take_stop(now_s, &key_id, a, bytes),
                 Ok(_) => {}
                 Err(r) => self.rejected(now_s, r),
             },
@@ -422,11 +442,20 @@ impl NodeCore {
         if self.options.digest {
             self.fleet.heard_state(m, now_s);
         }
-        if let Some(h) = m.halt
-            && h.epoch > self.halt.epoch
-        {
-            let reason = format!("passed on by {}", m.id);
-            self.take_halt(now_s, h, reason);
+        if let Some(h) = m.halt {
+            if self.options.authority.is_some() {
+                if h.epoch < self.halt.epoch {
+                    self.repeat_stop_if_due(now_s);
+                }
+            } else if h.epoch > self.halt.epoch {
+                let reason = format!("passed on by {}", m.id);
+                let relay = wire::encode_stop(&StopMsg {
+                    stop: h.stopped,
+                    reason: reason.clone(),
+                    epoch: Some(h.epoch),
+                });
+                self.take_halt(now_s, h, reason, relay);
+            }
         }
         if m.rev > self.controller.formation().rev {
             if m.rev > self.newest_rev_heard {
@@ -448,27 +477,61 @@ impl NodeCore {
         }
     }
 
-    fn take_stop(&mut self, now_s: f64, m: StopMsg) {
-        match m.epoch {
-            Some(epoch) if epoch > self.halt.epoch => {
-                let halt = Halt { epoch, stopped: m.stop };
-                self.take_halt(now_s, halt, m.reason);
+    /// Whether a command that would be taken carries the authority it needs (always,
+    /// without an [`Authority`]); a failed check is counted and logged.
+    fn authorized<T>(&mut self, now_s: f64, sender: &str, kind: CommandKind, arrived: &Arrived<T>) -> bool {
+        let Some(authority) = &self.options.authority else {
+            return true;
+        };
+        match self.inbox.authorize(sender, authority, kind, arrived, now_s) {
+            Ok(_) => true,
+            Err(r) => {
+                self.rejected(now_s, r);
+                false
             }
-            Some(_) => {}
+        }
+    }
+
+    fn take_formation(&mut self, now_s: f64, arrived: Arrived<Formation>, bytes: Vec<u8>) {
+        // An old revision is ignored before its signature costs a check.
+        if arrived.command.rev <= self.controller.formation().rev
+            || !self.authorized(now_s, "formation", CommandKind::Formation, &arrived)
+        {
+            return;
+        }
+        self.apply_formation(now_s, arrived.command.into(), Some(bytes));
+    }
+
+    /// A stop or resume from `sender`, `bytes` as it arrived.
+    fn take_stop(&mut self, now_s: f64, sender: &str, arrived: Arrived<StopMsg>, bytes: Vec<u8>) {
+        let newer = arrived.command.epoch.is_none_or(|epoch| epoch > self.halt.epoch);
+        if !newer || !self.authorized(now_s, sender, CommandKind::Stop, &arrived) {
+            return;
+        }
+        let m = arrived.command;
+        match m.epoch {
+            Some(epoch) => self.take_halt(now_s, Halt { epoch, stopped: m.stop }, m.reason, bytes),
             // An operator's stop without an epoch: obeyed here, not passed on.
             None => self.set_stopped(now_s, m.stop, m.reason),
         }
     }
 
-    /// Takes a newer stop or resume and passes it on at once.
-    fn take_halt(&mut self, now_s: f64, halt: Halt, reason: String) {
+    /// Takes a newer stop or resume and passes it on at once as `relay`.
+    fn take_halt(&mut self, now_s: f64, halt: Halt, reason: String, relay: Vec<u8>) {
         self.halt = halt;
-        self.outputs.push_back(Output::RelayStop(StopMsg {
-            stop: halt.stopped,
-            reason: reason.clone(),
-            epoch: Some(halt.epoch),
-        }));
+        self.outputs.push_back(Output::RelayStop(relay.clone()));
+        self.held_stop = Some((relay, Some(now_s)));
         self.set_stopped(now_s, halt.stopped, reason);
+    }
+
+    /// Puts the held stop again for a neighbour that announces an older one.
+    fn repeat_stop_if_due(&mut self, now_s: f64) {
+        if let Some((relay, last_s)) = &mut self.held_stop
+            && last_s.is_none_or(|t| now_s - t >= STOP_REPEAT_S || now_s < t)
+        {
+            *last_s = Some(now_s);
+            self.outputs.push_back(Output::RelayStop(relay.clone()));
+        }
     }
 
     fn set_stopped(&mut self, now_s: f64, stopped: bool, reason: String) {
@@ -693,9 +756,9 @@ mod tests {
                                     );
                                 }
                             }
-                            Output::RelayStop(m) => {
+                            Output::RelayStop(bytes) => {
                                 for j in self.links(k) {
-                                    let (key_id, bytes) = (id(k).to_string(), wire::encode_stop(&m));
+                                    let (key_id, bytes) = (id(k).to_string(), bytes.clone());
                                     self.cores[j].handle(self.t_s, Incoming::RelayStop { key_id, bytes });
                                 }
                             }

@@ -8,9 +8,10 @@
 //! within its lease, or frozen rather than gone, is heard at once, and an old state
 //! replayed is still refused.
 
+use crate::authority::{Authority, CommandKind};
 use crate::controller::Formation;
 use crate::id::RobotId;
-use crate::wire::{self, DigestMsg, PoseInMsg, Reject, RejectReason, StateMsg, StopMsg};
+use crate::wire::{self, DigestMsg, PoseInMsg, Reject, RejectReason, Signature, StateMsg, StopMsg};
 use foldhash::HashMap as FastMap;
 use std::collections::BTreeMap;
 
@@ -23,6 +24,17 @@ pub const LOG_INTERVAL_S: f64 = 1.0;
 
 /// Rejection counts of one sender, by [`RejectReason::index`].
 pub type Counts = [u64; RejectReason::ALL.len()];
+
+/// A command as it arrived: decoded, and, if it came signed, the bytes the signature
+/// covers with the signature (checked by [`Inbox::authorize`] once the command is
+/// known to be new, so a flood of stale copies costs no signature checks).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Arrived<T> {
+    /// The command.
+    pub command: T,
+    /// The command's own bytes and its signature.
+    pub signed: Option<(Vec<u8>, Signature)>,
+}
 
 /// Decoder state for one node.
 #[derive(Debug, Default, Clone)]
@@ -111,14 +123,42 @@ impl Inbox {
         self.last_seq.remove(id);
     }
 
-    /// Decodes a formation from `sender` (for the counters).
-    pub fn formation(&mut self, sender: &str, bytes: &[u8], now_s: f64) -> Result<Formation, Rejected> {
-        wire::decode_formation(bytes).map_err(|r| self.count(sender, r, now_s))
+    /// Decodes a formation, signed or not, from `sender` (for the counters).
+    pub fn formation(&mut self, sender: &str, bytes: &[u8], now_s: f64) -> Result<Arrived<Formation>, Rejected> {
+        Self::command(bytes, wire::decode_formation).map_err(|r| self.count(sender, r, now_s))
     }
 
-    /// Decodes a stop message from `sender`.
-    pub fn stop(&mut self, sender: &str, bytes: &[u8], now_s: f64) -> Result<StopMsg, Rejected> {
-        wire::decode_stop(bytes).map_err(|r| self.count(sender, r, now_s))
+    /// Decodes a stop message, signed or not, from `sender`.
+    pub fn stop(&mut self, sender: &str, bytes: &[u8], now_s: f64) -> Result<Arrived<StopMsg>, Rejected> {
+        Self::command(bytes, wire::decode_stop).map_err(|r| self.count(sender, r, now_s))
+    }
+
+    fn command<T>(bytes: &[u8], decode: fn(&[u8]) -> Result<T, Reject>) -> Result<Arrived<T>, Reject> {
+        let (own, signature) = wire::open_signed(bytes)?;
+        let command = decode(&own)?;
+        Ok(Arrived {
+            command,
+            signed: signature.map(|s| (own.into_owned(), s)),
+        })
+    }
+
+    /// Checks a command's signature against `authority` (counted as
+    /// [`RejectReason::Unauthorized`] when it fails); returns the operator who signed.
+    pub fn authorize<T>(
+        &mut self,
+        sender: &str,
+        authority: &Authority,
+        kind: CommandKind,
+        arrived: &Arrived<T>,
+        now_s: f64,
+    ) -> Result<RobotId, Rejected> {
+        let (own, signature) = match &arrived.signed {
+            Some((own, signature)) => (own.as_slice(), Some(signature)),
+            None => (&[][..], None),
+        };
+        authority
+            .verify(kind, own, signature)
+            .map_err(|e| self.count(sender, wire::reject(RejectReason::Unauthorized, e.to_string()), now_s))
     }
 
     /// Decodes a digest published on the key whose id segment is `key_id`.

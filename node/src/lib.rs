@@ -15,6 +15,7 @@
 //! `bridge-create` driver).
 
 pub mod access;
+pub mod authority;
 pub mod base;
 pub mod cli;
 pub mod clock;

@@ -15,6 +15,7 @@ use mesh_node::create_base::CreateBase;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::operator::{FleetWatch, Row};
 use mesh_node::process::{init_logging, shutdown_signal};
+use mesh_node::authority::{Authority, CommandKind, Signer};
 use mesh_node::runtime::{Node, NodeOptions};
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
@@ -176,6 +177,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
     let options = NodeOptions {
         controller: cfg.controller()?,
         external_pose_timeout_s: cfg.external_pose_timeout_s()?,
+        authority: Authority::for_settings(fleet, &settings)?,
         ..NodeOptions::new(fleet, id)
     };
     let x = start.0.unwrap_or(cfg.start.x_m);
@@ -225,18 +227,23 @@ async fn run_on<B: Base + 'static>(
 /// What an operator command is acknowledged by: the robots that hold it.
 type Holds = fn(&Row, u64) -> bool;
 
-/// Puts `bytes` on `key` every 200 ms for `for_s`, watching the fleet meanwhile, and
-/// reports how many robots hold `mark` (the revision or epoch sent) by the end.
+/// Puts the command `bytes` of `kind` on `key` every 200 ms for `for_s`, watching the
+/// fleet meanwhile, and reports how many robots hold `mark` (the revision or epoch
+/// sent) by the end. With a TLS identity the command goes signed with its key, as
+/// robots under access control require (`docs/security.md`).
 async fn publish_for(
     mesh: &MeshArgs,
-    key: String,
-    bytes: Vec<u8>,
+    (kind, key, bytes): (CommandKind, String, Vec<u8>),
     for_s: f64,
     mark: u64,
     holds: Holds,
 ) -> anyhow::Result<()> {
     anyhow::ensure!(for_s.is_finite() && for_s >= 0.0, "--for-s must be >= 0, got {for_s}");
     let fleet = mesh.fleet(None)?;
+    let bytes = match mesh.tls.identity() {
+        Some(tls) => wire::encode_signed(&bytes, &Signer::from_identity(&tls)?.sign(fleet, kind, &bytes)),
+        None => bytes,
+    };
     let session = mesh::open(&mesh.settings()?).await?;
     let watch = FleetWatch::start(&session, fleet).await?;
     let sent = Instant::now();
@@ -362,7 +369,8 @@ async fn main() -> anyhow::Result<()> {
             let f = load_formation(&file)?;
             println!("formation rev {} to fleet {fleet}", f.rev);
             let bytes = wire::encode_formation(&f);
-            publish_for(&mesh, fleet.formation(), bytes, for_s, f.rev, |r, rev| r.rev >= rev).await
+            let command = (CommandKind::Formation, fleet.formation(), bytes);
+            publish_for(&mesh, command, for_s, f.rev, |r, rev| r.rev >= rev).await
         }
         Cmd::Stop { mesh, reason, for_s } => {
             let fleet = mesh.fleet(None)?;
@@ -374,7 +382,7 @@ async fn main() -> anyhow::Result<()> {
             };
             println!("stop epoch {epoch} to fleet {fleet}");
             let holds: Holds = |r, epoch| r.stop_epoch >= epoch && r.stopped;
-            publish_for(&mesh, fleet.stop(), wire::encode_stop(&msg), for_s, epoch, holds).await
+            publish_for(&mesh, (CommandKind::Stop, fleet.stop(), wire::encode_stop(&msg)), for_s, epoch, holds).await
         }
         Cmd::Resume { mesh, for_s } => {
             let fleet = mesh.fleet(None)?;
@@ -386,7 +394,7 @@ async fn main() -> anyhow::Result<()> {
             };
             println!("resume epoch {epoch} to fleet {fleet}");
             let holds: Holds = |r, epoch| r.stop_epoch >= epoch && !r.stopped;
-            publish_for(&mesh, fleet.stop(), wire::encode_stop(&msg), for_s, epoch, holds).await
+            publish_for(&mesh, (CommandKind::Stop, fleet.stop(), wire::encode_stop(&msg)), for_s, epoch, holds).await
         }
         Cmd::List { mesh, wait_s, json } => list(&mesh, wait_s, json).await,
     }

@@ -117,7 +117,7 @@ impl<B: Base, C: Clock> Node<B, C> {
             match out {
                 Output::Command(c) => self.base.command(c.v_mps, c.w_radps),
                 Output::State(m) => self.link.publish_state(wire::encode_state(&m)).await?,
-                Output::RelayStop(m) => self.link.publish_relay_stop(wire::encode_stop(&m)).await?,
+                Output::RelayStop(bytes) => self.link.publish_relay_stop(bytes).await?,
                 Output::Digest(d) => self.link.publish_digest(wire::encode_digest(&d)).await?,
                 Output::QueryFormation => self.link.spawn_formation_query(Duration::from_secs_f64(
                     self.core.options().formation_query_timeout_s.max(0.05),

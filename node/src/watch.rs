@@ -100,7 +100,7 @@ impl Watch {
                 inbox.digest(id, b, 0.0).map(Watched::Digest)
             }),
             ("relay/stop", fleet.relay_stop_all(), |inbox, id, b| {
-                inbox.stop(id, b, 0.0).map(Watched::Stop)
+                inbox.stop(id, b, 0.0).map(|a| Watched::Stop(a.command))
             }),
         ];
         for (kind, key, read) in keyed {
@@ -120,10 +120,10 @@ impl Watch {
         }
         let plain: [(String, Reader); 2] = [
             (fleet.formation(), |inbox, _, b| {
-                inbox.formation("formation", b, 0.0).map(Watched::Formation)
+                inbox.formation("formation", b, 0.0).map(|a| Watched::Formation(a.command))
             }),
             (fleet.stop(), |inbox, _, b| {
-                inbox.stop("stop", b, 0.0).map(Watched::Stop)
+                inbox.stop("stop", b, 0.0).map(|a| Watched::Stop(a.command))
             }),
         ];
         for (key, read) in plain {
@@ -184,7 +184,8 @@ impl Querier {
                 .inbox
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())
-                .formation("formation", &bytes, 0.0);
+                .formation("formation", &bytes, 0.0)
+                .map(|a| a.command);
             if let Ok(f) = decoded {
                 (self.on)(Watched::Formation(f.clone()));
                 if best.as_ref().is_none_or(|b| f.rev > b.rev) {

@@ -51,11 +51,14 @@ pub enum RejectReason {
     OutOfRange,
     /// `seq` is not above the last one from that sender (replay or reorder).
     Replay,
+    /// A command without a valid operator signature where the fleet's access policy
+    /// requires one (`crate::authority`).
+    Unauthorized,
 }
 
 impl RejectReason {
     /// Every reason, in a fixed order (for counters and reports).
-    pub const ALL: [RejectReason; 9] = [
+    pub const ALL: [RejectReason; 10] = [
         RejectReason::Oversized,
         RejectReason::Undecodable,
         RejectReason::UnknownVersion,
@@ -65,6 +68,7 @@ impl RejectReason {
         RejectReason::NonFinite,
         RejectReason::OutOfRange,
         RejectReason::Replay,
+        RejectReason::Unauthorized,
     ];
 
     /// A stable snake_case name.
@@ -79,6 +83,7 @@ impl RejectReason {
             RejectReason::NonFinite => "non_finite",
             RejectReason::OutOfRange => "out_of_range",
             RejectReason::Replay => "replay",
+            RejectReason::Unauthorized => "unauthorized",
         }
     }
 
@@ -98,7 +103,8 @@ pub struct Reject {
     pub detail: String,
 }
 
-fn reject(reason: RejectReason, detail: impl Into<String>) -> Reject {
+/// Builds a rejection.
+pub(crate) fn reject(reason: RejectReason, detail: impl Into<String>) -> Reject {
     Reject {
         reason,
         detail: detail.into(),
@@ -639,6 +645,52 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         halt: f.optional("halt", halt)?,
         dropped: f.optional("dropped", Fields::u64)?,
     })
+}
+
+/// An operator's signature on a command (`crate::authority`): the signer's
+/// certificate and the ECDSA signature, both DER.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Signature {
+    /// The signer's X.509 certificate.
+    pub cert_der: Vec<u8>,
+    /// The ECDSA P-256 SHA-256 signature (ASN.1 DER).
+    pub sig_der: Vec<u8>,
+}
+
+/// A signed command: `{v, signed: <the command's bytes>, cert, sig}`.
+pub fn encode_signed(command: &[u8], signature: &Signature) -> Vec<u8> {
+    use cbor4ii::core::enc::Encode;
+    let text = |t: &str| Value::Text(t.to_owned());
+    let envelope = Value::Map(vec![
+        (text("v"), Value::Integer(i128::from(SCHEMA_VERSION))),
+        (text("signed"), Value::Bytes(command.to_vec())),
+        (text("cert"), Value::Bytes(signature.cert_der.clone())),
+        (text("sig"), Value::Bytes(signature.sig_der.clone())),
+    ]);
+    let mut out = cbor4ii::core::utils::BufWriter::new(Vec::new());
+    // Writing into a Vec cannot fail short of running out of memory.
+    let _ = envelope.encode(&mut out);
+    out.into_inner()
+}
+
+/// A command as it arrived: its own bytes and, if it came signed, the signature. An
+/// unsigned command is its own bytes; a signed one is the envelope of
+/// [`encode_signed`].
+pub fn open_signed(bytes: &[u8]) -> Result<(std::borrow::Cow<'_, [u8]>, Option<Signature>), Reject> {
+    let f = open(bytes)?;
+    let Ok(signed) = f.get("signed") else {
+        return Ok((std::borrow::Cow::Borrowed(bytes), None));
+    };
+    let field = |v: &Value, name: &str| match v {
+        Value::Bytes(b) => Ok(b.clone()),
+        _ => Err(reject(RejectReason::WrongType, format!("{name:?} is not a byte string"))),
+    };
+    let command = field(signed, "signed")?;
+    let signature = Signature {
+        cert_der: field(f.get("cert")?, "cert")?,
+        sig_der: field(f.get("sig")?, "sig")?,
+    };
+    Ok((std::borrow::Cow::Owned(command), Some(signature)))
 }
 
 /// Decodes and validates a formation message.

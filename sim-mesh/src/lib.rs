@@ -16,6 +16,7 @@ pub mod mesh_bench;
 pub mod mesh_run;
 pub mod metrics;
 pub mod observers;
+pub mod radio;
 pub mod report;
 pub mod run;
 pub mod scenario;

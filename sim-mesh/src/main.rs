@@ -133,6 +133,11 @@ enum Cmd {
         /// With --mesh zenoh: how long latency and CPU are sampled per size, s.
         #[arg(long, default_value_t = 5.0)]
         window_s: f64,
+        /// With --mesh zenoh: how the nodes are linked: `radio` (a lattice, each node
+        /// linked to its up to eight lattice neighbours through a simulated radio) or
+        /// `full` (every node to every other, by gossip).
+        #[arg(long, value_enum, default_value = "radio")]
+        links: sim_mesh::mesh_bench::Links,
         /// Control ticks per run.
         #[arg(long, default_value_t = 100)]
         ticks: u64,
@@ -405,6 +410,7 @@ fn main() -> anyhow::Result<ExitCode> {
             robots,
             mesh: MeshKind::Zenoh,
             window_s,
+            links,
             json,
             ..
         } => {
@@ -419,7 +425,7 @@ fn main() -> anyhow::Result<ExitCode> {
             for n in robots {
                 let window = std::time::Duration::from_secs_f64(window_s);
                 let row = runtime
-                    .block_on(sim_mesh::mesh_bench::measure(n, window, Some(binary.clone())))
+                    .block_on(sim_mesh::mesh_bench::measure(n, links, window, Some(binary.clone())))
                     .map_err(|e| anyhow::anyhow!(e))?;
                 rows.push(row);
             }

@@ -1,9 +1,16 @@
 //! `sim-mesh bench --mesh zenoh`: the mesh on loopback at 10 Hz, measured.
 //!
-//! N nodes run in this process, each with its own zenoh session: node 0 listens, the
-//! others connect to it and find the rest by gossip (as robots would without
-//! multicast). Measured, per size:
-//! - discovery: from the first node's start until every node has N − 1 neighbours;
+//! N nodes run in this process, each with its own zenoh session, linked one of two ways
+//! ([`Links`]):
+//! - `radio`: the nodes stand on a square lattice 1 m apart and a simulated radio
+//!   ([`crate::radio`]) of 1.5 m range links each to its lattice neighbours (up to
+//!   eight), as robots spread over a field would be;
+//! - `full`: node 0 listens, the others connect to it and find the rest by gossip (as
+//!   robots in one room would without multicast): every node links to every other.
+//!
+//! Measured, per size:
+//! - discovery: from the first node's start until every node has all the neighbours
+//!   its links give it;
 //! - state latency: a watcher session connected to every node takes, for each state it
 //!   receives, its clock minus the state's `t` (all share one clock), over a window;
 //! - CPU and memory: this process's CPU time and resident memory over the window,
@@ -16,6 +23,7 @@
 //!   so only the lease can tell) until no node counts it as a neighbour.
 
 use crate::memory::rss_mib;
+use crate::radio::Radio;
 use crate::run::ObserverError;
 use mesh_node::base::SimBase;
 use mesh_node::clock::{Clock, MonotonicClock};
@@ -23,18 +31,44 @@ use mesh_node::keys::Fleet;
 use mesh_node::mesh::MeshSettings;
 use mesh_node::runtime::{Node, NodeOptions, StatusHandle};
 use mesh_node::{Pose, RobotId};
+use nalgebra::Vector2;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::oneshot;
 
+/// How the bench's nodes are linked (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Links {
+    /// Lattice neighbours through a simulated radio.
+    Radio,
+    /// Every node to every other, by gossip.
+    Full,
+}
+
+/// Lattice spacing of the radio layout, m.
+const LATTICE_SPACING_M: f64 = 1.0;
+/// Radio range of the radio layout, m: the eight lattice neighbours.
+const LATTICE_RANGE_M: f64 = 1.5;
+
+/// Node `k` of `n` on the square lattice.
+fn lattice_position_m(k: usize, n: usize) -> Vector2<f64> {
+    let side = (n as f64).sqrt().ceil() as usize;
+    Vector2::new((k % side) as f64, (k / side) as f64) * LATTICE_SPACING_M
+}
+
 /// One size's figures.
 #[derive(Debug, Clone, Serialize)]
 pub struct MeshBenchRow {
     /// Nodes.
     pub peers: usize,
-    /// Time until every node had N − 1 neighbours, s (`null` if not within the limit).
+    /// How they were linked.
+    pub links: Links,
+    /// Neighbours per node the links give, mean.
+    pub neighbours_mean: f64,
+    /// Time until every node had all its neighbours, s (`null` if not within the limit).
     pub discovery_s: Option<f64>,
     /// State latency to a watcher, median, ms.
     pub latency_p50_ms: f64,
@@ -93,30 +127,47 @@ fn percentile(sorted: &[f64], q: f64) -> f64 {
 /// Measures one size; `window` is how long latency and CPU are sampled.
 pub async fn measure(
     peers: usize,
+    links: Links,
     window: Duration,
     mesh_node_binary: Option<PathBuf>,
 ) -> Result<MeshBenchRow, ObserverError> {
     let fleet = Fleet::new(&format!("bench{peers}"))?;
     let clock = MonotonicClock::new();
+    let positions_m: Vec<Vector2<f64>> = (0..peers).map(|k| lattice_position_m(k, peers)).collect();
+    let expected: Vec<usize> = match links {
+        Links::Full => vec![peers - 1; peers],
+        Links::Radio => positions_m
+            .iter()
+            .map(|p| positions_m.iter().filter(|q| *q != p && (*q - p).norm() <= LATTICE_RANGE_M).count())
+            .collect(),
+    };
+    let mut radio = Radio::default();
     // Each node listens on a port the OS picks, read back from the session.
     let mut endpoints: Vec<String> = Vec::with_capacity(peers);
     let mut statuses: Vec<StatusHandle> = Vec::new();
     let mut stops = Vec::new();
     let mut tasks = Vec::new();
     let started = Instant::now();
-    for k in 0..peers {
-        let connect = endpoints.first().cloned().into_iter().collect();
-        let settings = MeshSettings {
-            listen: vec![endpoint(0)],
-            connect,
-            multicast_scouting: false,
-            ..MeshSettings::robot()
+    for (k, p) in positions_m.iter().enumerate() {
+        let settings = match links {
+            Links::Full => MeshSettings {
+                listen: vec![endpoint(0)],
+                connect: endpoints.first().cloned().into_iter().collect(),
+                multicast_scouting: false,
+                ..MeshSettings::robot()
+            },
+            Links::Radio => MeshSettings::explicit(vec![endpoint(0)], radio.relays_for_next().await?),
         };
         let id = RobotId::new(&format!("p{k}"))?;
-        let base = SimBase::new(clock.clone(), Pose::new(k as f64, 0.0, 0.0));
+        let base = SimBase::new(clock.clone(), Pose::new(p.x, p.y, 0.0));
         let node = Node::start(NodeOptions::new(fleet, id), &settings, base, clock.clone()).await?;
         let bound = node.link().locators().await;
-        endpoints.push(bound.into_iter().next().ok_or("a node listens nowhere")?);
+        let listening = bound.into_iter().next().ok_or("a node listens nowhere")?;
+        if links == Links::Radio {
+            radio.joined(&listening)?;
+            radio.set_range(&positions_m[..=k], LATTICE_RANGE_M);
+        }
+        endpoints.push(listening);
         statuses.push(node.status_handle());
         let (tx, rx) = oneshot::channel::<()>();
         stops.push(tx);
@@ -124,12 +175,15 @@ pub async fn measure(
             let _ = rx.await;
         })));
     }
-    let full = |statuses: &[StatusHandle], n: usize| {
-        statuses
-            .iter()
-            .all(|s| s.lock().map(|s| s.neighbours.len() == n).unwrap_or(false))
+    // Every node has its neighbours, and while the extra process is up one more: every
+    // node when fully linked, node 0 (which it dials) on the radio.
+    let full = |statuses: &[StatusHandle], extra: usize| {
+        statuses.iter().zip(&expected).enumerate().all(|(k, (s, n))| {
+            let n = n + if k == 0 || links == Links::Full { extra } else { 0 };
+            s.lock().map(|s| s.neighbours.len() == n).unwrap_or(false)
+        })
     };
-    let discovery_s = wait_until(Duration::from_secs(60), || full(&statuses, peers - 1))
+    let discovery_s = wait_until(Duration::from_secs(60), || full(&statuses, 0))
         .await
         .map(|_| started.elapsed().as_secs_f64());
 
@@ -194,16 +248,17 @@ pub async fn measure(
             let mut child = std::process::Command::new(&bin)
                 .args(["run", "--fleet", fleet.as_str(), "--id", "extra", "--no-multicast"])
                 .args(["--listen", &endpoint(0), "--connect", &endpoints[0]])
+                .args((links == Links::Radio).then_some("--no-gossip"))
                 .env("RUST_LOG", "error")
                 .stdout(std::process::Stdio::null())
                 .stderr(std::process::Stdio::null())
                 .spawn()?;
-            let joined = wait_until(Duration::from_secs(30), || full(&statuses, peers)).await;
+            let joined = wait_until(Duration::from_secs(30), || full(&statuses, 1)).await;
             if joined.is_some() {
                 let _ = std::process::Command::new("kill")
                     .args([format!("-{signal}"), child.id().to_string()])
                     .status();
-                let noticed = wait_until(Duration::from_secs(30), || full(&statuses, peers - 1)).await;
+                let noticed = wait_until(Duration::from_secs(30), || full(&statuses, 0)).await;
                 match signal {
                     "KILL" => killed_noticed_s = noticed,
                     _ => frozen_noticed_s = noticed,
@@ -211,7 +266,7 @@ pub async fn measure(
             }
             let _ = child.kill();
             let _ = child.wait();
-            let _ = wait_until(Duration::from_secs(10), || full(&statuses, peers - 1)).await;
+            let _ = wait_until(Duration::from_secs(10), || full(&statuses, 0)).await;
         }
     }
 
@@ -222,8 +277,11 @@ pub async fn measure(
     for t in tasks {
         let _ = tokio::time::timeout(Duration::from_secs(10), t).await;
     }
+    drop(radio);
     Ok(MeshBenchRow {
         peers,
+        links,
+        neighbours_mean: expected.iter().sum::<usize>() as f64 / peers as f64,
         discovery_s,
         latency_p50_ms: percentile(&lat, 0.5),
         latency_p99_ms: percentile(&lat, 0.99),
@@ -246,12 +304,17 @@ pub async fn measure(
 pub fn table(rows: &[MeshBenchRow]) -> String {
     let opt = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.3}"));
     let mut out = String::from(
-        "peers  discovery s  latency p50 ms  p99 ms  samples  cpu/peer %  rss/peer MiB  stale ticks %  killed noticed s  frozen noticed s  sent B/s/peer  digest B/s/peer\n",
+        "peers  links  neighbours  discovery s  latency p50 ms  p99 ms  samples  cpu/peer %  rss/peer MiB  stale ticks %  killed noticed s  frozen noticed s  sent B/s/peer  digest B/s/peer\n",
     );
     for r in rows {
         out += &format!(
-            "{:>5}  {:>11}  {:>14.2}  {:>6.2}  {:>7}  {:>10.2}  {:>12.1}  {:>13.2}  {:>16}  {:>16}  {:>13.0}  {:>15.0}\n",
+            "{:>5}  {:>5}  {:>10.1}  {:>11}  {:>14.2}  {:>6.2}  {:>7}  {:>10.2}  {:>12.1}  {:>13.2}  {:>16}  {:>16}  {:>13.0}  {:>15.0}\n",
             r.peers,
+            match r.links {
+                Links::Radio => "radio",
+                Links::Full => "full",
+            },
+            r.neighbours_mean,
             opt(r.discovery_s),
             r.latency_p50_ms,
             r.latency_p99_ms,

@@ -4,12 +4,14 @@
 //!
 //! - Sessions use explicit 127.0.0.1 endpoints with multicast and gossip autoconnect
 //!   off, so they form only the links the scenario asks for: the edges of a fixed
-//!   graph, the union of a sequence's graphs, every pair under a radio graph.
-//! - What changes faster than sessions can (a sequence's current graph, radio range and
-//!   loss) is applied at the receiving node's boundary: a state from a robot that is
-//!   not linked now, out of range, or lost (seeded Bernoulli) is dropped on arrival.
-//!   A dropped peer stops being a neighbour when its last state goes stale (the
-//!   neighbour timeout), not on the instant as in lockstep.
+//!   graph, the union of a sequence's graphs, and under a radio graph the pairs within
+//!   range, through a simulated radio ([`crate::radio`]) that makes and breaks each
+//!   pair's link as the robots move (checked every control period on the true poses).
+//! - What changes faster than sessions can (a sequence's current graph, radio loss) is
+//!   applied at the receiving node's boundary: a state from a robot that is not linked
+//!   now, or lost (seeded Bernoulli), is dropped on arrival. A dropped peer stops being
+//!   a neighbour when its last state goes stale (the neighbour timeout), not on the
+//!   instant as in lockstep; a broken radio link ends the peer's liveliness at once.
 //! - Each robot's range sensor sees the true poses of the robots within `R`, as in
 //!   lockstep; pose noise is added to what the base reports.
 //! - Formations are commanded on the mesh, as `mesh-node formation` does, by an operator
@@ -17,15 +19,19 @@
 //!   robots themselves through gossip).
 //! - With a TLS folder (`--tls-dir`, as `scripts/fleet-certs.sh DIR r1 r2 ... operator`
 //!   writes it) every session links over mutual TLS against `DIR/ca.crt`, each robot
-//!   with `DIR/<id>.crt` and `.key`, the operator with `DIR/operator.crt` and `.key`.
+//!   with `DIR/<id>.crt` and `.key`, the operator with `DIR/operator.crt` and `.key`;
+//!   the operator then signs its formations and the robots take only formations signed
+//!   by `operator` ([`mesh_node::authority`]).
 //! - The metrics are sampled from the true poses every integration step (separation)
 //!   and every control period (convergence, modes), with the same accumulator as the
 //!   lockstep runner, so both modes report the same fields.
 
 use crate::metrics::RunMetrics;
+use crate::radio::Radio;
 use crate::report::Report;
 use crate::run::{ObserverError, TickObserver, TickView};
 use crate::scenario::{Edges, Graph, Scenario};
+use mesh_node::authority::{Authority, CommandKind, Signer};
 use mesh_node::base::{Base, SimBase};
 use mesh_node::clock::{Clock, MonotonicClock};
 use mesh_node::control::{Command, Mode, Obstacle};
@@ -97,8 +103,9 @@ fn fleet_name(scenario: &Scenario) -> Result<Fleet, ObserverError> {
     Ok(Fleet::new(if name.is_empty() { "sim" } else { &name })?)
 }
 
-/// The session links the scenario asks for.
-fn session_edges(graph: &Graph, n: usize) -> Edges {
+/// The direct session links the scenario asks for (a radio graph's go through the
+/// radio instead).
+fn session_edges(graph: &Graph) -> Edges {
     match graph {
         Graph::Fixed(edges) => edges.clone(),
         Graph::Sequence { graphs, .. } => graphs
@@ -108,7 +115,7 @@ fn session_edges(graph: &Graph, n: usize) -> Edges {
             .collect::<BTreeSet<_>>()
             .into_iter()
             .collect(),
-        Graph::Radio { .. } => (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).collect(),
+        Graph::Radio { .. } => Vec::new(),
     }
 }
 
@@ -169,7 +176,12 @@ pub async fn run_on_mesh(
     let index: BTreeMap<RobotId, usize> = ids.iter().enumerate().map(|(i, id)| (*id, i)).collect();
     // Each robot listens on a port the OS picks, read back from its session.
     let mut endpoints: Vec<String> = Vec::with_capacity(n);
-    let edges = session_edges(&scenario.graph, n);
+    let edges = session_edges(&scenario.graph);
+    let radio_range_m = match scenario.graph {
+        Graph::Radio { range_m, .. } => Some(range_m),
+        _ => None,
+    };
+    let mut radio = Radio::default();
     let clock = MonotonicClock::new();
     let bases: Vec<SimBase<MonotonicClock>> = scenario
         .robots
@@ -189,11 +201,17 @@ pub async fn run_on_mesh(
 
     let mut robots = Vec::with_capacity(n);
     for (i, id) in ids.iter().enumerate() {
-        let connect = edges
-            .iter()
-            .filter(|(a, b)| *b == i && *a < i)
-            .map(|(a, _)| endpoints[*a].clone())
-            .collect();
+        let connect = if radio_range_m.is_some() {
+            radio.relays_for_next().await.map_err(|e| {
+                format!("the radio cannot open its links for {n} robots (a pair needs two file descriptors): {e}")
+            })?
+        } else {
+            edges
+                .iter()
+                .filter(|(a, b)| *b == i && *a < i)
+                .map(|(a, _)| endpoints[*a].clone())
+                .collect()
+        };
         let settings = MeshSettings {
             tls: tls_dir.map(|d| identity(d, id.as_str())).transpose()?,
             ..MeshSettings::explicit(vec![endpoint(0, tls_dir.is_some())], connect)
@@ -210,21 +228,29 @@ pub async fn run_on_mesh(
         };
         let options = NodeOptions {
             controller,
+            authority: tls_dir
+                .map(|d| {
+                    let operator = RobotId::new(OPERATOR_CERT_NAME)?;
+                    Ok::<_, ObserverError>(Authority::new(fleet, &d.join("ca.crt"), vec![operator])?)
+                })
+                .transpose()?,
             ..NodeOptions::new(fleet, *id)
         };
         let mut node = Node::start(options, &settings, base, clock.clone()).await?;
-        endpoints.push(
-            node.link()
-                .locators()
-                .await
-                .into_iter()
-                .next()
-                .ok_or("a robot listens nowhere")?,
-        );
+        let listening = node
+            .link()
+            .locators()
+            .await
+            .into_iter()
+            .next()
+            .ok_or("a robot listens nowhere")?;
+        if radio_range_m.is_some() {
+            radio.joined(&listening)?;
+        }
+        endpoints.push(listening);
         node.set_static_obstacles(statics.clone());
 
-        let (graph, own, index, filter_clock) =
-            (scenario.graph.clone(), bases[i].clone(), index.clone(), clock.clone());
+        let (graph, index, filter_clock) = (scenario.graph.clone(), index.clone(), clock.clone());
         let mut loss_rng = ChaCha8Rng::seed_from_u64(scenario.seed.wrapping_add(1 + i as u64));
         node.set_state_filter(Box::new(move |m| {
             let Some(&j) = index.get(&m.id) else { return false };
@@ -232,12 +258,8 @@ pub async fn run_on_mesh(
                 return false;
             }
             match graph {
-                Graph::Radio {
-                    range_m,
-                    loss_probability,
-                } => {
-                    (m.pose.position_m - own.true_pose().position_m).norm() <= range_m
-                        && (loss_probability == 0.0 || loss_rng.random::<f64>() >= loss_probability)
+                Graph::Radio { loss_probability, .. } => {
+                    loss_probability == 0.0 || loss_rng.random::<f64>() >= loss_probability
                 }
                 _ => true,
             }
@@ -262,6 +284,7 @@ pub async fn run_on_mesh(
         ..MeshSettings::explicit(vec![operator_listen], endpoints.clone())
     };
     let operator = mesh_node::mesh::open(&operator_settings).await?;
+    let signer = operator_settings.tls.as_ref().map(Signer::from_identity).transpose()?;
 
     let mut metrics = RunMetrics::new(2.0 * gains.body_radius_m);
     let mut grid = Grid::default();
@@ -286,7 +309,11 @@ pub async fn run_on_mesh(
                 objective: change.objective,
                 offsets_m: ids.iter().copied().zip(change.offsets_m.iter().copied()).collect(),
             };
-            pending = Some(mesh_node::wire::encode_formation(&f));
+            let bytes = mesh_node::wire::encode_formation(&f);
+            pending = Some(match &signer {
+                Some(s) => mesh_node::wire::encode_signed(&bytes, &s.sign(fleet, CommandKind::Formation, &bytes)),
+                None => bytes,
+            });
             metrics.formation_started(rev, change.objective, t_s);
             next_formation += 1;
         }
@@ -305,6 +332,12 @@ pub async fn run_on_mesh(
         }
         let current = &scenario.formations[next_formation - 1];
         let poses: Vec<Pose> = robots.iter().map(|r| r.base.true_pose()).collect();
+        if let Some(range_m) = radio_range_m {
+            for (p, pose) in positions.iter_mut().zip(&poses) {
+                *p = pose.position_m;
+            }
+            radio.set_range(&positions, range_m);
+        }
         let (formation_error, spread) = metrics.sample(t_s, &poses, current.objective, &current.offsets_m);
         if k < ticks {
             for (c, r) in commands.iter_mut().zip(&robots) {

@@ -321,6 +321,7 @@ impl RobotConfig {
             lease_ms: self.mesh.lease_ms,
             tls,
             access,
+            wait_for_peers: true,
         };
         if let Some(tls) = &settings.tls {
             for (field, endpoints) in [("mesh.listen", &settings.listen), ("mesh.connect", &settings.connect)] {

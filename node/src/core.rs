@@ -23,13 +23,13 @@
 use crate::RobotId;
 use crate::authority::{Authority, CommandKind};
 use crate::control::{Command, Mode, Obstacle, Pose};
+use crate::controller::Formation;
 use crate::controller::{Controller, ControllerConfig, SharedFormation};
 use crate::digest::{DIGEST_PERIOD_S, FleetTable};
 use crate::inbox::{Arrived, Counts, Inbox, Rejected};
 use crate::keys::Fleet;
 use crate::mesh::Incoming;
 use crate::neighbours::{PeerState, Standing};
-use crate::controller::Formation;
 use crate::wire::{self, DigestEntry, DigestMsg, Halt, StateMsg, StopMsg};
 use std::collections::{BTreeMap, VecDeque};
 

@@ -4,6 +4,7 @@ use anyhow::{Context, bail};
 use bridge_create::driver::MAX_WHEEL_SPEED_MPS;
 use clap::{Parser, Subcommand, ValueEnum};
 use mesh_node::RobotId;
+use mesh_node::authority::{Authority, CommandKind, Signer};
 use mesh_node::base::Base;
 use mesh_node::base::SimBase;
 use mesh_node::cli::MeshArgs;
@@ -15,7 +16,6 @@ use mesh_node::create_base::CreateBase;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::operator::{FleetWatch, Row};
 use mesh_node::process::{init_logging, shutdown_signal};
-use mesh_node::authority::{Authority, CommandKind, Signer};
 use mesh_node::runtime::{Node, NodeOptions};
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
@@ -382,7 +382,14 @@ async fn main() -> anyhow::Result<()> {
             };
             println!("stop epoch {epoch} to fleet {fleet}");
             let holds: Holds = |r, epoch| r.stop_epoch >= epoch && r.stopped;
-            publish_for(&mesh, (CommandKind::Stop, fleet.stop(), wire::encode_stop(&msg)), for_s, epoch, holds).await
+            publish_for(
+                &mesh,
+                (CommandKind::Stop, fleet.stop(), wire::encode_stop(&msg)),
+                for_s,
+                epoch,
+                holds,
+            )
+            .await
         }
         Cmd::Resume { mesh, for_s } => {
             let fleet = mesh.fleet(None)?;
@@ -394,7 +401,14 @@ async fn main() -> anyhow::Result<()> {
             };
             println!("resume epoch {epoch} to fleet {fleet}");
             let holds: Holds = |r, epoch| r.stop_epoch >= epoch && !r.stopped;
-            publish_for(&mesh, (CommandKind::Stop, fleet.stop(), wire::encode_stop(&msg)), for_s, epoch, holds).await
+            publish_for(
+                &mesh,
+                (CommandKind::Stop, fleet.stop(), wire::encode_stop(&msg)),
+                for_s,
+                epoch,
+                holds,
+            )
+            .await
         }
         Cmd::List { mesh, wait_s, json } => list(&mesh, wait_s, json).await,
     }

@@ -69,6 +69,10 @@ pub struct MeshSettings {
     pub tls: Option<TlsIdentity>,
     /// Zenoh access control by certificate common name (needs `tls`); `None`: none.
     pub access: Option<AccessPolicy>,
+    /// Opening the session waits up to zenoh's scouting delay (0.5 s) for the connect
+    /// endpoints to link, so that a tool's first put finds its peers. A simulator
+    /// opening many robots whose peers may be out of radio range turns this off.
+    pub wait_for_peers: bool,
 }
 
 impl MeshSettings {
@@ -84,6 +88,7 @@ impl MeshSettings {
             lease_ms: 1000,
             tls: None,
             access: None,
+            wait_for_peers: true,
         }
     }
 
@@ -125,6 +130,11 @@ impl MeshSettings {
                 set(&mut c, "scouting/gossip/autoconnect", autoconnect.into())?;
                 set(&mut c, "transport/link/tx/lease", self.lease_ms.to_string())?;
                 set(&mut c, "transport/link/tx/keep_alive", "4".into())?;
+                set(
+                    &mut c,
+                    "open/return_conditions/connect_scouted",
+                    self.wait_for_peers.to_string(),
+                )?;
                 c
             }
         };

@@ -120,7 +120,9 @@ impl Watch {
         }
         let plain: [(String, Reader); 2] = [
             (fleet.formation(), |inbox, _, b| {
-                inbox.formation("formation", b, 0.0).map(|a| Watched::Formation(a.command))
+                inbox
+                    .formation("formation", b, 0.0)
+                    .map(|a| Watched::Formation(a.command))
             }),
             (fleet.stop(), |inbox, _, b| {
                 inbox.stop("stop", b, 0.0).map(|a| Watched::Stop(a.command))

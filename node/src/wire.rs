@@ -683,7 +683,10 @@ pub fn open_signed(bytes: &[u8]) -> Result<(std::borrow::Cow<'_, [u8]>, Option<S
     };
     let field = |v: &Value, name: &str| match v {
         Value::Bytes(b) => Ok(b.clone()),
-        _ => Err(reject(RejectReason::WrongType, format!("{name:?} is not a byte string"))),
+        _ => Err(reject(
+            RejectReason::WrongType,
+            format!("{name:?} is not a byte string"),
+        )),
     };
     let command = field(signed, "signed")?;
     let signature = Signature {

@@ -138,7 +138,12 @@ pub async fn measure(
         Links::Full => vec![peers - 1; peers],
         Links::Radio => positions_m
             .iter()
-            .map(|p| positions_m.iter().filter(|q| *q != p && (*q - p).norm() <= LATTICE_RANGE_M).count())
+            .map(|p| {
+                positions_m
+                    .iter()
+                    .filter(|q| *q != p && (*q - p).norm() <= LATTICE_RANGE_M)
+                    .count()
+            })
             .collect(),
     };
     let mut radio = Radio::default();
@@ -156,7 +161,10 @@ pub async fn measure(
                 multicast_scouting: false,
                 ..MeshSettings::robot()
             },
-            Links::Radio => MeshSettings::explicit(vec![endpoint(0)], radio.relays_for_next().await?),
+            Links::Radio => MeshSettings {
+                wait_for_peers: false,
+                ..MeshSettings::explicit(vec![endpoint(0)], radio.relays_for_next().await?)
+            },
         };
         let id = RobotId::new(&format!("p{k}"))?;
         let base = SimBase::new(clock.clone(), Pose::new(p.x, p.y, 0.0));
@@ -271,13 +279,15 @@ pub async fn measure(
     }
 
     let _ = watcher.close().await;
+    // Closing the radio fails the reconnect attempts waiting in its backlogs, which the
+    // sessions would otherwise wait out on close.
+    drop(radio);
     for tx in stops {
         let _ = tx.send(());
     }
     for t in tasks {
         let _ = tokio::time::timeout(Duration::from_secs(10), t).await;
     }
-    drop(radio);
     Ok(MeshBenchRow {
         peers,
         links,

@@ -214,6 +214,8 @@ pub async fn run_on_mesh(
         };
         let settings = MeshSettings {
             tls: tls_dir.map(|d| identity(d, id.as_str())).transpose()?,
+            // Robots link in the background (a radio pair out of range never does).
+            wait_for_peers: false,
             ..MeshSettings::explicit(vec![endpoint(0, tls_dir.is_some())], connect)
         };
         let base = NoisyBase {
@@ -400,6 +402,9 @@ pub async fn run_on_mesh(
             let _ = tx.send(());
         }
     }
+    // Closing the radio fails the reconnect attempts waiting in its backlogs, which the
+    // sessions would otherwise wait out on close.
+    drop(radio);
     for r in robots {
         match r.task.await {
             Ok(Ok(())) => {}

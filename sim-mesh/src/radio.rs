@@ -107,7 +107,9 @@ async fn relay(listener: TcpListener, target: SocketAddr, mut in_range: watch::R
             _ = in_range.wait_for(|up| !*up) => continue,
         };
         let Ok((mut near, _)) = accepted else { continue };
-        let Ok(mut far) = TcpStream::connect(target).await else { continue };
+        let Ok(mut far) = TcpStream::connect(target).await else {
+            continue;
+        };
         // zenoh batches its own writes; the relay must not add Nagle's delay on top.
         let _ = near.set_nodelay(true);
         let _ = far.set_nodelay(true);

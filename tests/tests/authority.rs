@@ -152,7 +152,18 @@ fn a_signed_stop_crosses_the_chain_verbatim_and_nothing_forged_does() {
         },
     );
     // A neighbour's state announcing a halt is not a command either.
-    cores[0].handle_state(0.0, &state("r1", 1, Halt { epoch: u64::MAX, stopped: true }, 0));
+    cores[0].handle_state(
+        0.0,
+        &state(
+            "r1",
+            1,
+            Halt {
+                epoch: u64::MAX,
+                stopped: true,
+            },
+            0,
+        ),
+    );
     assert_eq!(settle(&mut cores, 0.0), 0, "a forgery was passed on");
     assert_eq!(cores[0].halt(), Halt::default(), "r0 took a forged stop");
     assert_eq!(unauthorized(&cores[0]), 5, "{:?}", cores[0].inbox().rejects());
@@ -167,7 +178,11 @@ fn a_signed_stop_crosses_the_chain_verbatim_and_nothing_forged_does() {
             relayed.push(bytes);
         }
     }
-    assert_eq!(relayed, vec![stop.clone()], "r0 did not pass the signed stop on verbatim");
+    assert_eq!(
+        relayed,
+        vec![stop.clone()],
+        "r0 did not pass the signed stop on verbatim"
+    );
     cores[1].handle(
         0.1,
         Incoming::RelayStop {
@@ -206,7 +221,10 @@ fn a_signed_stop_crosses_the_chain_verbatim_and_nothing_forged_does() {
             bytes: repeats[0].clone(),
         },
     );
-    assert!(cores[3].halt().stopped, "the restarted robot did not take the repeated stop");
+    assert!(
+        cores[3].halt().stopped,
+        "the restarted robot did not take the repeated stop"
+    );
 }
 
 #[test]
@@ -225,7 +243,12 @@ fn only_an_operators_formation_is_applied_and_replies_carry_its_signature() {
     let held = |core: &NodeCore| core.controller().formation().rev;
 
     // A robot's reply with a huge revision, unsigned or signed by itself: refused.
-    cores[0].handle(0.0, Incoming::Formation { bytes: formation(u64::MAX) });
+    cores[0].handle(
+        0.0,
+        Incoming::Formation {
+            bytes: formation(u64::MAX),
+        },
+    );
     let by_r9 = signed(&signer(&certs, "r9"), CommandKind::Formation, &formation(u64::MAX));
     cores[0].handle(0.0, Incoming::Formation { bytes: by_r9 });
     assert_eq!(held(&cores[0]), 0);

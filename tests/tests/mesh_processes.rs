@@ -236,8 +236,10 @@ async fn restart_within_the_lease(fleet: &str, freeze: bool) {
     let until = std::time::Instant::now() + Duration::from_secs(3);
     while std::time::Instant::now() < until {
         let seq = w.snapshot().get("a").map(|m| m.seq);
+        // a publishes at 10 Hz; 2 s leaves room for the four tests of this file sharing
+        // two cores with their robot processes (1 s was once not enough under CI load).
         assert!(
-            wait_for(Duration::from_secs(1), || w.snapshot().get("a").map(|m| m.seq) > seq).await,
+            wait_for(Duration::from_secs(2), || w.snapshot().get("a").map(|m| m.seq) > seq).await,
             "a stopped publishing"
         );
         assert!(

@@ -240,11 +240,13 @@ async fn publish_for(
 ) -> anyhow::Result<()> {
     anyhow::ensure!(for_s.is_finite() && for_s >= 0.0, "--for-s must be >= 0, got {for_s}");
     let fleet = mesh.fleet(None)?;
-    let bytes = match mesh.tls.identity() {
-        Some(tls) => wire::encode_signed(&bytes, &Signer::from_identity(&tls)?.sign(fleet, kind, &bytes)),
+    // The settings check the TLS files first, so a bad one is named by its flag.
+    let settings = mesh.settings()?;
+    let bytes = match &settings.tls {
+        Some(tls) => wire::encode_signed(&bytes, &Signer::from_identity(tls)?.sign(fleet, kind, &bytes)),
         None => bytes,
     };
-    let session = mesh::open(&mesh.settings()?).await?;
+    let session = mesh::open(&settings).await?;
     let watch = FleetWatch::start(&session, fleet).await?;
     let sent = Instant::now();
     let deadline = sent + Duration::from_secs_f64(for_s);

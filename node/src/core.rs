@@ -913,25 +913,7 @@ mod tests {
         );
         let state = |seq, session| {
             let mut m = wire::decode_state(
-                &wire::encode_state(&StateMsg {
-                    id: id(1),
-                    seq,
-                    t_s: 0.0,
-                    pose: Pose::new(1.0, 0.0, 0.0),
-                    cmd_v_mps: 0.0,
-                    cmd_w_radps: 0.0,
-                    mode: Mode::Hold,
-                    rev: 0,
-                    neighbours: None,
-                    rejected: None,
-                    bump_s: None,
-                    heading_reference: None,
-                    extent: None,
-                    formation_reference_m: None,
-                    session: None,
-                    halt: None,
-                    dropped: None,
-                }),
+                &wire::encode_state(&StateMsg::new(id(1), seq, 0.0, Pose::new(1.0, 0.0, 0.0), Mode::Hold)),
                 "r1",
             )
             .unwrap();

@@ -205,25 +205,13 @@ mod tests {
     use crate::wire::encode_state;
 
     fn state(seq: u64) -> Vec<u8> {
-        encode_state(&StateMsg {
-            id: RobotId::new("r1").unwrap(),
+        encode_state(&StateMsg::new(
+            RobotId::new("r1").unwrap(),
             seq,
-            t_s: 0.0,
-            pose: Pose::new(0.0, 0.0, 0.0),
-            cmd_v_mps: 0.0,
-            cmd_w_radps: 0.0,
-            mode: Mode::Hold,
-            rev: 0,
-            neighbours: None,
-            rejected: None,
-            bump_s: None,
-            heading_reference: None,
-            extent: None,
-            formation_reference_m: None,
-            session: None,
-            halt: None,
-            dropped: None,
-        })
+            0.0,
+            Pose::new(0.0, 0.0, 0.0),
+            Mode::Hold,
+        ))
     }
 
     fn state_of(session: u64, seq: u64) -> Vec<u8> {

@@ -266,6 +266,28 @@ async fn publish_for(
     Ok(())
 }
 
+/// Stops (`stop`) or resumes the fleet with a new epoch, as `mesh-node stop`/`resume`.
+async fn halt(mesh: &MeshArgs, stop: bool, reason: String, for_s: f64) -> anyhow::Result<()> {
+    let fleet = mesh.fleet(None)?;
+    let epoch = unix_ms()?;
+    let msg = StopMsg {
+        stop,
+        reason,
+        epoch: Some(epoch),
+    };
+    println!(
+        "{} epoch {epoch} to fleet {fleet}",
+        if stop { "stop" } else { "resume" }
+    );
+    let holds: Holds = if stop {
+        |r, epoch| r.stop_epoch >= epoch && r.stopped
+    } else {
+        |r, epoch| r.stop_epoch >= epoch && !r.stopped
+    };
+    let command = (CommandKind::Stop, fleet.stop(), wire::encode_stop(&msg));
+    publish_for(mesh, command, for_s, epoch, holds).await
+}
+
 /// Milliseconds since the Unix epoch: the default formation revision and the stop
 /// epoch, so a later command from any operator with a sane clock is newer.
 fn unix_ms() -> anyhow::Result<u64> {
@@ -374,44 +396,8 @@ async fn main() -> anyhow::Result<()> {
             let command = (CommandKind::Formation, fleet.formation(), bytes);
             publish_for(&mesh, command, for_s, f.rev, |r, rev| r.rev >= rev).await
         }
-        Cmd::Stop { mesh, reason, for_s } => {
-            let fleet = mesh.fleet(None)?;
-            let epoch = unix_ms()?;
-            let msg = StopMsg {
-                stop: true,
-                reason,
-                epoch: Some(epoch),
-            };
-            println!("stop epoch {epoch} to fleet {fleet}");
-            let holds: Holds = |r, epoch| r.stop_epoch >= epoch && r.stopped;
-            publish_for(
-                &mesh,
-                (CommandKind::Stop, fleet.stop(), wire::encode_stop(&msg)),
-                for_s,
-                epoch,
-                holds,
-            )
-            .await
-        }
-        Cmd::Resume { mesh, for_s } => {
-            let fleet = mesh.fleet(None)?;
-            let epoch = unix_ms()?;
-            let msg = StopMsg {
-                stop: false,
-                reason: "operator".into(),
-                epoch: Some(epoch),
-            };
-            println!("resume epoch {epoch} to fleet {fleet}");
-            let holds: Holds = |r, epoch| r.stop_epoch >= epoch && !r.stopped;
-            publish_for(
-                &mesh,
-                (CommandKind::Stop, fleet.stop(), wire::encode_stop(&msg)),
-                for_s,
-                epoch,
-                holds,
-            )
-            .await
-        }
+        Cmd::Stop { mesh, reason, for_s } => halt(&mesh, true, reason, for_s).await,
+        Cmd::Resume { mesh, for_s } => halt(&mesh, false, "operator".into(), for_s).await,
         Cmd::List { mesh, wait_s, json } => list(&mesh, wait_s, json).await,
     }
 }

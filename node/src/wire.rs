@@ -160,6 +160,32 @@ pub struct StateMsg {
     pub dropped: Option<u64>,
 }
 
+impl StateMsg {
+    /// A state with only the required fields: command zero, formation revision 0, every
+    /// optional field absent (what an older client sends).
+    pub fn new(id: RobotId, seq: u64, t_s: f64, pose: Pose, mode: Mode) -> Self {
+        Self {
+            id,
+            seq,
+            t_s,
+            pose,
+            cmd_v_mps: 0.0,
+            cmd_w_radps: 0.0,
+            mode,
+            rev: 0,
+            neighbours: None,
+            rejected: None,
+            bump_s: None,
+            heading_reference: None,
+            extent: None,
+            formation_reference_m: None,
+            session: None,
+            halt: None,
+            dropped: None,
+        }
+    }
+}
+
 /// A stop or resume with its epoch, as a robot holds and announces it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct Halt {

@@ -169,8 +169,7 @@ pub async fn measure(
         let id = RobotId::new(&format!("p{k}"))?;
         let base = SimBase::new(clock.clone(), Pose::new(p.x, p.y, 0.0));
         let node = Node::start(NodeOptions::new(fleet, id), &settings, base, clock.clone()).await?;
-        let bound = node.link().locators().await;
-        let listening = bound.into_iter().next().ok_or("a node listens nowhere")?;
+        let listening = crate::mesh_run::listening(&node).await?;
         if links == Links::Radio {
             radio.joined(&listening)?;
             radio.set_range(&positions_m[..=k], LATTICE_RANGE_M);

@@ -150,6 +150,17 @@ pub(crate) fn true_range_sensor(bodies: Vec<SimBase<MonotonicClock>>, own: usize
     })
 }
 
+/// Where `node` listens: the first locator its session reports.
+pub(crate) async fn listening<B: Base, C: Clock>(node: &Node<B, C>) -> Result<String, ObserverError> {
+    Ok(node
+        .link()
+        .locators()
+        .await
+        .into_iter()
+        .next()
+        .ok_or("a robot listens nowhere")?)
+}
+
 struct Robot {
     base: SimBase<MonotonicClock>,
     status: StatusHandle,
@@ -239,13 +250,7 @@ pub async fn run_on_mesh(
             ..NodeOptions::new(fleet, *id)
         };
         let mut node = Node::start(options, &settings, base, clock.clone()).await?;
-        let listening = node
-            .link()
-            .locators()
-            .await
-            .into_iter()
-            .next()
-            .ok_or("a robot listens nowhere")?;
+        let listening = listening(&node).await?;
         if radio_range_m.is_some() {
             radio.joined(&listening)?;
         }

@@ -163,13 +163,7 @@ impl World {
             ..NodeOptions::new(self.fleet, self.ids[i])
         };
         let mut node = Node::start(options, &settings, self.bases[i].clone(), self.clock.clone()).await?;
-        let endpoint = node
-            .link()
-            .locators()
-            .await
-            .into_iter()
-            .next()
-            .ok_or("a robot listens nowhere")?;
+        let endpoint = crate::mesh_run::listening(&node).await?;
         node.set_range_sensor(true_range_sensor(
             self.bases.clone(),
             i,

@@ -105,23 +105,10 @@ fn unauthorized(core: &NodeCore) -> u64 {
 /// A state of robot `name` announcing `halt` and formation revision `rev`.
 fn state(name: &str, seq: u64, halt: Halt, rev: u64) -> StateMsg {
     StateMsg {
-        id: id(name),
-        seq,
-        t_s: 0.0,
-        pose: Pose::new(0.0, 0.0, 0.0),
-        cmd_v_mps: 0.0,
-        cmd_w_radps: 0.0,
-        mode: Mode::Hold,
         rev,
-        neighbours: None,
-        rejected: None,
-        bump_s: None,
-        heading_reference: None,
-        extent: None,
-        formation_reference_m: None,
         session: Some(1),
         halt: Some(halt),
-        dropped: None,
+        ..StateMsg::new(id(name), seq, 0.0, Pose::new(0.0, 0.0, 0.0), Mode::Hold)
     }
 }
 

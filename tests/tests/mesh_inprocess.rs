@@ -171,23 +171,14 @@ async fn a_rogue_session_changes_nothing_and_every_rejection_is_counted() {
     let ghost = RobotId::new("ghost").unwrap();
     let real = RobotId::new("r0").unwrap();
     let valid = |id: RobotId, seq: u64, x: f64| StateMsg {
-        id,
-        seq,
-        t_s: 0.0,
-        pose: Pose::new(x, 0.0, 0.0),
-        cmd_v_mps: 0.0,
-        cmd_w_radps: 0.0,
-        mode: mesh_node::control::Mode::Formation,
         rev: 3,
-        neighbours: None,
-        rejected: None,
-        bump_s: None,
-        heading_reference: None,
-        extent: None,
-        formation_reference_m: None,
-        session: None,
-        halt: None,
-        dropped: None,
+        ..StateMsg::new(
+            id,
+            seq,
+            0.0,
+            Pose::new(x, 0.0, 0.0),
+            mesh_node::control::Mode::Formation,
+        )
     };
     let nan = wire::encode_state(&valid(ghost, 1, f64::NAN));
     let mismatch = wire::encode_state(&valid(real, 1_000_000, 0.5));

@@ -124,25 +124,7 @@ fn all_have(w: &Watcher, n: u32) -> bool {
 }
 
 fn state(id: RobotId, seq: u64, x: f64) -> StateMsg {
-    StateMsg {
-        id,
-        seq,
-        t_s: 0.0,
-        pose: Pose::new(x, -3.0, 0.0),
-        cmd_v_mps: 0.0,
-        cmd_w_radps: 0.0,
-        mode: Mode::Hold,
-        rev: 0,
-        neighbours: None,
-        rejected: None,
-        bump_s: None,
-        heading_reference: None,
-        extent: None,
-        formation_reference_m: None,
-        session: None,
-        halt: None,
-        dropped: None,
-    }
+    StateMsg::new(id, seq, 0.0, Pose::new(x, -3.0, 0.0), Mode::Hold)
 }
 
 /// What a peer without a way in tries: a liveliness token and a valid state for a

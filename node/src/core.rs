@@ -23,8 +23,7 @@
 use crate::RobotId;
 use crate::authority::{Authority, CommandKind};
 use crate::control::{Command, Mode, Obstacle, Pose};
-use crate::controller::Formation;
-use crate::controller::{Controller, ControllerConfig, SharedFormation};
+use crate::controller::{Controller, ControllerConfig, Formation, SharedFormation};
 use crate::digest::{DIGEST_PERIOD_S, FleetTable};
 use crate::inbox::{Arrived, Counts, Inbox, Rejected};
 use crate::keys::Fleet;

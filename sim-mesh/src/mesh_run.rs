@@ -36,6 +36,7 @@ use mesh_node::base::{Base, SimBase};
 use mesh_node::clock::{Clock, MonotonicClock};
 use mesh_node::control::{Command, Mode, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation};
+use mesh_node::fleet::FormationView;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::MeshSettings;
 use mesh_node::runtime::{Node, NodeOptions, RangeSensor, StatusHandle};
@@ -345,7 +346,12 @@ pub async fn run_on_mesh(
             }
             radio.set_range(&positions, range_m);
         }
-        let (formation_error, spread) = metrics.sample(t_s, &poses, current.objective, &current.offsets_m);
+        let formation = FormationView {
+            rev,
+            objective: current.objective,
+            offsets_m: &current.offsets_m,
+        };
+        let measures = metrics.sample(t_s, &poses, &formation);
         if k < ticks {
             for (c, r) in commands.iter_mut().zip(&robots) {
                 let st = r.status.lock().map(|s| s.clone()).unwrap_or_default();
@@ -368,12 +374,8 @@ pub async fn run_on_mesh(
             poses: &poses,
             commands: &commands,
             links: &links,
-            formation_rev: rev,
-            objective: current.objective,
-            offsets_m: &current.offsets_m,
-            formation_error_m: formation_error,
-            heading_spread_rad: spread,
-            min_separation_m: metrics.closest_now_m(),
+            formation,
+            measures,
         };
         if k == ticks {
             if let Err(e) = observer.on_finish(&view) {

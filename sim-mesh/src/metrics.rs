@@ -5,7 +5,8 @@
 use crate::report::{ConvergenceTracker, FinalPose, FormationReport, Report};
 use crate::scenario::Scenario;
 use mesh_node::control::{Command, Mode, Objective};
-use mesh_node::metrics::{formation_error_m, heading_spread_rad, min_separation_m};
+use mesh_node::fleet::{FormationView, Measures};
+use mesh_node::metrics::min_separation_m;
 use mesh_node::spatial::Grid;
 use mesh_node::{Pose, RobotId};
 use nalgebra::Vector2;
@@ -60,24 +61,15 @@ impl RunMetrics {
     }
 
     /// Samples convergence at `t_s` against the formation in force; returns the
-    /// formation error (formation objective) and heading spread.
-    pub fn sample(
-        &mut self,
-        t_s: f64,
-        poses: &[Pose],
-        objective: Objective,
-        offsets_m: &[Vector2<f64>],
-    ) -> (Option<f64>, f64) {
-        let formation_error = match objective {
-            Objective::Formation => formation_error_m(poses, offsets_m),
-            Objective::Heading => None,
-        };
-        let spread = heading_spread_rad(poses);
-        let converged = ConvergenceTracker::is_converged(formation_error, spread);
+    /// measures, the separation being that of the last [`separation`](Self::separation)
+    /// check.
+    pub fn sample(&mut self, t_s: f64, poses: &[Pose], formation: &FormationView<'_>) -> Measures {
+        let m = Measures::of(poses, formation, self.closest_now_m);
+        let converged = ConvergenceTracker::is_converged(m.formation_error_m, m.heading_spread_rad);
         self.overall.observe(t_s, converged);
         self.segment.observe(t_s, converged);
-        self.last = (formation_error, spread);
-        self.last
+        self.last = (m.formation_error_m, m.heading_spread_rad);
+        m
     }
 
     /// Counts one control tick's modes.
@@ -106,11 +98,6 @@ impl RunMetrics {
             self.collisions += touching.difference(&self.in_contact).count() as u64;
             self.in_contact = touching;
         }
-    }
-
-    /// The smallest centre distance at the last separation check, m.
-    pub fn closest_now_m(&self) -> Option<f64> {
-        self.closest_now_m
     }
 
     /// How many formations have started.

@@ -77,12 +77,13 @@ impl TickObserver for Progress {
         self.0.set_position(view.step + 1);
         if view.step.is_multiple_of(10) {
             let e = view
+                .measures
                 .formation_error_m
                 .map_or(String::new(), |e| format!("formation error {e:.3} m, "));
             self.0.set_message(format!(
                 "t {:.1} s, {e}heading spread {:.1} deg",
                 view.t_s,
-                view.heading_spread_rad.to_degrees()
+                view.measures.heading_spread_rad.to_degrees()
             ));
         }
         Ok(())

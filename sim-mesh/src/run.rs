@@ -26,6 +26,7 @@ use mesh_node::base::integrate_unicycle as integrate;
 use mesh_node::control::{Command, Mode, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation, SharedFormation};
 use mesh_node::core::{NodeCore, NodeOptions, Output};
+use mesh_node::fleet::FormationView;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::Incoming;
 use mesh_node::spatial::Grid;
@@ -243,7 +244,12 @@ pub fn run_with(
             next_formation += 1;
         }
         let current = &scenario.formations[next_formation - 1];
-        let (formation_error, spread) = metrics.sample(t_s, &poses, current.objective, &current.offsets_m);
+        let formation = FormationView {
+            rev: metrics.formation_count() as u64,
+            objective: current.objective,
+            offsets_m: &current.offsets_m,
+        };
+        let measures = metrics.sample(t_s, &poses, &formation);
         let links = graph.links_at(t_s, &positions);
         if k < ticks {
             for (m, p) in measured.iter_mut().zip(&poses) {
@@ -341,12 +347,8 @@ pub fn run_with(
             poses: &poses,
             commands: &commands,
             links,
-            formation_rev: metrics.formation_count() as u64,
-            objective: current.objective,
-            offsets_m: &current.offsets_m,
-            formation_error_m: formation_error,
-            heading_spread_rad: spread,
-            min_separation_m: metrics.closest_now_m(),
+            formation,
+            measures,
         };
         if k == ticks {
             observer.on_finish(&view)?;

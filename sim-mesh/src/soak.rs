@@ -18,10 +18,10 @@ use mesh_node::base::SimBase;
 use mesh_node::clock::MonotonicClock;
 use mesh_node::control::{Command, Mode, Objective};
 use mesh_node::controller::{ControllerConfig, Formation};
-use mesh_node::fleet::FleetView;
+use mesh_node::fleet::{FleetView, FormationView, Measures};
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::MeshSettings;
-use mesh_node::metrics::{formation_error_m, heading_spread_rad};
+use mesh_node::metrics::formation_error_m;
 use mesh_node::runtime::{Node, NodeOptions, StatusHandle};
 use mesh_node::{Pose, RobotId};
 use mesh_viz::MeshLogger;
@@ -373,11 +373,13 @@ pub async fn soak(o: &SoakOptions) -> Result<SoakReport, ObserverError> {
                 }
             }
         }
+        let mut closest_now_m = f64::INFINITY;
         for (i, a) in poses.iter().enumerate() {
             for b in &poses[i + 1..] {
-                min_separation_m = min_separation_m.min((a.position_m - b.position_m).norm());
+                closest_now_m = closest_now_m.min((a.position_m - b.position_m).norm());
             }
         }
+        min_separation_m = min_separation_m.min(closest_now_m);
         if let (Some(dir), true) = (&o.record_dir, t_s >= next_segment_s) {
             next_segment_s += o.segment_s;
             if let Some(old) = segment.take() {
@@ -389,6 +391,11 @@ pub async fn soak(o: &SoakOptions) -> Result<SoakReport, ObserverError> {
         }
         if let Some(logger) = segment.as_mut() {
             let offsets: Vec<Vector2<f64>> = world.ids.iter().map(|id| formation.offsets_m[id]).collect();
+            let in_force = FormationView {
+                rev: formation.rev,
+                objective: formation.objective,
+                offsets_m: &offsets,
+            };
             let view = FleetView {
                 step,
                 t_s,
@@ -396,12 +403,8 @@ pub async fn soak(o: &SoakOptions) -> Result<SoakReport, ObserverError> {
                 poses: &poses,
                 commands: &commands,
                 links: &links,
-                formation_rev: formation.rev,
-                objective: formation.objective,
-                offsets_m: &offsets,
-                formation_error_m: formation_error_m(&poses, &offsets),
-                heading_spread_rad: heading_spread_rad(&poses),
-                min_separation_m: Some(min_separation_m),
+                formation: in_force,
+                measures: Measures::of(&poses, &in_force, closest_now_m.is_finite().then_some(closest_now_m)),
             };
             if let Err(e) = logger.log(&view) {
                 last_error = Some(e);

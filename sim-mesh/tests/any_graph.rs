@@ -148,7 +148,7 @@ impl TickObserver for RestWatch {
         if !still {
             self.moved = true;
         } else if self.moved && self.error_at_rest_m.is_none() {
-            self.error_at_rest_m = view.formation_error_m;
+            self.error_at_rest_m = view.measures.formation_error_m;
         }
         Ok(())
     }

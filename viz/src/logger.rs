@@ -225,13 +225,13 @@ impl MeshLogger {
                 .with_colors([link])
                 .with_radii([0.008f32]),
         )?;
-        if v.objective == Objective::Formation && v.offsets_m.len() == n && n > 0 {
+        if v.formation.objective == Objective::Formation && v.formation.offsets_m.len() == n && n > 0 {
             let mean_p = v.poses.iter().fold(nalgebra::Vector2::zeros(), |s, p| s + p.position_m) / n as f64;
-            let mean_o = v.offsets_m.iter().sum::<nalgebra::Vector2<f64>>() / n as f64;
+            let mean_o = v.formation.offsets_m.iter().sum::<nalgebra::Vector2<f64>>() / n as f64;
             let slot = rerun::Color::from_rgb(colors::SLOT[0], colors::SLOT[1], colors::SLOT[2]);
             rec.log(
                 "world/slots",
-                &rerun::Points2D::new(v.offsets_m.iter().map(|o| xy(mean_p + (o - mean_o))))
+                &rerun::Points2D::new(v.formation.offsets_m.iter().map(|o| xy(mean_p + (o - mean_o))))
                     .with_radii([body * 0.35])
                     .with_colors([slot])
                     .with_draw_order(-2.0),
@@ -239,14 +239,14 @@ impl MeshLogger {
         } else {
             rec.log("world/slots", &rerun::Points2D::new(Vec::<[f32; 2]>::new()))?;
         }
-        if let Some(e) = v.formation_error_m {
+        if let Some(e) = v.measures.formation_error_m {
             rec.log("metrics/formation_error_m", &rerun::Scalars::single(e))?;
         }
         rec.log(
             "metrics/heading_spread_rad",
-            &rerun::Scalars::single(v.heading_spread_rad),
+            &rerun::Scalars::single(v.measures.heading_spread_rad),
         )?;
-        if let Some(d) = v.min_separation_m {
+        if let Some(d) = v.measures.min_separation_m {
             rec.log("metrics/min_separation_m", &rerun::Scalars::single(d))?;
         }
         rec.log("plots/v_mps", &rerun::Scalars::new(v.commands.iter().map(|c| c.v_mps)))?;
@@ -256,26 +256,31 @@ impl MeshLogger {
         )?;
 
         let mut events = Vec::new();
-        if v.formation_rev != self.rev {
-            let kind = match v.objective {
+        if v.formation.rev != self.rev {
+            let kind = match v.formation.objective {
                 Objective::Formation => "formation",
                 Objective::Heading => "heading-only consensus",
             };
-            events.push(format!("formation rev {} ({kind})", v.formation_rev));
-            self.rev = v.formation_rev;
+            events.push(format!("formation rev {} ({kind})", v.formation.rev));
+            self.rev = v.formation.rev;
             self.formed = false;
         }
-        let formed = v.heading_spread_rad < CONVERGED_HEADING_SPREAD_RAD
-            && match v.objective {
-                Objective::Formation => v.formation_error_m.is_some_and(|e| e < CONVERGED_FORMATION_ERROR_M),
+        let formed = v.measures.heading_spread_rad < CONVERGED_HEADING_SPREAD_RAD
+            && match v.formation.objective {
+                Objective::Formation => v
+                    .measures
+                    .formation_error_m
+                    .is_some_and(|e| e < CONVERGED_FORMATION_ERROR_M),
                 Objective::Heading => true,
             };
         if formed != self.formed && n > 1 {
             events.push(match formed {
                 true => format!(
                     "formed: error {} m, heading spread {:.2} deg",
-                    v.formation_error_m.map_or("-".to_owned(), |e| format!("{e:.3}")),
-                    v.heading_spread_rad.to_degrees()
+                    v.measures
+                        .formation_error_m
+                        .map_or("-".to_owned(), |e| format!("{e:.3}")),
+                    v.measures.heading_spread_rad.to_degrees()
                 ),
                 false => "no longer formed".to_owned(),
             });

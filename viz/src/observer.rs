@@ -10,8 +10,9 @@ use mesh_node::RobotId;
 use mesh_node::control::{Command, Objective};
 use mesh_node::controller::Formation;
 use mesh_node::digest::FleetTable;
+use mesh_node::fleet::{FleetView, FormationView, Measures};
 use mesh_node::keys::Fleet;
-use mesh_node::metrics::{formation_error_m, heading_spread_rad, min_separation_m};
+use mesh_node::metrics::min_separation_m;
 use mesh_node::spatial::Grid;
 use mesh_node::watch::{Watch, Watched};
 use mesh_node::wire::StateMsg;
@@ -159,7 +160,7 @@ impl Observer {
     /// Calls `f` with the fleet view at `step` and `t_s`: the robots heard now (alive,
     /// with a state) in id order, their last states, the formation heard (offsets only
     /// when it places every robot), and the metrics.
-    pub fn with_view<R>(&mut self, step: u64, t_s: f64, f: impl FnOnce(&mesh_node::fleet::FleetView<'_>) -> R) -> R {
+    pub fn with_view<R>(&mut self, step: u64, t_s: f64, f: impl FnOnce(&FleetView<'_>) -> R) -> R {
         let now_s = self.started.elapsed().as_secs_f64();
         let (ids, poses, commands, formation) = {
             let sh = lock(&self.shared);
@@ -194,23 +195,23 @@ impl Observer {
             }
             _ => None,
         };
-        let offsets_m = offsets.clone().unwrap_or_default();
-        let formation_error = offsets.as_ref().and_then(|o| formation_error_m(&poses, o));
+        let offsets_m = offsets.unwrap_or_default();
         let positions: Vec<Vector2<f64>> = poses.iter().map(|p| p.position_m).collect();
         self.grid.rebuild(&positions, 2.0);
-        let view = mesh_node::fleet::FleetView {
+        let formation = FormationView {
+            rev,
+            objective,
+            offsets_m: &offsets_m,
+        };
+        let view = FleetView {
             step,
             t_s,
             ids: &ids,
             poses: &poses,
             commands: &commands,
             links: &[],
-            formation_rev: rev,
-            objective,
-            offsets_m: &offsets_m,
-            formation_error_m: formation_error,
-            heading_spread_rad: heading_spread_rad(&poses),
-            min_separation_m: min_separation_m(&positions, &self.grid),
+            formation,
+            measures: Measures::of(&poses, &formation, min_separation_m(&positions, &self.grid)),
         };
         f(&view)
     }

@@ -62,6 +62,7 @@ impl TickObserver for Watch {
 mod tests {
     use super::*;
     use mesh_node::control::{Command, Mode, Objective};
+    use mesh_node::fleet::{FormationView, Measures};
     use mesh_node::{Pose, RobotId};
     use nalgebra::Vector2;
 
@@ -81,12 +82,12 @@ mod tests {
             poses: &poses,
             commands: &commands,
             links,
-            formation_rev: 1,
-            objective: Objective::Formation,
-            offsets_m: &offsets_m,
-            formation_error_m: Some(1.0),
-            heading_spread_rad: 0.0,
-            min_separation_m: Some(1.0),
+            formation: FormationView {
+                rev: 1,
+                objective: Objective::Formation,
+                offsets_m: &offsets_m,
+            },
+            measures: Measures::default(),
         };
         watch.on_tick(&view).unwrap();
     }

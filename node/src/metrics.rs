@@ -56,13 +56,7 @@ pub fn min_separation_m(positions: &[Vector2<f64>], grid: &Grid) -> Option<f64> 
         return None;
     }
     let mut best = f64::INFINITY;
-    for (i, p) in positions.iter().enumerate() {
-        grid.for_each_within(positions, *p, grid.cell_size_m(), |j, d| {
-            if j > i {
-                best = best.min(d);
-            }
-        });
-    }
+    grid.for_each_pair_within(positions, grid.cell_size_m(), |_, _, d| best = best.min(d));
     if best.is_finite() {
         return Some(best);
     }

@@ -126,6 +126,46 @@ impl Grid {
             }
         }
     }
+    /// Calls `f(i, j, distance_m)` once for every pair `i < j` of positions within
+    /// `radius_m` of each other, in no particular order: each cell is paired with itself
+    /// and with the half of its surrounding cells that lies ahead of it.
+    pub fn for_each_pair_within(&self, positions: &[Vector2<f64>], radius_m: f64, mut f: impl FnMut(usize, usize, f64)) {
+        if self.order.is_empty() || radius_m.is_nan() || radius_m < 0.0 {
+            return;
+        }
+        let rings = (radius_m / self.cell_size_m).ceil().min(1e6) as i64;
+        let robots = |s: &Slot| &self.order[s.start as usize..(s.start + s.len) as usize];
+        let mut pair = |a: u32, b: u32| {
+            let (a, b) = (a as usize, b as usize);
+            let d = (positions[a] - positions[b]).norm();
+            if d <= radius_m {
+                f(a.min(b), a.max(b), d);
+            }
+        };
+        for home in self.slots.iter().filter(|s| s.len > 0) {
+            let mine = robots(home);
+            for (k, &a) in mine.iter().enumerate() {
+                for &b in &mine[k + 1..] {
+                    pair(a, b);
+                }
+            }
+            let (x, y) = home.cell;
+            for dx in 0..=rings {
+                for dy in -rings..=rings {
+                    if dx == 0 && dy <= 0 {
+                        continue;
+                    }
+                    let (Some(cx), Some(cy)) = (x.checked_add(dx), y.checked_add(dy)) else { continue };
+                    let other = self.slots[self.probe((cx, cy))];
+                    for &a in mine {
+                        for &b in robots(&other) {
+                            pair(a, b);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -170,5 +210,33 @@ mod tests {
         let mut far = Vec::new();
         grid.for_each_within(&pts, pts[3], 1.0, |j, _| far.push(j));
         assert_eq!(far, [3]);
+    }
+
+    #[test]
+    fn pairs_are_those_within_the_radius_each_once() {
+        let pts: Vec<Vector2<f64>> = (0..300)
+            .map(|k| {
+                let k = k as f64;
+                Vector2::new((k * 0.37).sin() * 8.0, (k * 0.91).cos() * 8.0)
+            })
+            .collect();
+        for (cell_m, radius_m) in [(1.0, 1.0), (1.0, 2.5), (2.0, 0.7)] {
+            let grid = Grid::build(&pts, cell_m);
+            let mut found = Vec::new();
+            grid.for_each_pair_within(&pts, radius_m, |i, j, d| {
+                assert!((d - (pts[i] - pts[j]).norm()).abs() < 1e-15);
+                found.push((i, j));
+            });
+            found.sort_unstable();
+            let mut expected = Vec::new();
+            for i in 0..pts.len() {
+                for j in i + 1..pts.len() {
+                    if (pts[i] - pts[j]).norm() <= radius_m {
+                        expected.push((i, j));
+                    }
+                }
+            }
+            assert_eq!(found, expected, "cell {cell_m} m, radius {radius_m} m");
+        }
     }
 }

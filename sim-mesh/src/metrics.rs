@@ -88,13 +88,11 @@ impl RunMetrics {
         };
         if closest.is_some_and(|d| d < self.contact_m) || !self.in_contact.is_empty() {
             let mut touching = BTreeSet::new();
-            for (i, p) in positions.iter().enumerate() {
-                grid.for_each_within(positions, *p, self.contact_m, |j, d| {
-                    if j > i && d < self.contact_m {
-                        touching.insert((i, j));
-                    }
-                });
-            }
+            grid.for_each_pair_within(positions, self.contact_m, |i, j, d| {
+                if d < self.contact_m {
+                    touching.insert((i, j));
+                }
+            });
             self.collisions += touching.difference(&self.in_contact).count() as u64;
             self.in_contact = touching;
         }

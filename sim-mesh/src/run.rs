@@ -213,7 +213,8 @@ pub fn run_with(
         n
     ];
     let mut asked_again = vec![false; n];
-    let mut held = commands.clone();
+    // Each robot's body as the others' range sensors show it.
+    let mut bodies: Vec<Obstacle> = Vec::with_capacity(n);
     let (mut kept, mut kept_from) = (Vec::<bool>::new(), Vec::<usize>::with_capacity(n + 1));
 
     let mut next_formation = 0usize;
@@ -264,7 +265,8 @@ pub fn run_with(
             }
             // `grid` is still built over `positions`: the last integration step rebuilt it.
             // Every core senses the others moving at the speeds of the last tick.
-            held.copy_from_slice(&commands);
+            bodies.clear();
+            bodies.extend(poses.iter().zip(&commands).map(|(p, c)| Obstacle::robot_at(p, c.v_mps)));
             for_each_robot(threads, &mut cores, &mut outboxes, |i, c, out| {
                 out.link_ids.clear();
                 out.link_ids.extend(links[i].iter().map(|&j| ids[j]));
@@ -272,7 +274,7 @@ pub fn run_with(
                 let sensed = &mut out.sensed;
                 grid.for_each_within(&positions, positions[i], gains.sensing_radius_m, |j, _| {
                     if j != i {
-                        sensed.push(Obstacle::robot_at(&poses[j], held[j].v_mps));
+                        sensed.push(bodies[j]);
                     }
                 });
                 c.set_sensed_robots(sensed.drain(..));

@@ -94,7 +94,9 @@ pub fn lines(
             period_s,
         )
     };
-    let mut lines: Vec<Line> = connectivity::lines(me.position_m, neighbours, gains, period_s).collect();
+    // At most one line per link and one per obstacle: allocated once.
+    let mut lines: Vec<Line> = Vec::with_capacity(neighbours.len() + obstacles.len());
+    lines.extend(connectivity::lines(me.position_m, neighbours, gains, period_s));
     lines.extend(
         obstacles
             .iter()

@@ -74,11 +74,17 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], 
             speed = 0.0;
             continue;
         }
+        // Dividing by the cosine only raises the bound: a gap that allows the speed head
+        // on allows it at any angle, and needs no angle.
+        let allowed_mps = allowed_closing_mps(gap, gains, period_s);
+        if allowed_mps >= speed {
+            continue;
+        }
         let worst_angle = worst_angle_rad(travel, to_obstacle, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 - TANGENT_DEADBAND_RAD {
             continue;
         }
-        speed = speed.min(allowed_closing_mps(gap, gains, period_s) / worst_angle.cos());
+        speed = speed.min(allowed_mps / worst_angle.cos());
     }
     speed * v_mps.signum()
 }

@@ -25,26 +25,46 @@ pub struct Formation {
     pub offsets_m: BTreeMap<RobotId, Vector2<f64>>,
 }
 
-/// A formation with its offsets indexed for lookup, cheap to clone and share: a
-/// simulator hands one to every robot instead of a copy each.
+/// A formation with its offsets indexed for lookup and checked once, cheap to clone and
+/// share: a simulator hands one to every robot instead of a copy each.
 #[derive(Debug, Clone, Default)]
-pub struct SharedFormation(Arc<(Formation, FastMap<RobotId, Vector2<f64>>)>);
+pub struct SharedFormation(Arc<Indexed>);
+
+#[derive(Debug, Default)]
+struct Indexed {
+    formation: Formation,
+    offsets_m: FastMap<RobotId, Vector2<f64>>,
+    any_non_finite: bool,
+}
 
 impl SharedFormation {
     /// Indexes `formation`.
     pub fn new(formation: Formation) -> Self {
-        let index = formation.offsets_m.iter().map(|(id, o)| (*id, *o)).collect();
-        Self(Arc::new((formation, index)))
+        let offsets_m = formation.offsets_m.iter().map(|(id, o)| (*id, *o)).collect();
+        let any_non_finite = formation
+            .offsets_m
+            .values()
+            .any(|o| !(o.x.is_finite() && o.y.is_finite()));
+        Self(Arc::new(Indexed {
+            formation,
+            offsets_m,
+            any_non_finite,
+        }))
     }
 
     /// The formation.
     pub fn formation(&self) -> &Formation {
-        &self.0.0
+        &self.0.formation
     }
 
     /// A robot's offset.
     pub fn offset_m(&self, id: &RobotId) -> Option<Vector2<f64>> {
-        self.0.1.get(id).copied()
+        self.0.offsets_m.get(id).copied()
+    }
+
+    /// Whether every offset is finite (a formation with one that is not is refused).
+    pub fn is_finite(&self) -> bool {
+        !self.0.any_non_finite
     }
 }
 
@@ -138,9 +158,7 @@ impl Controller {
     /// again until it has re-formed.
     pub fn apply_formation(&mut self, formation: impl Into<SharedFormation>) -> bool {
         let formation = formation.into();
-        let f = formation.formation();
-        let finite = f.offsets_m.values().all(|o| o.x.is_finite() && o.y.is_finite());
-        if f.rev <= self.formation.formation().rev || !finite {
+        if formation.formation().rev <= self.formation.formation().rev || !formation.is_finite() {
             return false;
         }
         self.formation = formation;

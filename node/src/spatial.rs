@@ -129,7 +129,12 @@ impl Grid {
     /// Calls `f(i, j, distance_m)` once for every pair `i < j` of positions within
     /// `radius_m` of each other, in no particular order: each cell is paired with itself
     /// and with the half of its surrounding cells that lies ahead of it.
-    pub fn for_each_pair_within(&self, positions: &[Vector2<f64>], radius_m: f64, mut f: impl FnMut(usize, usize, f64)) {
+    pub fn for_each_pair_within(
+        &self,
+        positions: &[Vector2<f64>],
+        radius_m: f64,
+        mut f: impl FnMut(usize, usize, f64),
+    ) {
         if self.order.is_empty() || radius_m.is_nan() || radius_m < 0.0 {
             return;
         }
@@ -155,7 +160,9 @@ impl Grid {
                     if dx == 0 && dy <= 0 {
                         continue;
                     }
-                    let (Some(cx), Some(cy)) = (x.checked_add(dx), y.checked_add(dy)) else { continue };
+                    let (Some(cx), Some(cy)) = (x.checked_add(dx), y.checked_add(dy)) else {
+                        continue;
+                    };
                     let other = self.slots[self.probe((cx, cy))];
                     for &a in mine {
                         for &b in robots(&other) {

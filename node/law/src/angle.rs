@@ -23,9 +23,10 @@ pub fn circular_mean(headings_rad: impl IntoIterator<Item = f64>) -> Option<f64>
     Some(wrap(s.atan2(c)))
 }
 
-/// `sin(a) / a`, with the limit 1 at 0.
-pub fn sinc(a: f64) -> f64 {
-    if a.abs() < 1e-9 { 1.0 } else { a.sin() / a }
+/// `sin(a) / a` from `sin_a = sin(a)` (which a caller needing the cosine too gets from
+/// one `sin_cos`), with the limit 1 at 0.
+pub fn sinc(a: f64, sin_a: f64) -> f64 {
+    if a.abs() < 1e-9 { 1.0 } else { sin_a / a }
 }
 
 #[cfg(test)]
@@ -51,8 +52,8 @@ mod tests {
 
     #[test]
     fn sinc_is_continuous_at_zero() {
-        assert_eq!(sinc(0.0), 1.0);
-        assert!((sinc(1e-6) - 1.0).abs() < 1e-12);
-        assert!((sinc(PI / 2.0) - 2.0 / PI).abs() < 1e-12);
+        assert_eq!(sinc(0.0, 0.0), 1.0);
+        assert!((sinc(1e-6, 1e-6f64.sin()) - 1.0).abs() < 1e-12);
+        assert!((sinc(PI / 2.0, 1.0) - 2.0 / PI).abs() < 1e-12);
     }
 }

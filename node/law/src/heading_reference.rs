@@ -75,6 +75,17 @@ pub fn heading_rad(reference: Vector2<f64>, fallback_rad: f64) -> f64 {
     }
 }
 
+/// The unit vector along [`heading_rad`]: the reference scaled to unit length, or the
+/// direction of `fallback_rad` when it has no direction.
+pub fn heading_unit(reference: Vector2<f64>, fallback_rad: f64) -> Vector2<f64> {
+    let norm = reference.norm();
+    if norm < MIN_REFERENCE {
+        Vector2::new(fallback_rad.cos(), fallback_rad.sin())
+    } else {
+        reference / norm
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -139,5 +150,9 @@ mod tests {
             Vector2::new(0.4, 0.4)
         );
         assert_eq!(heading_rad(Vector2::zeros(), 1.25), 1.25);
+        assert_eq!(heading_unit(Vector2::zeros(), 0.0), Vector2::new(1.0, 0.0));
+        let u = heading_unit(Vector2::new(-0.3, 0.4), 0.0);
+        let h = heading_rad(Vector2::new(-0.3, 0.4), 0.0);
+        assert!((u - Vector2::new(h.cos(), h.sin())).norm() < 1e-15);
     }
 }

@@ -87,11 +87,25 @@ pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Com
                 mode: Mode::Heading,
             }
         }
-        Objective::Formation => formation(input, heading_rad, state, gains),
+        Objective::Formation => formation(
+            input,
+            heading_rad,
+            heading_reference::heading_unit(reference, me.heading_rad),
+            state,
+            gains,
+        ),
     }
 }
 
-fn formation(input: &LawInput<'_>, heading_rad: f64, state: &mut LawState, gains: &Gains) -> Command {
+/// The formation objective, towards heading `heading_rad` (whose unit vector is
+/// `heading_unit`).
+fn formation(
+    input: &LawInput<'_>,
+    heading_rad: f64,
+    heading_unit: Vector2<f64>,
+    state: &mut LawState,
+    gains: &Gains,
+) -> Command {
     let me = &input.pose;
     let virtual_me = Pose {
         position_m: virtual_position(me.position_m, input.offset_m),
@@ -127,7 +141,6 @@ fn formation(input: &LawInput<'_>, heading_rad: f64, state: &mut LawState, gains
             .reduce(f64::max),
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
-    let heading_unit = Vector2::new(heading_rad.cos(), heading_rad.sin());
     let target = if input.neighbours.is_empty() && !drifting {
         // Holding: the reference waits where it is.
         if let Some(r) = state.formation_reference.as_mut() {

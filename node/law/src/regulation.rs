@@ -36,8 +36,9 @@ pub fn pose_error(from: &Pose, goal_position_m: Vector2<f64>, goal_heading_rad: 
 ///
 /// Returns `(v_mps, w_radps)`.
 pub fn regulate(e: &PoseError, feed_forward_mps: f64, gains: &Gains) -> (f64, f64) {
-    let v = feed_forward_mps * e.heading_rad.cos() + gains.k_x * e.along_m;
-    let w = gains.k_y * feed_forward_mps * e.left_m * sinc(e.heading_rad) + gains.k_theta * e.heading_rad;
+    let (sin, cos) = e.heading_rad.sin_cos();
+    let v = feed_forward_mps * cos + gains.k_x * e.along_m;
+    let w = gains.k_y * feed_forward_mps * e.left_m * sinc(e.heading_rad, sin) + gains.k_theta * e.heading_rad;
     (v, w)
 }
 

@@ -75,7 +75,8 @@ impl Extent {
     /// positions as far as this robot knows.
     pub fn spread_m(&self) -> f64 {
         let [px, nx, py, ny] = self.0;
-        (px.ahead_m + nx.ahead_m).hypot(py.ahead_m + ny.ahead_m)
+        // Extents are far below where squaring overflows: no need for `hypot`'s care.
+        Vector2::new(px.ahead_m + nx.ahead_m, py.ahead_m + ny.ahead_m).norm()
     }
 }
 

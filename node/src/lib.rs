@@ -33,6 +33,7 @@ pub mod metrics;
 pub mod neighbours;
 pub mod operator;
 pub mod process;
+pub mod ros2;
 pub mod runtime;
 pub mod spatial;
 pub mod tls;

@@ -4,7 +4,8 @@ use anyhow::Context;
 use clap::{Parser, Subcommand, ValueEnum};
 use mesh_viz::MeshLogger;
 use mesh_viz::logger::DrawOptions;
-use sim_mesh::observers::{Fanout, Interrupt, Interrupted, Progress, Recorder};
+use mesh_viz::mcap_log::McapLog;
+use sim_mesh::observers::{Fanout, Interrupt, Interrupted, McapRecorder, Progress, Recorder};
 use sim_mesh::scenario::Scenario;
 use sim_mesh::trace::TraceWriter;
 use sim_mesh::{Delivery, RunOptions, TickObserver, run_with};
@@ -54,6 +55,10 @@ struct RunArgs {
     /// Do not write a recording file.
     #[arg(long, conflicts_with = "rrd")]
     no_rrd: bool,
+    /// Also write the run as ROS 2 messages into this MCAP file (odometry, poses and
+    /// transforms per robot, the fleet metrics; open it in Foxglove or `ros2 bag info`).
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
     /// Stream to a running Rerun viewer (default URL rerun+http://127.0.0.1:9876/proxy).
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = mesh_viz::sink::DEFAULT_VIEWER_URL)]
     connect: Option<String>,
@@ -248,6 +253,10 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         logger.log_obstacles(&sc.obstacles)?;
         Some(Recorder(logger))
     };
+    let mut mcap = match &args.mcap {
+        Some(path) => Some(McapRecorder(McapLog::create(path)?)),
+        None => None,
+    };
     let mut trace = match &args.trace {
         Some(path) => {
             let file = File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
@@ -261,6 +270,9 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
     let mut observers: Vec<&mut dyn TickObserver> = vec![&mut stop];
     if let Some(r) = recorder.as_mut() {
         observers.push(r);
+    }
+    if let Some(m) = mcap.as_mut() {
+        observers.push(m);
     }
     if let Some(t) = trace.as_mut() {
         observers.push(t);
@@ -291,6 +303,10 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
     if let Some(t) = trace {
         t.finish()?;
     }
+    // Finished on an interrupt too: the summary makes the file whole.
+    if let Some(McapRecorder(log)) = mcap {
+        log.finish()?;
+    }
     if let Some(Recorder(logger)) = &recorder
         && let Err(e) = logger.flush(Duration::from_secs(10))
     {
@@ -308,6 +324,9 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
                     path.display()
                 );
             }
+            if let Some(path) = &args.mcap {
+                eprintln!("ROS 2 messages so far: {}", path.display());
+            }
             return Ok(ExitCode::from(130));
         }
         Err(e) => return Err(anyhow::anyhow!(e)),
@@ -323,6 +342,9 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
             path.display(),
             path.display()
         );
+    }
+    if let Some(path) = &args.mcap {
+        println!("ROS 2 messages (MCAP)   {}", path.display());
     }
     Ok(ExitCode::SUCCESS)
 }

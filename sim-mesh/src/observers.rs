@@ -1,8 +1,9 @@
-//! What can watch a run: the Rerun recording, a progress bar, an interrupt flag, and a
-//! fan-out that feeds several at once.
+//! What can watch a run: the Rerun recording, the MCAP log, a progress bar, an interrupt
+//! flag, and a fan-out that feeds several at once.
 
 use crate::run::{ObserverError, TickObserver, TickView};
 use mesh_viz::MeshLogger;
+use mesh_viz::mcap_log::McapLog;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -29,6 +30,19 @@ impl TickObserver for Fanout<'_> {
 pub struct Recorder(pub MeshLogger);
 
 impl TickObserver for Recorder {
+    fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
+        Ok(self.0.log(view)?)
+    }
+
+    fn on_finish(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
+        Ok(self.0.log(view)?)
+    }
+}
+
+/// Writes every tick into an MCAP file of ROS 2 messages.
+pub struct McapRecorder(pub McapLog);
+
+impl TickObserver for McapRecorder {
     fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
         Ok(self.0.log(view)?)
     }

@@ -1,6 +1,6 @@
 //! Recordings: a run decodes with the expected entities and one row per control tick
 //! per series, in at most 200 bytes per robot per tick; an interrupted run and a run
-//! whose viewer vanished leave files that decode.
+//! whose viewer vanished leave files that decode (an interrupted run's MCAP file too).
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
@@ -76,7 +76,7 @@ fn a_recorded_run_decodes_with_every_entity_and_the_reports_final_poses() {
 #[test]
 fn an_interrupted_run_leaves_a_recording_that_decodes() {
     let dir = Scratch::new("sigint");
-    let rrd = dir.path("cut.rrd");
+    let (rrd, mcap_path) = (dir.path("cut.rrd"), dir.path("cut.mcap"));
     let fig12 = scenario("paper-fig12.toml");
     // Real time on the mesh, so there is a run to interrupt.
     let args: Vec<String> = [
@@ -88,6 +88,8 @@ fn an_interrupted_run_leaves_a_recording_that_decodes() {
         "60",
         "--rrd",
         rrd.to_str().unwrap(),
+        "--mcap",
+        mcap_path.to_str().unwrap(),
     ]
     .iter()
     .map(|s| s.to_string())
@@ -113,6 +115,11 @@ fn an_interrupted_run_leaves_a_recording_that_decodes() {
         rec.rows
     );
     assert_eq!(rec.last_robot_positions.len(), 4);
+    // The MCAP file was finished: its summary reads, with the messages so far.
+    let bytes = std::fs::read(&mcap_path).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary section");
+    let messages = summary.stats.as_ref().expect("statistics").message_count;
+    assert!(messages > 0 && summary.channels.len() == 12, "{summary:?}");
 }
 
 #[test]

@@ -3,7 +3,8 @@
 //! This crate owns turning views of a fleet ([`mesh_node::fleet::FleetView`]) into Rerun
 //! entities ([`logger::MeshLogger`]), the default layout a newcomer sees
 //! ([`blueprint::default_blueprint`]), where a recording goes ([`sink::Output`]), and the
-//! passive `mesh-viz` observer that watches a live mesh. It must not know how the
+//! passive `mesh-viz` observer that watches a live mesh, and the same views as an MCAP
+//! file of ROS 2 messages ([`mcap_log::McapLog`]). It must not know how the
 //! views were produced: the simulator and the observer both feed it.
 //!
 //! Entities (one batched call per entity per tick, never one per robot; colours, labels
@@ -28,6 +29,7 @@
 pub mod blueprint;
 pub mod colors;
 pub mod logger;
+pub mod mcap_log;
 pub mod observer;
 pub mod sink;
 

@@ -1,4 +1,4 @@
-//! `mesh-viz`: watch a live fleet in the Rerun viewer, or record it.
+//! `mesh-viz`: watch a live fleet in the Rerun viewer, or record it (`.rrd`, MCAP).
 
 use clap::Parser;
 use mesh_node::cli::MeshArgs;
@@ -6,6 +6,7 @@ use mesh_node::mesh;
 use mesh_node::process::{init_logging, shutdown_signal};
 use mesh_viz::MeshLogger;
 use mesh_viz::logger::DrawOptions;
+use mesh_viz::mcap_log::McapLog;
 use mesh_viz::observer::{Heard, Observer};
 use mesh_viz::sink::{self, Output};
 use std::path::PathBuf;
@@ -24,6 +25,10 @@ struct Cli {
     /// Record into this .rrd file.
     #[arg(long, value_name = "FILE.rrd")]
     rrd: Option<PathBuf>,
+    /// Write what is seen as ROS 2 messages into this MCAP file (odometry, poses and
+    /// transforms per robot, the fleet metrics).
+    #[arg(long, value_name = "FILE.mcap")]
+    mcap: Option<PathBuf>,
     /// Stream to a running Rerun viewer (default URL rerun+http://127.0.0.1:9876/proxy).
     #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = sink::DEFAULT_VIEWER_URL)]
     viewer: Option<String>,
@@ -56,18 +61,22 @@ async fn main() -> anyhow::Result<()> {
         spawn: cli.spawn,
     };
     anyhow::ensure!(
-        !output.is_empty(),
-        "nothing to do: give --rrd FILE, --viewer [URL] or --spawn"
+        !output.is_empty() || cli.mcap.is_some(),
+        "nothing to do: give --rrd FILE, --viewer [URL], --spawn or --mcap FILE"
     );
 
-    let rec = sink::open("robot-mesh", &output)?;
-    let mut logger = MeshLogger::new(
-        rec,
-        DrawOptions {
-            body_radius_m: cli.body_radius_m,
-            ..DrawOptions::default()
-        },
-    );
+    let mut logger = if output.is_empty() {
+        None
+    } else {
+        Some(MeshLogger::new(
+            sink::open("robot-mesh", &output)?,
+            DrawOptions {
+                body_radius_m: cli.body_radius_m,
+                ..DrawOptions::default()
+            },
+        ))
+    };
+    let mut mcap = cli.mcap.as_deref().map(McapLog::create).transpose()?;
     let settings = cli.mesh.settings()?;
     let session = mesh::open(&settings).await?;
     let mut observer = Observer::join(&session, fleet).await?;
@@ -100,11 +109,17 @@ async fn main() -> anyhow::Result<()> {
                         Heard::Stop(false, _) => ("INFO", "resume".to_owned()),
                         Heard::Rejected(sender, reason) => ("WARN", format!("rejected a message from {sender}: {reason}")),
                     };
-                    if let Err(e) = logger.log_event(step, t_s, level, &text) {
+                    if let Some(Err(e)) = logger.as_mut().map(|l| l.log_event(step, t_s, level, &text)) {
                         break 'run Err(e.into());
                     }
                 }
-                if let Err(e) = observer.with_view(step, t_s, |view| logger.log(view)) {
+                let logged = observer.with_view(step, t_s, |view| {
+                    if let Some(l) = logger.as_mut() {
+                        l.log(view)?;
+                    }
+                    mcap.as_mut().map_or(Ok(()), |m| m.log(view))
+                });
+                if let Err(e) = logged {
                     break Err(e.into());
                 }
                 step += 1;
@@ -112,9 +127,12 @@ async fn main() -> anyhow::Result<()> {
         }
     };
     let _ = session.close().await;
-    if let Err(e) = logger.flush(Duration::from_secs(10)) {
+    if let Some(Err(e)) = logger.as_ref().map(|l| l.flush(Duration::from_secs(10))) {
         tracing::warn!("{e} (the recording file, if any, is still complete)");
     }
     drop(logger);
+    if let Some(m) = mcap {
+        m.finish()?;
+    }
     result
 }

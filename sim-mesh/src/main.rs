@@ -5,7 +5,7 @@ use clap::{Parser, Subcommand, ValueEnum};
 use mesh_viz::MeshLogger;
 use mesh_viz::logger::DrawOptions;
 use mesh_viz::mcap_log::McapLog;
-use sim_mesh::observers::{Fanout, Interrupt, Interrupted, McapRecorder, Progress, Recorder};
+use sim_mesh::observers::{Fanout, Interrupt, Interrupted, Progress, Recorder};
 use sim_mesh::scenario::Scenario;
 use sim_mesh::trace::TraceWriter;
 use sim_mesh::{Delivery, RunOptions, TickObserver, run_with};
@@ -254,7 +254,7 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         Some(Recorder(logger))
     };
     let mut mcap = match &args.mcap {
-        Some(path) => Some(McapRecorder(McapLog::create(path)?)),
+        Some(path) => Some(Recorder(McapLog::create(path)?)),
         None => None,
     };
     let mut trace = match &args.trace {
@@ -304,7 +304,7 @@ fn run_scenario(args: RunArgs) -> anyhow::Result<ExitCode> {
         t.finish()?;
     }
     // Finished on an interrupt too: the summary makes the file whole.
-    if let Some(McapRecorder(log)) = mcap {
+    if let Some(Recorder(log)) = mcap {
         log.finish()?;
     }
     if let Some(Recorder(logger)) = &recorder

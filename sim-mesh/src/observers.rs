@@ -1,9 +1,8 @@
-//! What can watch a run: the Rerun recording, the MCAP log, a progress bar, an interrupt
-//! flag, and a fan-out that feeds several at once.
+//! What can watch a run: a recorder (Rerun, MCAP), a progress bar, an interrupt flag, and
+//! a fan-out that feeds several at once.
 
 use crate::run::{ObserverError, TickObserver, TickView};
-use mesh_viz::MeshLogger;
-use mesh_viz::mcap_log::McapLog;
+use mesh_viz::ViewSink;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -26,23 +25,11 @@ impl TickObserver for Fanout<'_> {
     }
 }
 
-/// Records every tick into Rerun.
-pub struct Recorder(pub MeshLogger);
+/// Records every tick into a [`ViewSink`]: Rerun ([`mesh_viz::MeshLogger`]) or an MCAP
+/// file of ROS 2 messages ([`mesh_viz::mcap_log::McapLog`]).
+pub struct Recorder<S>(pub S);
 
-impl TickObserver for Recorder {
-    fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
-        Ok(self.0.log(view)?)
-    }
-
-    fn on_finish(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
-        Ok(self.0.log(view)?)
-    }
-}
-
-/// Writes every tick into an MCAP file of ROS 2 messages.
-pub struct McapRecorder(pub McapLog);
-
-impl TickObserver for McapRecorder {
+impl<S: ViewSink> TickObserver for Recorder<S> {
     fn on_tick(&mut self, view: &TickView<'_>) -> Result<(), ObserverError> {
         Ok(self.0.log(view)?)
     }

@@ -34,3 +34,22 @@ pub mod observer;
 pub mod sink;
 
 pub use logger::{MeshLogger, VizError};
+
+/// Something that takes one fleet view after another: the Rerun logger
+/// ([`MeshLogger`]), the MCAP log ([`mcap_log::McapLog`]).
+pub trait ViewSink {
+    /// Takes the view of one tick.
+    fn log(&mut self, view: &mesh_node::fleet::FleetView<'_>) -> Result<(), VizError>;
+}
+
+impl ViewSink for MeshLogger {
+    fn log(&mut self, view: &mesh_node::fleet::FleetView<'_>) -> Result<(), VizError> {
+        MeshLogger::log(self, view)
+    }
+}
+
+impl ViewSink for mcap_log::McapLog {
+    fn log(&mut self, view: &mesh_node::fleet::FleetView<'_>) -> Result<(), VizError> {
+        mcap_log::McapLog::log(self, view)
+    }
+}

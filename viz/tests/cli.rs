@@ -10,7 +10,10 @@ fn no_output_is_a_clear_error() {
         .expect("mesh-viz runs");
     assert!(!out.status.success());
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("--rrd FILE, --viewer [URL] or --spawn"), "{stderr}");
+    assert!(
+        stderr.contains("--rrd FILE, --viewer [URL], --spawn or --mcap FILE"),
+        "{stderr}"
+    );
 }
 
 #[test]

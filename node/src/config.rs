@@ -40,6 +40,8 @@ pub struct RobotConfig {
     pub start: StartConfig,
     /// The iRobot Create (`--base create`).
     pub create: CreateConfig,
+    /// The ROS 2 face (`mesh_node::ros2::face`): topics for ROS 2 tools over rmw_zenoh.
+    pub ros2: crate::ros2::face::Ros2Config,
 }
 
 /// `[mesh]`.
@@ -246,6 +248,22 @@ impl RobotConfig {
             neighbour_timeout_s,
             max_range_m,
         })
+    }
+
+    /// The ROS 2 face's configuration, validated; `None` when it is off. The face's keys
+    /// are outside the fleet's, so under `[mesh.acl]` it is refused.
+    pub fn ros2(&self) -> Result<Option<crate::ros2::face::Ros2Config>, ConfigError> {
+        if !self.ros2.enabled {
+            return Ok(None);
+        }
+        self.ros2.validate().map_err(|reason| invalid("ros2", reason))?;
+        if self.mesh.acl.is_some() {
+            return Err(invalid(
+                "ros2.enabled",
+                "the ROS 2 face publishes outside the fleet's keys, which [mesh.acl] does not allow".to_owned(),
+            ));
+        }
+        Ok(Some(self.ros2.clone()))
     }
 
     /// The external pose timeout, validated.

@@ -16,6 +16,7 @@ use mesh_node::create_base::CreateBase;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::operator::{FleetWatch, Row};
 use mesh_node::process::{init_logging, shutdown_signal};
+use mesh_node::ros2::face::Ros2Config;
 use mesh_node::runtime::{Node, NodeOptions};
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
@@ -174,6 +175,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
         tls: mesh.tls.identity(),
     };
     let settings = cfg.mesh_settings(fleet, id, &overrides)?;
+    let ros2 = cfg.ros2()?;
     let options = NodeOptions {
         controller: cfg.controller()?,
         external_pose_timeout_s: cfg.external_pose_timeout_s()?,
@@ -189,7 +191,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
     let start = Pose::new(x, y, heading.to_radians());
     let clock = MonotonicClock::new();
     match base {
-        BaseKind::Sim => run_on(options, &settings, SimBase::new(clock.clone(), start), clock).await,
+        BaseKind::Sim => run_on(options, &settings, ros2, SimBase::new(clock.clone(), start), clock).await,
         BaseKind::Create => {
             let driver = cfg.create_driver(port.as_deref(), model)?;
             // The law plans with the robot's real wheel base, and never past its wheels.
@@ -203,7 +205,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
             // The driver blocks while it connects; it retries for its connect timeout.
             let base = tokio::task::spawn_blocking(move || CreateBase::connect(driver, start)).await??;
             tracing::info!(%port, "connected to the Create");
-            run_on(options, &settings, base, clock).await
+            run_on(options, &settings, ros2, base, clock).await
         }
     }
 }
@@ -213,11 +215,18 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
 async fn run_on<B: Base + 'static>(
     options: NodeOptions,
     settings: &MeshSettings,
+    ros2: Option<Ros2Config>,
     base: B,
     clock: MonotonicClock,
 ) -> anyhow::Result<()> {
     let (id, fleet) = (options.id, options.fleet);
-    let node = Node::start(options, settings, base, clock).await?;
+    let mut node = Node::start(options, settings, base, clock).await?;
+    if let Some(config) = ros2 {
+        node.enable_ros2(&config).await?;
+        if let Some(face) = node.ros2() {
+            tracing::info!(node_token = %face.names().node_token, "on the ROS 2 graph");
+        }
+    }
     tracing::info!(robot = %id, fleet = %fleet, "running");
     node.run_until(shutdown_signal()).await?;
     tracing::info!(robot = %id, "stopped and left the mesh");

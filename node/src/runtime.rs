@@ -14,6 +14,7 @@ pub use crate::core::{EVENT_HISTORY, NodeEvent, NodeOptions, NodeStatus, StateFi
 use crate::core::{NodeCore, Output};
 use crate::inbox::Inbox;
 use crate::mesh::{Inbound, MeshError, MeshLink, MeshSettings};
+use crate::ros2::face::{Ros2Config, Ros2Face};
 use crate::wire;
 use std::future::Future;
 use std::time::Duration;
@@ -34,6 +35,7 @@ pub struct Node<B: Base, C: Clock> {
     inbound: Inbound,
     sensor: Option<RangeSensor>,
     status: StatusHandle,
+    ros2: Option<Ros2Face>,
 }
 
 impl<B: Base, C: Clock> Node<B, C> {
@@ -52,7 +54,24 @@ impl<B: Base, C: Clock> Node<B, C> {
             inbound,
             sensor: None,
             status: StatusHandle::default(),
+            ros2: None,
         })
+    }
+
+    /// Shows the robot to ROS 2 tools ([`crate::ros2::face`]): odometry, pose and
+    /// transform every tick, in the namespace `config` names or the robot's id.
+    pub async fn enable_ros2(&mut self, config: &Ros2Config) -> Result<(), MeshError> {
+        let ns = config
+            .namespace
+            .clone()
+            .unwrap_or_else(|| crate::ros2::namespace_of(&self.core.options().id));
+        self.ros2 = Some(Ros2Face::declare(self.link.session(), config, &ns).await?);
+        Ok(())
+    }
+
+    /// The ROS 2 face, when enabled.
+    pub fn ros2(&self) -> Option<&Ros2Face> {
+        self.ros2.as_ref()
     }
 
     /// Installs a filter on received states (the simulator's radio model).
@@ -139,6 +158,12 @@ impl<B: Base, C: Clock> Node<B, C> {
         self.core.set_dropped_states(self.link.dropped_data());
         let cmd = self.core.tick(now_s, pose);
         self.base.command(cmd.v_mps, cmd.w_radps);
+        if let (Some(face), Some(p)) = (self.ros2.as_mut(), pose.as_ref()) {
+            let now_ns = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() as u64);
+            face.publish(now_ns, p, cmd.v_mps, cmd.w_radps).await?;
+        }
         let status = crate::core::NodeStatus {
             sent_bytes: self.link.sent_bytes(),
             dropped_commands: self.link.dropped_control(),

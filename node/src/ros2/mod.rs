@@ -3,6 +3,7 @@
 //! scalar series, as rosbag2 (MCAP) files and ROS 2 tools read them.
 
 pub mod cdr;
+pub mod face;
 pub mod msgs;
 
 use crate::RobotId;

@@ -5,11 +5,16 @@
 use super::cdr::CdrWriter;
 use crate::control::Pose;
 
-/// A ROS 2 message type: its name and its schema.
+/// A ROS 2 message type: its names, its type hash and its schema.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct MessageType {
     /// `package/msg/Name`.
     pub name: &'static str,
+    /// The DDS name rmw_zenoh puts in keys and tokens, `package::msg::dds_::Name_`.
+    pub dds_name: &'static str,
+    /// The type hash of Jazzy and later (`RIHS01_` and the SHA-256 of the type
+    /// description, as `rosidl` generates it).
+    pub type_hash: &'static str,
     /// The `ros2msg` text, dependencies after `====` separator lines.
     pub schema: &'static str,
 }
@@ -74,6 +79,8 @@ macro_rules! twist_text {
 /// `nav_msgs/msg/Odometry`.
 pub const ODOMETRY: MessageType = MessageType {
     name: "nav_msgs/msg/Odometry",
+    dds_name: "nav_msgs::msg::dds_::Odometry_",
+    type_hash: "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0",
     schema: concat!(
         "std_msgs/Header header\nstring child_frame_id\n",
         "geometry_msgs/PoseWithCovariance pose\ngeometry_msgs/TwistWithCovariance twist\n",
@@ -95,12 +102,16 @@ pub const ODOMETRY: MessageType = MessageType {
 /// `geometry_msgs/msg/PoseStamped`.
 pub const POSE_STAMPED: MessageType = MessageType {
     name: "geometry_msgs/msg/PoseStamped",
+    dds_name: "geometry_msgs::msg::dds_::PoseStamped_",
+    type_hash: "RIHS01_10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
     schema: concat!("std_msgs/Header header\nPose pose\n", header!(), pose!()),
 };
 
 /// `tf2_msgs/msg/TFMessage`.
 pub const TF_MESSAGE: MessageType = MessageType {
     name: "tf2_msgs/msg/TFMessage",
+    dds_name: "tf2_msgs::msg::dds_::TFMessage_",
+    type_hash: "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
     schema: concat!(
         "geometry_msgs/TransformStamped[] transforms\n",
         dependency!(
@@ -117,12 +128,16 @@ pub const TF_MESSAGE: MessageType = MessageType {
 /// `geometry_msgs/msg/Twist`.
 pub const TWIST: MessageType = MessageType {
     name: "geometry_msgs/msg/Twist",
+    dds_name: "geometry_msgs::msg::dds_::Twist_",
+    type_hash: "RIHS01_9c45bf16fe0983d80e3cfe750d6835843d265a9a6c46bd2e609fcddde6fb8d2a",
     schema: concat!(twist_text!(), vector3!()),
 };
 
 /// `std_msgs/msg/Float64`.
 pub const FLOAT64: MessageType = MessageType {
     name: "std_msgs/msg/Float64",
+    dds_name: "std_msgs::msg::dds_::Float64_",
+    type_hash: "RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a",
     schema: "float64 data\n",
 };
 

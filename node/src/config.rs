@@ -250,20 +250,18 @@ impl RobotConfig {
         })
     }
 
-    /// The ROS 2 face's configuration, validated; `None` when it is off. The face's keys
-    /// are outside the fleet's, so under `[mesh.acl]` it is refused.
-    pub fn ros2(&self) -> Result<Option<crate::ros2::face::Ros2Config>, ConfigError> {
-        if !self.ros2.enabled {
-            return Ok(None);
-        }
+    /// The `[ros2]` table, validated; `face` says whether the face is to run (it is, when
+    /// `enabled`) and `base` whether a ROS 2 base is (`--base ros2`). Their keys are
+    /// outside the fleet's, so under `[mesh.acl]` either is refused.
+    pub fn ros2(&self, base: bool) -> Result<crate::ros2::face::Ros2Config, ConfigError> {
         self.ros2.validate().map_err(|reason| invalid("ros2", reason))?;
-        if self.mesh.acl.is_some() {
+        if (self.ros2.enabled || base) && self.mesh.acl.is_some() {
             return Err(invalid(
-                "ros2.enabled",
-                "the ROS 2 face publishes outside the fleet's keys, which [mesh.acl] does not allow".to_owned(),
+                "ros2",
+                "ROS 2 topics lie outside the fleet's keys, which [mesh.acl] does not allow".to_owned(),
             ));
         }
-        Ok(Some(self.ros2.clone()))
+        Ok(self.ros2.clone())
     }
 
     /// The external pose timeout, validated.

@@ -13,10 +13,12 @@ use mesh_node::config::{CreateModel, MeshOverrides, RobotConfig};
 use mesh_node::control::{DriveLimits, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::create_base::CreateBase;
-use mesh_node::mesh::{self, MeshSettings};
+use mesh_node::mesh;
 use mesh_node::operator::{FleetWatch, Row};
 use mesh_node::process::{init_logging, shutdown_signal};
+use mesh_node::ros2::base::Ros2Base;
 use mesh_node::ros2::face::Ros2Config;
+use mesh_node::ros2::namespace_of;
 use mesh_node::runtime::{Node, NodeOptions};
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
@@ -44,6 +46,8 @@ enum BaseKind {
     Sim,
     /// An iRobot Create on a serial port (--port, --model).
     Create,
+    /// A ROS 2 base: Twist on <ns>/cmd_vel, Odometry from <ns>/odom (robot.toml [ros2]).
+    Ros2,
 }
 
 #[derive(Subcommand)]
@@ -175,7 +179,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
         tls: mesh.tls.identity(),
     };
     let settings = cfg.mesh_settings(fleet, id, &overrides)?;
-    let ros2 = cfg.ros2()?;
+    let ros2 = cfg.ros2(matches!(base, BaseKind::Ros2))?;
     let options = NodeOptions {
         controller: cfg.controller()?,
         external_pose_timeout_s: cfg.external_pose_timeout_s()?,
@@ -191,7 +195,18 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
     let start = Pose::new(x, y, heading.to_radians());
     let clock = MonotonicClock::new();
     match base {
-        BaseKind::Sim => run_on(options, &settings, ros2, SimBase::new(clock.clone(), start), clock).await,
+        BaseKind::Sim => {
+            let session = mesh::open(&settings).await?;
+            run_on(options, session, &ros2, SimBase::new(clock.clone(), start), clock).await
+        }
+        BaseKind::Ros2 => {
+            let session = mesh::open(&settings).await?;
+            let ns = ros2.base_namespace.clone().unwrap_or_else(|| namespace_of(&id));
+            let timeout = Duration::from_millis(ros2.odom_timeout_ms);
+            let base = Ros2Base::declare(&session, &ros2, ros2.base_keys, &ns, timeout, start).await?;
+            tracing::info!(namespace = %ns, keys = ?ros2.base_keys, "driving a ROS 2 base");
+            run_on(options, session, &ros2, base, clock).await
+        }
         BaseKind::Create => {
             let driver = cfg.create_driver(port.as_deref(), model)?;
             // The law plans with the robot's real wheel base, and never past its wheels.
@@ -205,7 +220,8 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
             // The driver blocks while it connects; it retries for its connect timeout.
             let base = tokio::task::spawn_blocking(move || CreateBase::connect(driver, start)).await??;
             tracing::info!(%port, "connected to the Create");
-            run_on(options, &settings, ros2, base, clock).await
+            let session = mesh::open(&settings).await?;
+            run_on(options, session, &ros2, base, clock).await
         }
     }
 }
@@ -214,15 +230,15 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
 /// (a Create is then stopped and left in Passive).
 async fn run_on<B: Base + 'static>(
     options: NodeOptions,
-    settings: &MeshSettings,
-    ros2: Option<Ros2Config>,
+    session: zenoh::Session,
+    ros2: &Ros2Config,
     base: B,
     clock: MonotonicClock,
 ) -> anyhow::Result<()> {
     let (id, fleet) = (options.id, options.fleet);
-    let mut node = Node::start(options, settings, base, clock).await?;
-    if let Some(config) = ros2 {
-        node.enable_ros2(&config).await?;
+    let mut node = Node::start_on(options, session, base, clock).await?;
+    if ros2.enabled {
+        node.enable_ros2(ros2).await?;
         if let Some(face) = node.ros2() {
             tracing::info!(node_token = %face.names().node_token, "on the ROS 2 graph");
         }

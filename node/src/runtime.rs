@@ -45,6 +45,12 @@ impl<B: Base, C: Clock> Node<B, C> {
     /// at most.
     pub async fn start(options: NodeOptions, settings: &MeshSettings, base: B, clock: C) -> Result<Self, MeshError> {
         let session = crate::mesh::open(settings).await?;
+        Self::start_on(options, session, base, clock).await
+    }
+
+    /// As [`Node::start`], on a session already open (one a base also uses, such as a
+    /// ROS 2 base's).
+    pub async fn start_on(options: NodeOptions, session: zenoh::Session, base: B, clock: C) -> Result<Self, MeshError> {
         let (link, inbound) = MeshLink::join(session, options.fleet, options.id).await?;
         Ok(Self {
             core: NodeCore::new(options, NodeCore::session_now()),

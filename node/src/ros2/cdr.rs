@@ -70,6 +70,77 @@ impl CdrWriter {
     }
 }
 
+/// Why a message did not decode.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum CdrError {
+    /// Not little-endian plain CDR.
+    #[error("not a CDR_LE message")]
+    Header,
+    /// Ends before its fields do.
+    #[error("truncated")]
+    Truncated,
+    /// A string that is not NUL-terminated UTF-8.
+    #[error("bad string")]
+    String,
+    /// A number the robot cannot use (NaN or infinite).
+    #[error("a non-finite number")]
+    NotFinite,
+}
+
+/// Reads one message (little-endian plain CDR), field by field.
+#[derive(Debug, Clone)]
+pub struct CdrReader<'a> {
+    body: &'a [u8],
+    at: usize,
+}
+
+impl<'a> CdrReader<'a> {
+    /// A reader past the header of `bytes`.
+    pub fn new(bytes: &'a [u8]) -> Result<Self, CdrError> {
+        match bytes.split_at_checked(CDR_LE_HEADER.len()) {
+            Some((header, body)) if header[..2] == CDR_LE_HEADER[..2] => Ok(Self { body, at: 0 }),
+            _ => Err(CdrError::Header),
+        }
+    }
+
+    fn take(&mut self, size: usize, align: usize) -> Result<&'a [u8], CdrError> {
+        let start = self.at.div_ceil(align) * align;
+        let end = start.checked_add(size).ok_or(CdrError::Truncated)?;
+        let bytes = self.body.get(start..end).ok_or(CdrError::Truncated)?;
+        self.at = end;
+        Ok(bytes)
+    }
+
+    /// A `uint32`.
+    pub fn u32(&mut self) -> Result<u32, CdrError> {
+        let b = self.take(4, 4)?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+
+    /// An `int32`.
+    pub fn i32(&mut self) -> Result<i32, CdrError> {
+        Ok(self.u32()? as i32)
+    }
+
+    /// A `float64`.
+    pub fn f64(&mut self) -> Result<f64, CdrError> {
+        let b = self.take(8, 8)?;
+        let mut a = [0; 8];
+        a.copy_from_slice(b);
+        Ok(f64::from_le_bytes(a))
+    }
+
+    /// A `string`.
+    pub fn string(&mut self) -> Result<&'a str, CdrError> {
+        let len = self.u32()? as usize;
+        let b = self.take(len, 1)?;
+        match b.split_last() {
+            Some((0, text)) => std::str::from_utf8(text).map_err(|_| CdrError::String),
+            _ => Err(CdrError::String),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -89,5 +160,11 @@ mod tests {
         assert_eq!(&b[15..20], &[0; 5]);
         assert_eq!(&b[20..28], &1.5f64.to_le_bytes());
         assert_eq!(b.len(), 28);
+        let mut r = CdrReader::new(&b).unwrap();
+        assert_eq!((r.i32(), r.string(), r.f64()), (Ok(-2), Ok("ab"), Ok(1.5)));
+        assert_eq!(r.f64(), Err(CdrError::Truncated));
+        assert_eq!(CdrReader::new(&[0, 0, 0, 0]).unwrap_err(), CdrError::Header);
+        let mut cut = CdrReader::new(&b[..13]).unwrap();
+        assert_eq!((cut.i32(), cut.string()), (Ok(-2), Err(CdrError::Truncated)));
     }
 }

@@ -58,7 +58,7 @@ impl Distro {
 }
 
 /// The `[ros2]` table of `robot.toml`.
-#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Ros2Config {
     /// Publish the ROS 2 topics.
@@ -69,6 +69,26 @@ pub struct Ros2Config {
     pub namespace: Option<String>,
     /// The ROS 2 release of the machines that listen.
     pub distro: Distro,
+    /// `--base ros2`: the base's namespace (default: the robot's, as `namespace`).
+    pub base_namespace: Option<String>,
+    /// `--base ros2`: which keys the base's `cmd_vel` and `odom` are on.
+    pub base_keys: super::base::BaseKeys,
+    /// `--base ros2`: odometry older than this is stale, ms.
+    pub odom_timeout_ms: u64,
+}
+
+impl Default for Ros2Config {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            domain_id: 0,
+            namespace: None,
+            distro: Distro::default(),
+            base_namespace: None,
+            base_keys: super::base::BaseKeys::default(),
+            odom_timeout_ms: 500,
+        }
+    }
 }
 
 impl Ros2Config {
@@ -77,16 +97,24 @@ impl Ros2Config {
         if self.domain_id > 232 {
             return Err(format!("ros2.domain_id must be 0–232, got {}", self.domain_id));
         }
-        if let Some(ns) = &self.namespace {
-            let token_ok = |t: &str| {
-                t.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_')
-                    && t.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
-            };
-            if ns.is_empty() || !ns.split('/').all(token_ok) {
+        let token_ok = |t: &str| {
+            t.starts_with(|c: char| c.is_ascii_alphabetic() || c == '_')
+                && t.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+        };
+        for (field, ns) in [("namespace", &self.namespace), ("base_namespace", &self.base_namespace)] {
+            if let Some(ns) = ns
+                && (ns.is_empty() || !ns.split('/').all(token_ok))
+            {
                 return Err(format!(
-                    "ros2.namespace must be ROS 2 name tokens (letters, digits, `_`, not starting with a digit) separated by `/`, got {ns:?}"
+                    "ros2.{field} must be ROS 2 name tokens (letters, digits, `_`, not starting with a digit) separated by `/`, got {ns:?}"
                 ));
             }
+        }
+        if !(20..=5000).contains(&self.odom_timeout_ms) {
+            return Err(format!(
+                "ros2.odom_timeout_ms must be 20..=5000, got {}",
+                self.odom_timeout_ms
+            ));
         }
         Ok(())
     }
@@ -291,6 +319,11 @@ mod tests {
         };
         assert!(c(0, Some("lab/r_1")).validate().is_ok());
         assert!(c(233, None).validate().unwrap_err().contains("domain_id"));
+        let slow = Ros2Config {
+            odom_timeout_ms: 10,
+            ..Ros2Config::default()
+        };
+        assert!(slow.validate().unwrap_err().contains("odom_timeout_ms"));
         for bad in ["", "/r1", "1r", "a-b", "a//b"] {
             assert!(c(0, Some(bad)).validate().unwrap_err().contains("namespace"), "{bad}");
         }

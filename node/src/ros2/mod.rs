@@ -2,6 +2,7 @@
 //! types it uses, with their schemas ([`msgs`]): odometry, poses, transforms, twists and
 //! scalar series, as rosbag2 (MCAP) files and ROS 2 tools read them.
 
+pub mod base;
 pub mod cdr;
 pub mod face;
 pub mod msgs;

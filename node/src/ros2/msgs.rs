@@ -2,7 +2,7 @@
 //! types, with their `ros2msg` schemas (each with its dependencies, as rosbag2 stores
 //! them). Planar robots: `z` is 0, orientation is a yaw.
 
-use super::cdr::CdrWriter;
+use super::cdr::{CdrError, CdrReader, CdrWriter};
 use crate::control::Pose;
 
 /// A ROS 2 message type: its names, its type hash and its schema.
@@ -20,6 +20,49 @@ pub struct MessageType {
 }
 
 /// The line rosbag2 puts before each dependency of a schema.
+/// What a planar robot reads from an `Odometry`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanarOdometry {
+    /// The pose in the odometry frame, the yaw taken from the orientation.
+    pub pose: Pose,
+    /// Speed along the heading, m/s (`twist.linear.x`).
+    pub v_mps: f64,
+    /// Turn rate, rad/s (`twist.angular.z`).
+    pub w_radps: f64,
+}
+
+/// Decodes an `Odometry` (CDR) for a planar robot; a message with a non-finite number
+/// is an error as much as a malformed one.
+pub fn decode_odometry(bytes: &[u8]) -> Result<PlanarOdometry, CdrError> {
+    let mut r = CdrReader::new(bytes)?;
+    r.i32()?;
+    r.u32()?;
+    r.string()?;
+    r.string()?;
+    let (x, y, _z) = (r.f64()?, r.f64()?, r.f64()?);
+    let (qx, qy, qz, qw) = (r.f64()?, r.f64()?, r.f64()?, r.f64()?);
+    for _ in 0..36 {
+        r.f64()?;
+    }
+    let v_mps = r.f64()?;
+    let _ = (r.f64()?, r.f64()?, r.f64()?, r.f64()?);
+    let w_radps = r.f64()?;
+    for _ in 0..36 {
+        r.f64()?;
+    }
+    let yaw = (2.0 * (qw * qz + qx * qy)).atan2(1.0 - 2.0 * (qy * qy + qz * qz));
+    let odom = PlanarOdometry {
+        pose: Pose::new(x, y, yaw),
+        v_mps,
+        w_radps,
+    };
+    if odom.pose.is_finite() && v_mps.is_finite() && w_radps.is_finite() {
+        Ok(odom)
+    } else {
+        Err(CdrError::NotFinite)
+    }
+}
+
 #[cfg(test)]
 const SEPARATOR: &str = "================================================================================\n";
 

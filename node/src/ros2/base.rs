@@ -1,0 +1,206 @@
+//! Any ROS 2 mobile base as the robot's [`Base`]: the node's command goes out as a
+//! `geometry_msgs/msg/Twist` on `<ns>/cmd_vel` and the pose comes from the base's
+//! `nav_msgs/msg/Odometry` on `<ns>/odom`, placed in the world frame at the start pose
+//! (as the Create's odometry is). Keys in rmw_zenoh's form (a base running rmw_zenoh) or
+//! in zenoh-bridge-ros2dds's (`<ns>/cmd_vel`, plain CDR: a Create 3 or TurtleBot 4 behind
+//! the bridge).
+//!
+//! Safety as on the Create: odometry older than the timeout means no pose (the node then
+//! commands zero) and every command sent while it is stale is zero; a malformed or
+//! non-finite odometry is counted and dropped; dropping the base sends a last zero.
+
+use super::face::{Distro, Ros2Config, attachment, gid_of};
+use super::msgs::{self, ODOMETRY, PlanarOdometry, TWIST};
+use crate::base::Base;
+use crate::control::Pose;
+use crate::control::angle::wrap;
+use crate::mesh::MeshError;
+use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use zenoh::Wait;
+
+/// Which keys the base's topics are on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BaseKeys {
+    /// rmw_zenoh's: `<domain>/<ns>/cmd_vel/<type>/<hash>`, with attachments.
+    #[default]
+    RmwZenoh,
+    /// zenoh-bridge-ros2dds's: `<ns>/cmd_vel`, `<ns>/odom`.
+    Bridge,
+}
+
+/// The odometry last heard and when.
+type Latest = Arc<Mutex<Option<(Instant, PlanarOdometry)>>>;
+
+/// A ROS 2 base on the robot's zenoh session.
+pub struct Ros2Base {
+    cmd_vel: zenoh::pubsub::Publisher<'static>,
+    keys: BaseKeys,
+    gid: Vec<u8>,
+    sequence: i64,
+    latest: Latest,
+    rejected: Arc<AtomicU64>,
+    timeout: Duration,
+    origin: Pose,
+    stale_reported: bool,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+    _tokens: Vec<zenoh::liveliness::LivelinessToken>,
+}
+
+fn zerr(e: zenoh::Error) -> MeshError {
+    MeshError::Zenoh(e.to_string())
+}
+
+impl Ros2Base {
+    /// Declares the `cmd_vel` publisher and the `odom` subscriber of the base in
+    /// namespace `ns` (e.g. `create3`, or `lab/tb4`) on `session`; odometry older than
+    /// `timeout` is stale; the odometry frame's origin is at `origin` in the world.
+    pub async fn declare(
+        session: &zenoh::Session,
+        config: &Ros2Config,
+        keys: BaseKeys,
+        ns: &str,
+        timeout: Duration,
+        origin: Pose,
+    ) -> Result<Self, MeshError> {
+        let d = config.domain_id;
+        let hash = match config.distro {
+            Distro::Jazzy => TWIST.type_hash,
+            Distro::Humble => "TypeHashNotSupported",
+        };
+        let (cmd_key, odom_key) = match keys {
+            BaseKeys::RmwZenoh => (
+                format!("{d}/{ns}/cmd_vel/{}/{hash}", TWIST.dds_name),
+                format!("{d}/{ns}/odom/{}/*", ODOMETRY.dds_name),
+            ),
+            BaseKeys::Bridge => (format!("{ns}/cmd_vel"), format!("{ns}/odom")),
+        };
+        let mut tokens = Vec::new();
+        let mut gid = Vec::new();
+        if keys == BaseKeys::RmwZenoh {
+            let zid = session.zid().to_string();
+            let m = ns.replace('/', "%");
+            let node = format!("@ros2_lv/{d}/{zid}/1/1/NN/%/%{m}/mesh_node_base");
+            let publisher = format!(
+                "@ros2_lv/{d}/{zid}/1/2/MP/%/%{m}/mesh_node_base/%{m}%cmd_vel/{}/{hash}/::,10:,:,:,,",
+                TWIST.dds_name
+            );
+            let subscriber = format!(
+                "@ros2_lv/{d}/{zid}/1/3/MS/%/%{m}/mesh_node_base/%{m}%odom/{}/{}/::,10:,:,:,,",
+                ODOMETRY.dds_name,
+                match config.distro {
+                    Distro::Jazzy => ODOMETRY.type_hash,
+                    Distro::Humble => "TypeHashNotSupported",
+                }
+            );
+            gid = gid_of(&publisher, if config.distro == Distro::Jazzy { 16 } else { 24 });
+            for t in [node, publisher, subscriber] {
+                tokens.push(session.liveliness().declare_token(t).await.map_err(zerr)?);
+            }
+        }
+        let cmd_vel = session
+            .declare_publisher(cmd_key)
+            .congestion_control(zenoh::qos::CongestionControl::Drop)
+            .priority(zenoh::qos::Priority::RealTime)
+            .express(true)
+            .await
+            .map_err(zerr)?;
+        let latest: Latest = Arc::default();
+        let rejected = Arc::new(AtomicU64::new(0));
+        let (l, r) = (latest.clone(), rejected.clone());
+        let subscriber = session
+            .declare_subscriber(odom_key)
+            .callback(
+                move |sample| match msgs::decode_odometry(&sample.payload().to_bytes()) {
+                    Ok(odom) => *l.lock().unwrap_or_else(|p| p.into_inner()) = Some((Instant::now(), odom)),
+                    Err(e) => {
+                        r.fetch_add(1, Ordering::Relaxed);
+                        tracing::debug!(error = %e, "odometry dropped");
+                    }
+                },
+            )
+            .await
+            .map_err(zerr)?;
+        Ok(Self {
+            cmd_vel,
+            keys,
+            gid,
+            sequence: 0,
+            latest,
+            rejected,
+            timeout,
+            origin,
+            stale_reported: false,
+            _subscriber: subscriber,
+            _tokens: tokens,
+        })
+    }
+
+    /// Odometry messages dropped as malformed or non-finite.
+    pub fn rejected_odometry(&self) -> u64 {
+        self.rejected.load(Ordering::Relaxed)
+    }
+
+    fn fresh(&self) -> Option<PlanarOdometry> {
+        let latest = *self.latest.lock().unwrap_or_else(|p| p.into_inner());
+        latest.filter(|(at, _)| at.elapsed() <= self.timeout).map(|(_, o)| o)
+    }
+
+    fn send(&mut self, v_mps: f64, w_radps: f64) {
+        let twist = msgs::twist_message(v_mps, w_radps);
+        let put = self.cmd_vel.put(twist);
+        let result = match self.keys {
+            BaseKeys::RmwZenoh => {
+                self.sequence += 1;
+                let now_ns = SystemTime::now()
+                    .duration_since(UNIX_EPOCH)
+                    .map_or(0, |d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX));
+                put.attachment(attachment(self.sequence, now_ns, &self.gid)).wait()
+            }
+            BaseKeys::Bridge => put.wait(),
+        };
+        if let Err(e) = result {
+            tracing::warn!(error = %e, "cmd_vel not sent");
+        }
+    }
+}
+
+impl Base for Ros2Base {
+    fn command(&mut self, v_mps: f64, w_radps: f64) {
+        let usable = v_mps.is_finite() && w_radps.is_finite() && self.fresh().is_some();
+        let (v, w) = if usable { (v_mps, w_radps) } else { (0.0, 0.0) };
+        self.send(v, w);
+    }
+
+    fn pose(&mut self) -> Option<Pose> {
+        let Some(odom) = self.fresh() else {
+            if !self.stale_reported {
+                self.stale_reported = true;
+                tracing::warn!(
+                    timeout_ms = self.timeout.as_millis() as u64,
+                    "no fresh odometry from the base: commanding zero"
+                );
+            }
+            return None;
+        };
+        if std::mem::take(&mut self.stale_reported) {
+            tracing::info!("odometry from the base again");
+        }
+        let (o, p) = (self.origin, odom.pose);
+        let (c, s) = (o.heading_rad.cos(), o.heading_rad.sin());
+        Some(Pose::new(
+            o.position_m.x + c * p.position_m.x - s * p.position_m.y,
+            o.position_m.y + s * p.position_m.x + c * p.position_m.y,
+            wrap(o.heading_rad + p.heading_rad),
+        ))
+    }
+}
+
+impl Drop for Ros2Base {
+    fn drop(&mut self) {
+        self.send(0.0, 0.0);
+    }
+}

@@ -5,6 +5,7 @@
 //! error messages. This library holds only helpers they share.
 
 pub mod netns;
+pub mod ros2_msgs;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -300,6 +301,19 @@ pub fn fleet_metrics(
     }
     let e = mesh_node::metrics::formation_error_m(&poses, &offs)?;
     Some((e, mesh_node::metrics::heading_spread_rad(&poses)))
+}
+
+/// Whether every robot of `states` holds formation `rev` and the fleet is formed against
+/// `offsets` (formation error and heading spread under the converged thresholds).
+pub fn formed(
+    states: &std::collections::BTreeMap<String, mesh_node::wire::StateMsg>,
+    offsets: &[(String, nalgebra::Vector2<f64>)],
+    rev: u64,
+) -> bool {
+    use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
+    states.values().all(|m| m.rev == rev)
+        && fleet_metrics(states, offsets)
+            .is_some_and(|(e, h)| e < CONVERGED_FORMATION_ERROR_M && h < CONVERGED_HEADING_SPREAD_RAD)
 }
 
 /// What a decoded `.rrd` recording holds, per entity path (data store only, not the

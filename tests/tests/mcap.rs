@@ -5,95 +5,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
+use mesh_tests::ros2_msgs::{Odometry, PoseStamped, Quaternion, TfMessage};
 use mesh_tests::{Scratch, run, scenario};
-use serde::Deserialize;
 use std::collections::BTreeMap;
-
-#[derive(Debug, Deserialize)]
-struct Time {
-    sec: i32,
-    nanosec: u32,
-}
-
-#[derive(Debug, Deserialize)]
-struct Header {
-    stamp: Time,
-    frame_id: String,
-}
-
-#[derive(Debug, Deserialize)]
-struct Vector3 {
-    x: f64,
-    y: f64,
-    z: f64,
-}
-
-#[derive(Debug, Deserialize)]
-struct Quaternion {
-    x: f64,
-    y: f64,
-    z: f64,
-    w: f64,
-}
-
-#[derive(Debug, Deserialize)]
-struct Pose {
-    position: Vector3,
-    orientation: Quaternion,
-}
-
-/// `float64[36]`, as serde reads fixed arrays (no length on the wire).
-type Covariance = [[f64; 6]; 6];
-
-#[derive(Debug, Deserialize)]
-struct PoseWithCovariance {
-    pose: Pose,
-    covariance: Covariance,
-}
-
-#[derive(Debug, Deserialize)]
-struct Twist {
-    linear: Vector3,
-    angular: Vector3,
-}
-
-#[derive(Debug, Deserialize)]
-struct TwistWithCovariance {
-    twist: Twist,
-    covariance: Covariance,
-}
-
-#[derive(Debug, Deserialize)]
-struct Odometry {
-    header: Header,
-    child_frame_id: String,
-    pose: PoseWithCovariance,
-    twist: TwistWithCovariance,
-}
-
-#[derive(Debug, Deserialize)]
-struct PoseStamped {
-    header: Header,
-    pose: Pose,
-}
-
-#[derive(Debug, Deserialize)]
-struct Transform {
-    translation: Vector3,
-    rotation: Quaternion,
-}
-
-#[derive(Debug, Deserialize)]
-struct TransformStamped {
-    header: Header,
-    child_frame_id: String,
-    transform: Transform,
-}
-
-#[derive(Debug, Deserialize)]
-struct TfMessage {
-    transforms: Vec<TransformStamped>,
-}
 
 fn yaw_of(q: &Quaternion) -> f64 {
     assert!(q.x == 0.0 && q.y == 0.0, "planar: {q:?}");

@@ -8,8 +8,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
 use mesh_node::keys::Fleet;
-use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
-use mesh_tests::{Child, Scratch, Watcher, endpoint, fleet_metrics, free_port, run, wait_for};
+use mesh_tests::{Child, Scratch, Watcher, endpoint, fleet_metrics, formed, free_port, run, wait_for};
 use nalgebra::Vector2;
 use std::time::Duration;
 
@@ -119,13 +118,7 @@ async fn ten_peers_find_each_other_and_converge() {
 
     let file = formation_file(&dir, &offsets, 5);
     command_formation(fleet, &file, &robots);
-    let converged = wait_for(Duration::from_secs(90), || {
-        let s = watcher.snapshot();
-        s.values().all(|m| m.rev == 5)
-            && fleet_metrics(&s, &offsets)
-                .is_some_and(|(e, h)| e < CONVERGED_FORMATION_ERROR_M && h < CONVERGED_HEADING_SPREAD_RAD)
-    })
-    .await;
+    let converged = wait_for(Duration::from_secs(90), || formed(&watcher.snapshot(), &offsets, 5)).await;
     assert!(
         converged,
         "no convergence: {:?}",

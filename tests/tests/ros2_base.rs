@@ -7,9 +7,9 @@
 
 use mesh_node::Pose;
 use mesh_node::keys::Fleet;
-use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
 use mesh_node::ros2::msgs;
-use mesh_tests::{Child, Scratch, Watcher, endpoint, fleet_metrics, free_port, run, wait_for};
+use mesh_tests::ros2_msgs::Twist;
+use mesh_tests::{Child, Scratch, Watcher, endpoint, fleet_metrics, formed, free_port, run, wait_for};
 use nalgebra::Vector2;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
@@ -34,9 +34,11 @@ impl SimBase {
         let sub = session
             .declare_subscriber(format!("0/{ns}/cmd_vel/geometry_msgs::msg::dds_::Twist_/*"))
             .callback(move |sample| {
-                let twist: [f64; 6] = cdr::deserialize(&sample.payload().to_bytes()).unwrap();
+                let twist: Twist = cdr::deserialize(&sample.payload().to_bytes()).unwrap();
                 assert_eq!(sample.attachment().map(|a| a.len()), Some(33));
-                t.lock().unwrap().push((Instant::now(), twist[0], twist[5]));
+                t.lock()
+                    .unwrap()
+                    .push((Instant::now(), twist.linear.x, twist.angular.z));
             })
             .await
             .unwrap();
@@ -134,13 +136,7 @@ async fn two_ros2_bases_form_up_and_a_silent_base_gets_zero() {
     );
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     // The robots' poses are their bases' odometry placed at their starts.
-    let converged = wait_for(Duration::from_secs(90), || {
-        let s = watcher.snapshot();
-        s.values().all(|m| m.rev == 3)
-            && fleet_metrics(&s, &offsets)
-                .is_some_and(|(e, h)| e < CONVERGED_FORMATION_ERROR_M && h < CONVERGED_HEADING_SPREAD_RAD)
-    })
-    .await;
+    let converged = wait_for(Duration::from_secs(90), || formed(&watcher.snapshot(), &offsets, 3)).await;
     assert!(
         converged,
         "no convergence: {:?}",

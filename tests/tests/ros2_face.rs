@@ -5,83 +5,11 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
+use mesh_tests::ros2_msgs::{Odometry, PoseStamped, TfMessage, Vector3};
 use mesh_tests::{Child, Scratch, endpoint, free_port, wait_for};
-use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
-
-#[derive(Debug, Deserialize)]
-struct Time {
-    sec: i32,
-    nanosec: u32,
-}
-
-#[derive(Debug, Deserialize)]
-struct Header {
-    stamp: Time,
-    frame_id: String,
-}
-
-#[derive(Debug, Deserialize, PartialEq)]
-struct Vector3 {
-    x: f64,
-    y: f64,
-    z: f64,
-}
-
-#[derive(Debug, Deserialize, PartialEq)]
-struct Quaternion {
-    x: f64,
-    y: f64,
-    z: f64,
-    w: f64,
-}
-
-#[derive(Debug, Deserialize, PartialEq)]
-struct Pose {
-    position: Vector3,
-    orientation: Quaternion,
-}
-
-#[derive(Debug, Deserialize)]
-struct WithCovariance<T> {
-    value: T,
-    covariance: [[f64; 6]; 6],
-}
-
-#[derive(Debug, Deserialize)]
-struct Twist {
-    linear: Vector3,
-    angular: Vector3,
-}
-
-#[derive(Debug, Deserialize)]
-struct Odometry {
-    header: Header,
-    child_frame_id: String,
-    pose: WithCovariance<Pose>,
-    twist: WithCovariance<Twist>,
-}
-
-#[derive(Debug, Deserialize)]
-struct PoseStamped {
-    header: Header,
-    pose: Pose,
-}
-
-#[derive(Debug, Deserialize)]
-struct TransformStamped {
-    header: Header,
-    child_frame_id: String,
-    translation: Vector3,
-    rotation: Quaternion,
-}
-
-#[derive(Debug, Deserialize)]
-struct TfMessage {
-    transforms: Vec<TransformStamped>,
-}
 
 /// A sample: its key, payload and attachment.
 type Sample = (String, Vec<u8>, Vec<u8>);
@@ -191,7 +119,7 @@ async fn a_robot_with_ros2_on_is_seen_in_rmw_zenoh_formats() {
         y: -2.0,
         z: 0.0,
     };
-    let p = &odom.pose.value;
+    let p = &odom.pose.pose;
     assert!(
         (p.position.x - at.x).abs() < 1e-9 && (p.position.y - at.y).abs() < 1e-9,
         "{p:?}"
@@ -199,8 +127,9 @@ async fn a_robot_with_ros2_on_is_seen_in_rmw_zenoh_formats() {
     let half = std::f64::consts::FRAC_PI_4;
     assert!((p.orientation.z - half.sin()).abs() < 1e-9 && (p.orientation.w - half.cos()).abs() < 1e-9);
     assert_eq!(odom.pose.covariance, [[0.0; 6]; 6]);
-    assert_eq!((odom.twist.value.linear.y, odom.twist.value.angular.x), (0.0, 0.0));
-    assert!(odom.twist.value.linear.x.abs() < 1e-9 && odom.twist.value.angular.z.abs() < 1e-9);
+    let twist = &odom.twist.twist;
+    assert_eq!((twist.linear.y, twist.angular.x), (0.0, 0.0));
+    assert!(twist.linear.x.abs() < 1e-9 && twist.angular.z.abs() < 1e-9);
     let stamp_ns = i64::from(odom.header.stamp.sec) * 1_000_000_000 + i64::from(odom.header.stamp.nanosec);
     assert_eq!(stamp_ns, i64::from_le_bytes(att[8..16].try_into().unwrap()));
 
@@ -215,7 +144,10 @@ async fn a_robot_with_ros2_on_is_seen_in_rmw_zenoh_formats() {
         (t.header.frame_id.as_str(), t.child_frame_id.as_str()),
         ("world", "create_1/base_link")
     );
-    assert_eq!((&t.translation, &t.rotation), (&p.position, &p.orientation));
+    assert_eq!(
+        (&t.transform.translation, &t.transform.rotation),
+        (&p.position, &p.orientation)
+    );
 
     // Liveliness: the node and one token per publisher, naming the same keys.
     let replies = session.liveliness().get("@ros2_lv/3/**").await.unwrap();

@@ -9,7 +9,7 @@
 //! commands zero) and every command sent while it is stale is zero; a malformed or
 //! non-finite odometry is counted and dropped; dropping the base sends a last zero.
 
-use super::face::{Distro, Ros2Config, attachment, gid_of};
+use super::face::{GraphNode, Ros2Config, attachment, data_key, gid_of};
 use super::msgs::{self, ODOMETRY, PlanarOdometry, TWIST};
 use crate::base::Base;
 use crate::control::Pose;
@@ -66,15 +66,12 @@ impl Ros2Base {
         timeout: Duration,
         origin: Pose,
     ) -> Result<Self, MeshError> {
-        let d = config.domain_id;
-        let hash = match config.distro {
-            Distro::Jazzy => TWIST.type_hash,
-            Distro::Humble => "TypeHashNotSupported",
-        };
+        let (d, distro) = (config.domain_id, config.distro);
+        let (cmd_topic, odom_topic) = (format!("/{ns}/cmd_vel"), format!("/{ns}/odom"));
         let (cmd_key, odom_key) = match keys {
             BaseKeys::RmwZenoh => (
-                format!("{d}/{ns}/cmd_vel/{}/{hash}", TWIST.dds_name),
-                format!("{d}/{ns}/odom/{}/*", ODOMETRY.dds_name),
+                data_key(d, &cmd_topic, &TWIST, distro.type_hash(&TWIST)),
+                data_key(d, &odom_topic, &ODOMETRY, "*"),
             ),
             BaseKeys::Bridge => (format!("{ns}/cmd_vel"), format!("{ns}/odom")),
         };
@@ -82,22 +79,17 @@ impl Ros2Base {
         let mut gid = Vec::new();
         if keys == BaseKeys::RmwZenoh {
             let zid = session.zid().to_string();
-            let m = ns.replace('/', "%");
-            let node = format!("@ros2_lv/{d}/{zid}/1/1/NN/%/%{m}/mesh_node_base");
-            let publisher = format!(
-                "@ros2_lv/{d}/{zid}/1/2/MP/%/%{m}/mesh_node_base/%{m}%cmd_vel/{}/{hash}/::,10:,:,:,,",
-                TWIST.dds_name
-            );
-            let subscriber = format!(
-                "@ros2_lv/{d}/{zid}/1/3/MS/%/%{m}/mesh_node_base/%{m}%odom/{}/{}/::,10:,:,:,,",
-                ODOMETRY.dds_name,
-                match config.distro {
-                    Distro::Jazzy => ODOMETRY.type_hash,
-                    Distro::Humble => "TypeHashNotSupported",
-                }
-            );
-            gid = gid_of(&publisher, if config.distro == Distro::Jazzy { 16 } else { 24 });
-            for t in [node, publisher, subscriber] {
+            let node = GraphNode {
+                domain_id: d,
+                zid: &zid,
+                node_id: 1,
+                name: "mesh_node_base",
+                ns,
+            };
+            let publisher = node.endpoint_token(2, "MP", &cmd_topic, &TWIST, distro.type_hash(&TWIST));
+            let subscriber = node.endpoint_token(3, "MS", &odom_topic, &ODOMETRY, distro.type_hash(&ODOMETRY));
+            gid = gid_of(&publisher, distro.gid_len());
+            for t in [node.node_token(), publisher, subscriber] {
                 tokens.push(session.liveliness().declare_token(t).await.map_err(zerr)?);
             }
         }

@@ -42,14 +42,16 @@ pub enum Distro {
 }
 
 impl Distro {
-    fn type_hash(self, ty: &MessageType) -> &'static str {
+    /// The type hash keys and tokens carry for `ty`.
+    pub(crate) fn type_hash(self, ty: &MessageType) -> &'static str {
         match self {
             Distro::Jazzy => ty.type_hash,
             Distro::Humble => "TypeHashNotSupported",
         }
     }
 
-    fn gid_len(self) -> usize {
+    /// The length of a GID, bytes.
+    pub(crate) fn gid_len(self) -> usize {
         match self {
             Distro::Jazzy => 16,
             Distro::Humble => 24,
@@ -124,6 +126,64 @@ fn mangle(name: &str) -> String {
     name.replace('/', "%")
 }
 
+/// The key a topic's samples go on: `<domain>/<topic without its leading slash>/<dds
+/// type>/<hash>` (`*` as the hash matches any).
+pub(crate) fn data_key(domain_id: u32, topic: &str, ty: &MessageType, hash: &str) -> String {
+    format!("{domain_id}/{}/{}/{hash}", topic.trim_start_matches('/'), ty.dds_name)
+}
+
+/// A node on the ROS 2 graph, as its liveliness tokens name it.
+pub(crate) struct GraphNode<'a> {
+    /// `ROS_DOMAIN_ID`.
+    pub domain_id: u32,
+    /// The session's zenoh id.
+    pub zid: &'a str,
+    /// The node's id within the session.
+    pub node_id: u32,
+    /// Its name.
+    pub name: &'a str,
+    /// Its namespace, without slashes at the ends.
+    pub ns: &'a str,
+}
+
+impl GraphNode<'_> {
+    fn prefix(&self, entity_id: u32, kind: &str) -> String {
+        let Self {
+            domain_id,
+            zid,
+            node_id,
+            name,
+            ns,
+        } = self;
+        format!(
+            "@ros2_lv/{domain_id}/{zid}/{node_id}/{entity_id}/{kind}/%/%{}/{name}",
+            mangle(ns)
+        )
+    }
+
+    /// The node's own token (`NN`).
+    pub(crate) fn node_token(&self) -> String {
+        self.prefix(self.node_id, "NN")
+    }
+
+    /// The token of a publisher (`MP`) or subscriber (`MS`) of `topic`.
+    pub(crate) fn endpoint_token(
+        &self,
+        entity_id: u32,
+        kind: &str,
+        topic: &str,
+        ty: &MessageType,
+        hash: &str,
+    ) -> String {
+        format!(
+            "{}/{}/{}/{hash}/::,{DEPTH}:,:,:,,",
+            self.prefix(entity_id, kind),
+            mangle(topic),
+            ty.dds_name
+        )
+    }
+}
+
 /// One publisher's names: the topic, its data key and its liveliness token.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct TopicNames {
@@ -152,26 +212,25 @@ pub const TYPES: [MessageType; 3] = [ODOMETRY, POSE_STAMPED, TF_MESSAGE];
 impl GraphNames {
     /// The names for a robot in namespace `ns` (without slashes) on the session `zid`.
     pub fn new(config: &Ros2Config, ns: &str, zid: &str) -> Self {
-        let d = config.domain_id;
-        let node = format!("@ros2_lv/{d}/{zid}/0/0/NN/%/%{}/{NODE_NAME}", mangle(ns));
+        let node = GraphNode {
+            domain_id: config.domain_id,
+            zid,
+            node_id: 0,
+            name: NODE_NAME,
+            ns,
+        };
         let topic_names = [format!("/{ns}/odom"), format!("/{ns}/pose"), "/tf".to_owned()];
         let topics = std::array::from_fn(|k| {
             let (topic, ty) = (&topic_names[k], &TYPES[k]);
             let hash = config.distro.type_hash(ty);
             TopicNames {
                 topic: topic.clone(),
-                data_key: format!("{d}/{}/{}/{hash}", topic.trim_start_matches('/'), ty.dds_name),
-                token: format!(
-                    "@ros2_lv/{d}/{zid}/0/{}/MP/%/%{}/{NODE_NAME}/{}/{}/{hash}/::,{DEPTH}:,:,:,,",
-                    k + 1,
-                    mangle(ns),
-                    mangle(topic),
-                    ty.dds_name
-                ),
+                data_key: data_key(config.domain_id, topic, ty, hash),
+                token: node.endpoint_token(k as u32 + 1, "MP", topic, ty, hash),
             }
         });
         Self {
-            node_token: node,
+            node_token: node.node_token(),
             topics,
             base_link: format!("{ns}/base_link"),
         }

@@ -139,8 +139,10 @@ enum Cmd {
         #[arg(long, default_value_t = 5.0)]
         window_s: f64,
         /// With --mesh zenoh: how the nodes are linked: `radio` (a lattice, each node
-        /// linked to its up to eight lattice neighbours through a simulated radio) or
-        /// `full` (every node to every other, by gossip).
+        /// linked to its up to eight lattice neighbours through a simulated radio),
+        /// `full` (every node to every other, by gossip) or `multicast` (every node to
+        /// every other, found by multicast scouting; needs an interface that carries
+        /// multicast, e.g. inside `scripts/netns-mesh.sh exec h0`).
         #[arg(long, value_enum, default_value = "radio")]
         links: sim_mesh::mesh_bench::Links,
         /// Control ticks per run.

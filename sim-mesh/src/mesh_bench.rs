@@ -1,12 +1,17 @@
 //! `sim-mesh bench --mesh zenoh`: the mesh on loopback at 10 Hz, measured.
 //!
-//! N nodes run in this process, each with its own zenoh session, linked one of two ways
-//! ([`Links`]):
+//! N nodes run in this process, each with its own zenoh session, linked one of three
+//! ways ([`Links`]):
 //! - `radio`: the nodes stand on a square lattice 1 m apart and a simulated radio
 //!   ([`crate::radio`]) of 1.5 m range links each to its lattice neighbours (up to
 //!   eight), as robots spread over a field would be;
 //! - `full`: node 0 listens, the others connect to it and find the rest by gossip (as
-//!   robots in one room would without multicast): every node links to every other.
+//!   robots in one room would without multicast): every node links to every other;
+//! - `multicast`: no endpoint is given; the nodes find each other by zenoh's multicast
+//!   scouting, a robot's default (and by gossip): every node links to every other. This
+//!   needs an interface that carries multicast, which loopback does not: run it inside
+//!   a network namespace with one (`scripts/netns-mesh.sh up 1`, then
+//!   `scripts/netns-mesh.sh exec h0 ...`; docs/performance.md).
 //!
 //! Measured, per size:
 //! - discovery: from the first node's start until every node has all the neighbours
@@ -46,7 +51,23 @@ pub enum Links {
     Radio,
     /// Every node to every other, by gossip.
     Full,
+    /// Every node to every other, found by multicast scouting.
+    Multicast,
 }
+
+impl Links {
+    /// The name `--links` takes.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Links::Radio => "radio",
+            Links::Full => "full",
+            Links::Multicast => "multicast",
+        }
+    }
+}
+
+/// How long discovery may take before the row says it did not finish.
+const DISCOVERY_LIMIT: Duration = Duration::from_secs(120);
 
 /// Lattice spacing of the radio layout, m.
 const LATTICE_SPACING_M: f64 = 1.0;
@@ -68,7 +89,7 @@ pub struct MeshBenchRow {
     pub links: Links,
     /// Neighbours per node the links give, mean.
     pub neighbours_mean: f64,
-    /// Time until every node had all its neighbours, s (`null` if not within the limit).
+    /// Time until every node had all its neighbours, s (`null` if not within 120 s).
     pub discovery_s: Option<f64>,
     /// State latency to a watcher, median, ms.
     pub latency_p50_ms: f64,
@@ -135,7 +156,7 @@ pub async fn measure(
     let clock = MonotonicClock::new();
     let positions_m: Vec<Vector2<f64>> = (0..peers).map(|k| lattice_position_m(k, peers)).collect();
     let expected: Vec<usize> = match links {
-        Links::Full => vec![peers - 1; peers],
+        Links::Full | Links::Multicast => vec![peers - 1; peers],
         Links::Radio => positions_m
             .iter()
             .map(|p| {
@@ -165,6 +186,13 @@ pub async fn measure(
                 wait_for_peers: false,
                 ..MeshSettings::explicit(vec![endpoint(0)], radio.relays_for_next().await?)
             },
+            // Started one after another here, so no open waits for peers; robots
+            // starting together would each wait up to zenoh's scouting delay.
+            Links::Multicast => MeshSettings {
+                listen: vec![endpoint(0)],
+                wait_for_peers: false,
+                ..MeshSettings::robot()
+            },
         };
         let id = RobotId::new(&format!("p{k}"))?;
         let base = SimBase::new(clock.clone(), Pose::new(p.x, p.y, 0.0));
@@ -183,14 +211,15 @@ pub async fn measure(
         })));
     }
     // Every node has its neighbours, and while the extra process is up one more: every
-    // node when fully linked, node 0 (which it dials) on the radio.
+    // node when fully linked (it finds the rest by gossip), node 0 (which it dials) on
+    // the radio.
     let full = |statuses: &[StatusHandle], extra: usize| {
         statuses.iter().zip(&expected).enumerate().all(|(k, (s, n))| {
-            let n = n + if k == 0 || links == Links::Full { extra } else { 0 };
+            let n = n + if k == 0 || links != Links::Radio { extra } else { 0 };
             s.lock().map(|s| s.neighbours.len() == n).unwrap_or(false)
         })
     };
-    let discovery_s = wait_until(Duration::from_secs(60), || full(&statuses, 0))
+    let discovery_s = wait_until(DISCOVERY_LIMIT, || full(&statuses, 0))
         .await
         .map(|_| started.elapsed().as_secs_f64());
 
@@ -313,16 +342,13 @@ pub async fn measure(
 pub fn table(rows: &[MeshBenchRow]) -> String {
     let opt = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{v:.3}"));
     let mut out = String::from(
-        "peers  links  neighbours  discovery s  latency p50 ms  p99 ms  samples  cpu/peer %  rss/peer MiB  stale ticks %  killed noticed s  frozen noticed s  sent B/s/peer  digest B/s/peer\n",
+        "peers      links  neighbours  discovery s  latency p50 ms  p99 ms  samples  cpu/peer %  rss/peer MiB  stale ticks %  killed noticed s  frozen noticed s  sent B/s/peer  digest B/s/peer\n",
     );
     for r in rows {
         out += &format!(
-            "{:>5}  {:>5}  {:>10.1}  {:>11}  {:>14.2}  {:>6.2}  {:>7}  {:>10.2}  {:>12.1}  {:>13.2}  {:>16}  {:>16}  {:>13.0}  {:>15.0}\n",
+            "{:>5}  {:>9}  {:>10.1}  {:>11}  {:>14.2}  {:>6.2}  {:>7}  {:>10.2}  {:>12.1}  {:>13.2}  {:>16}  {:>16}  {:>13.0}  {:>15.0}\n",
             r.peers,
-            match r.links {
-                Links::Radio => "radio",
-                Links::Full => "full",
-            },
+            r.links.as_str(),
             r.neighbours_mean,
             opt(r.discovery_s),
             r.latency_p50_ms,

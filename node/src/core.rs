@@ -157,12 +157,14 @@ pub type StateFilter = Box<dyn FnMut(&StateMsg) -> bool + Send>;
 
 /// What the core asks its driver to do.
 #[derive(Debug, Clone, PartialEq)]
-#[allow(clippy::large_enum_variant)] // a state goes out every tick: boxing it would allocate every tick
 pub enum Output {
     /// Command the base now, between ticks (a stop halts at once).
     Command(Command),
-    /// Publish this state (once per tick with a pose).
-    State(StateMsg),
+    /// Publish this state (once per tick with a pose). Boxed: unboxed it made every
+    /// output, and so every core's queue, four times the size of the next largest
+    /// (about 1 kB more per robot, the most of any part at 100 000 robots), for one
+    /// small allocation a tick.
+    State(Box<StateMsg>),
     /// Put these bytes on this robot's `relay/stop` key, at once: a newer stop or resume
     /// passed on to the neighbours (exactly as it arrived when it came signed).
     RelayStop(Vec<u8>),
@@ -617,7 +619,7 @@ impl NodeCore {
             self.outputs
                 .push_back(Output::Digest(self.fleet.next_digest(own, now_s)));
         }
-        self.outputs.push_back(Output::State(state));
+        self.outputs.push_back(Output::State(Box::new(state)));
         cmd
     }
 
@@ -806,6 +808,13 @@ mod tests {
         Incoming::Stop {
             bytes: wire::encode_stop(&m),
         }
+    }
+
+    #[test]
+    fn an_output_is_small_beside_the_state_it_boxes() {
+        // Every core keeps a queue of outputs; the state (one a tick) must not size it.
+        let (output, state) = (std::mem::size_of::<Output>(), std::mem::size_of::<StateMsg>());
+        assert!(3 * output <= state, "output {output} B, state {state} B");
     }
 
     #[test]

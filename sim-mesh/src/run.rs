@@ -286,7 +286,7 @@ pub fn run_with(
                             if delivery == Delivery::Encoded {
                                 out.encoded = mesh_node::wire::encode_state(&m);
                             }
-                            out.state = Some(m);
+                            out.state = Some(*m);
                         }
                         Output::QueryFormation => out.asking = true,
                         // No operator stops in a scenario, no one reads digests.

@@ -151,6 +151,11 @@ pub fn decide(
     t_s: f64,
     period_s: f64,
 ) -> Decision {
+    if obstacles.is_empty() && gains.link_range_m.is_none() {
+        // No line to keep to: nothing to avoid and no link to hold.
+        *state = AvoidanceState::default();
+        return Decision::Keep;
+    }
     let heading = me.heading_unit();
     let (lines, hard) = lines(me, heading * speed_mps, obstacles, neighbours, gains, period_s);
     let tolerance_mps = if state.avoiding {

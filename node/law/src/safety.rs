@@ -56,7 +56,8 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], 
     if v_mps == 0.0 || !v_mps.is_finite() {
         return 0.0;
     }
-    let travel = me.heading_unit() * v_mps.signum();
+    // The direction of travel, worked out only for an obstacle close enough to need it.
+    let mut travel = None;
     let turn_rad = w_radps * period_s;
     let mut speed = v_mps.abs();
     for o in obstacles {
@@ -80,6 +81,7 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], 
         if allowed_mps >= speed {
             continue;
         }
+        let travel = *travel.get_or_insert_with(|| me.heading_unit() * v_mps.signum());
         let worst_angle = worst_angle_rad(travel, to_obstacle, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 - TANGENT_DEADBAND_RAD {
             continue;

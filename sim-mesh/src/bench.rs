@@ -6,8 +6,8 @@
 //! is live). Each size runs `ticks` control ticks, `repeats` times; the figure is
 //! robot-control-steps per second (robots × ticks / wall time of the run, set-up
 //! excluded), reported as the median with the min-max spread. With a recording folder,
-//! each size also runs while recording into an `.rrd` file there; the difference in the
-//! medians, per robot per tick, is the cost of recording.
+//! each run is followed by one that records into an `.rrd` file there; the median over
+//! these pairs of the difference, per robot per tick, is the cost of recording.
 
 use crate::memory::peak_rss_mib;
 use crate::run::{NoObserver, RunOptions, run_with};
@@ -42,7 +42,8 @@ pub struct BenchRow {
     pub steps_per_s_max: f64,
     /// Median nanoseconds per robot-step (including integration and metrics).
     pub ns_per_robot_step_median: f64,
-    /// Recording cost: median ns per robot per tick with a recording minus without.
+    /// Recording cost: ns per robot per tick with a recording minus without, the median
+    /// over pairs of runs.
     pub recording_ns_per_robot_step: Option<f64>,
     /// Size of one run's recording, bytes.
     pub recording_bytes: Option<u64>,
@@ -93,44 +94,44 @@ pub fn fleet(robots: usize, ticks: u64, seed: u64) -> Scenario {
     }
 }
 
-fn measure_rates(
+/// Robot-control-steps per second of one run, recording into `recording` if given.
+fn measure_rate(
     scenario: &crate::scenario::Scenario,
-    repeats: usize,
     threads: usize,
     recording: Option<&std::path::Path>,
-) -> Result<Vec<f64>, crate::run::ObserverError> {
+) -> Result<f64, crate::run::ObserverError> {
     let options = RunOptions {
         threads,
         ..RunOptions::default()
     };
-    let mut rates = Vec::with_capacity(repeats);
-    for _ in 0..repeats.max(1) {
-        let mut recorder = match recording {
-            Some(path) => {
-                let output = mesh_viz::sink::Output {
-                    rrd: Some(path.to_path_buf()),
-                    ..Default::default()
-                };
-                let rec = mesh_viz::sink::open("robot-mesh-bench", &output)?;
-                Some(crate::observers::Recorder(mesh_viz::MeshLogger::new(
-                    rec,
-                    Default::default(),
-                )))
-            }
-            None => None,
-        };
-        let started = Instant::now();
-        let report = match recorder.as_mut() {
-            Some(r) => run_with(scenario, r, options)?,
-            None => run_with(scenario, &mut NoObserver, options)?,
-        };
-        // The recording's cost includes getting it onto the disk.
-        drop(recorder);
-        let wall_s = started.elapsed().as_secs_f64();
-        rates.push((report.robots as f64 * report.ticks as f64) / wall_s);
-    }
-    rates.sort_by(f64::total_cmp);
-    Ok(rates)
+    let mut recorder = match recording {
+        Some(path) => {
+            let output = mesh_viz::sink::Output {
+                rrd: Some(path.to_path_buf()),
+                ..Default::default()
+            };
+            let rec = mesh_viz::sink::open("robot-mesh-bench", &output)?;
+            Some(crate::observers::Recorder(mesh_viz::MeshLogger::new(
+                rec,
+                Default::default(),
+            )))
+        }
+        None => None,
+    };
+    let started = Instant::now();
+    let report = match recorder.as_mut() {
+        Some(r) => run_with(scenario, r, options)?,
+        None => run_with(scenario, &mut NoObserver, options)?,
+    };
+    // The recording's cost includes getting it onto the disk.
+    drop(recorder);
+    let wall_s = started.elapsed().as_secs_f64();
+    Ok((report.robots as f64 * report.ticks as f64) / wall_s)
+}
+
+fn median(mut values: Vec<f64>) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
 }
 
 /// Measures one size; with `record_dir`, also the cost of recording into it.
@@ -142,28 +143,33 @@ pub fn measure(
     record_dir: Option<&std::path::Path>,
 ) -> Result<BenchRow, crate::run::ObserverError> {
     let scenario = fleet(robots, ticks, 1);
-    let rates = measure_rates(&scenario, repeats, threads, None)?;
-    let median = rates[rates.len() / 2];
-    let (recording_ns_per_robot_step, recording_bytes) = match record_dir {
-        Some(dir) => {
-            let path = dir.join(format!("bench-{robots}.rrd"));
-            let with = measure_rates(&scenario, repeats, threads, Some(&path))?;
-            let with_median = with[with.len() / 2];
-            let bytes = std::fs::metadata(&path).map(|m| m.len()).ok();
-            (Some(1e9 / with_median - 1e9 / median), bytes)
+    let path = record_dir.map(|dir| dir.join(format!("bench-{robots}.rrd")));
+    // With a recording, each run without one is paired with one that records, run
+    // right after it, so that the machine's drift over the runs cancels in each pair's
+    // difference.
+    let mut rates = Vec::with_capacity(repeats);
+    let mut recording_ns = Vec::with_capacity(repeats);
+    for _ in 0..repeats.max(1) {
+        let rate = measure_rate(&scenario, threads, None)?;
+        rates.push(rate);
+        if let Some(path) = &path {
+            let with = measure_rate(&scenario, threads, Some(path))?;
+            recording_ns.push(1e9 / with - 1e9 / rate);
         }
-        None => (None, None),
-    };
+    }
+    rates.sort_by(f64::total_cmp);
+    let median_rate = rates[rates.len() / 2];
+    let recording_bytes = path.and_then(|p| std::fs::metadata(p).map(|m| m.len()).ok());
     Ok(BenchRow {
         robots,
         ticks,
         repeats: rates.len(),
         threads,
-        steps_per_s_median: median,
+        steps_per_s_median: median_rate,
         steps_per_s_min: rates[0],
         steps_per_s_max: rates[rates.len() - 1],
-        ns_per_robot_step_median: 1e9 / median,
-        recording_ns_per_robot_step,
+        ns_per_robot_step_median: 1e9 / median_rate,
+        recording_ns_per_robot_step: (!recording_ns.is_empty()).then(|| median(recording_ns)),
         recording_bytes,
         peak_rss_mib: peak_rss_mib(),
     })

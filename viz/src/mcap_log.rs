@@ -14,15 +14,12 @@ use crate::VizError;
 use mesh_node::RobotId;
 use mesh_node::fleet::FleetView;
 use mesh_node::ros2::msgs::{self, FLOAT64, MessageType, ODOMETRY, POSE_STAMPED, Stamp, TF_MESSAGE};
-use mesh_node::ros2::namespace_of;
+use mesh_node::ros2::{TF_TOPIC, WORLD_FRAME, base_link_of, namespace_of, topics_of};
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
-
-/// The frame every pose is in.
-pub const WORLD_FRAME: &str = "world";
 
 /// The topics of the fleet metrics.
 pub const METRIC_TOPICS: [&str; 3] = [
@@ -80,7 +77,7 @@ impl McapLog {
             metrics: [0; 3],
             sequence: 0,
         };
-        log.tf = log.channel("/tf", TF_MESSAGE)?;
+        log.tf = log.channel(TF_TOPIC, TF_MESSAGE)?;
         let mut metrics = [0; 3];
         for (m, topic) in metrics.iter_mut().zip(METRIC_TOPICS) {
             *m = log.channel(topic, FLOAT64)?;
@@ -128,10 +125,11 @@ impl McapLog {
                 Some(r) => r.clone(),
                 None => {
                     let ns = namespace_of(id);
+                    let [odom, pose, _tf] = topics_of(&ns);
                     let r = RobotChannels {
-                        base_link: format!("{ns}/base_link"),
-                        odom: self.channel(&format!("/{ns}/odom"), ODOMETRY)?,
-                        pose: self.channel(&format!("/{ns}/pose"), POSE_STAMPED)?,
+                        base_link: base_link_of(&ns),
+                        odom: self.channel(&odom, ODOMETRY)?,
+                        pose: self.channel(&pose, POSE_STAMPED)?,
                     };
                     self.robots.insert(*id, r.clone());
                     r

@@ -19,12 +19,11 @@
 //!   where the hash goes and a 24-byte GID.
 
 use super::msgs::{self, MessageType, ODOMETRY, POSE_STAMPED, Stamp, TF_MESSAGE};
+use super::{WORLD_FRAME, base_link_of, topics_of};
 use crate::control::Pose;
 use crate::mesh::MeshError;
 use serde::{Deserialize, Serialize};
 
-/// The frame the poses are in.
-pub const WORLD_FRAME: &str = "world";
 /// The node's name on the ROS 2 graph.
 pub const NODE_NAME: &str = "mesh_node";
 /// The history depth the publishers announce.
@@ -219,7 +218,7 @@ impl GraphNames {
             name: NODE_NAME,
             ns,
         };
-        let topic_names = [format!("/{ns}/odom"), format!("/{ns}/pose"), "/tf".to_owned()];
+        let topic_names = topics_of(ns);
         let topics = std::array::from_fn(|k| {
             let (topic, ty) = (&topic_names[k], &TYPES[k]);
             let hash = config.distro.type_hash(ty);
@@ -232,7 +231,7 @@ impl GraphNames {
         Self {
             node_token: node.node_token(),
             topics,
-            base_link: format!("{ns}/base_link"),
+            base_link: base_link_of(ns),
         }
     }
 }

@@ -9,6 +9,23 @@ pub mod msgs;
 
 use crate::RobotId;
 
+/// The frame the poses are in.
+pub const WORLD_FRAME: &str = "world";
+
+/// A robot's body frame in namespace `ns`: `<ns>/base_link`.
+pub fn base_link_of(ns: &str) -> String {
+    format!("{ns}/base_link")
+}
+
+/// The fleet's transforms topic.
+pub const TF_TOPIC: &str = "/tf";
+
+/// The topics a robot in namespace `ns` publishes, in the order of [`face::TYPES`]:
+/// `/<ns>/odom`, `/<ns>/pose` and `/tf` (shared by the fleet).
+pub fn topics_of(ns: &str) -> [String; 3] {
+    [format!("/{ns}/odom"), format!("/{ns}/pose"), TF_TOPIC.to_owned()]
+}
+
 /// A robot's name as a ROS 2 namespace token: its id with `-` as `_` (ROS 2 names hold
 /// letters, digits and underscores), and `r` before an id that starts with a digit (a
 /// token may not).

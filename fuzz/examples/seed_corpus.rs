@@ -21,7 +21,6 @@ use cbor4ii::core::Value;
 use cbor4ii::core::enc::Encode;
 use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
-use mesh_node::control::lineage::{self, Lineage};
 use mesh_node::control::spread::{Extent, Extreme};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
@@ -111,14 +110,6 @@ fn state(mode: Mode) -> StateMsg {
             origin: 31337,
         }))),
         formation_reference_m: Some(Vector2::new(0.4, -1.6)),
-        heading_lineage: Some(Lineage::fresh(31337)),
-        formation_lineage: Some(Lineage(31337)),
-        session: Some(3),
-        halt: Some(wire::Halt {
-            epoch: 2,
-            stopped: false,
-        }),
-        dropped: Some(0),
     }
 }
 
@@ -241,11 +232,6 @@ fn wire_seeds() -> Seeds {
         heading_reference: None,
         extent: None,
         formation_reference_m: None,
-        heading_lineage: None,
-        formation_lineage: None,
-        session: None,
-        halt: None,
-        dropped: None,
         ..state(Mode::Hold)
     };
     s.push(("state-no-optional-fields.cbor".into(), wire::encode_state(&bare)));
@@ -262,22 +248,14 @@ fn wire_seeds() -> Seeds {
         rejected: Some(u64::MAX),
         bump_s: Some(f64::MAX),
         heading_reference: Some(Vector2::new(0.0, wire::MAX_HEADING_REFERENCE)),
-        extent: Some(Extent([0.0, 2.0 * wire::MAX_COORDINATE_M, 1.0, 0.5].map(|ahead_m| {
-            Extreme {
+        extent: Some(Extent(
+            [0.0, 2.0 * wire::MAX_COORDINATE_M, 1.0, 0.5].map(|ahead_m| Extreme {
                 ahead_m,
                 hops: u32::MAX,
                 origin: u32::MAX,
-            }
-        }))),
+            }),
+        )),
         formation_reference_m: Some(Vector2::new(-1e6, 1e6)),
-        heading_lineage: Some(Lineage(lineage::UNSETTLED | u64::from(u32::MAX))),
-        formation_lineage: Some(Lineage(0)),
-        session: Some(u64::MAX),
-        halt: Some(wire::Halt {
-            epoch: u64::MAX,
-            stopped: true,
-        }),
-        dropped: Some(u64::MAX),
     };
     s.push(("state-limits.cbor".into(), wire::encode_state(&limits)));
     s.push(("state-integers.cbor".into(), cbor(&state_value(None))));
@@ -312,11 +290,10 @@ fn wire_seeds() -> Seeds {
     ]);
     s.push(("formation-integers.cbor".into(), cbor(&ints)));
 
-    for (name, stop, reason, epoch) in [("stop", true, "operator", Some(4)), ("resume", false, "", None)] {
+    for (name, stop, reason) in [("stop", true, "operator"), ("resume", false, "")] {
         let m = StopMsg {
             stop,
             reason: reason.into(),
-            epoch,
         };
         s.push((format!("stop-{name}.cbor"), wire::encode_stop(&m)));
     }

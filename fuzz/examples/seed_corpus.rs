@@ -110,6 +110,12 @@ fn state(mode: Mode) -> StateMsg {
             origin: 31337,
         }))),
         formation_reference_m: Some(Vector2::new(0.4, -1.6)),
+        session: Some(3),
+        halt: Some(wire::Halt {
+            epoch: 2,
+            stopped: false,
+        }),
+        dropped: Some(0),
     }
 }
 
@@ -232,6 +238,9 @@ fn wire_seeds() -> Seeds {
         heading_reference: None,
         extent: None,
         formation_reference_m: None,
+        session: None,
+        halt: None,
+        dropped: None,
         ..state(Mode::Hold)
     };
     s.push(("state-no-optional-fields.cbor".into(), wire::encode_state(&bare)));
@@ -248,14 +257,20 @@ fn wire_seeds() -> Seeds {
         rejected: Some(u64::MAX),
         bump_s: Some(f64::MAX),
         heading_reference: Some(Vector2::new(0.0, wire::MAX_HEADING_REFERENCE)),
-        extent: Some(Extent(
-            [0.0, 2.0 * wire::MAX_COORDINATE_M, 1.0, 0.5].map(|ahead_m| Extreme {
+        extent: Some(Extent([0.0, 2.0 * wire::MAX_COORDINATE_M, 1.0, 0.5].map(|ahead_m| {
+            Extreme {
                 ahead_m,
                 hops: u32::MAX,
                 origin: u32::MAX,
-            }),
-        )),
+            }
+        }))),
         formation_reference_m: Some(Vector2::new(-1e6, 1e6)),
+        session: Some(u64::MAX),
+        halt: Some(wire::Halt {
+            epoch: u64::MAX,
+            stopped: true,
+        }),
+        dropped: Some(u64::MAX),
     };
     s.push(("state-limits.cbor".into(), wire::encode_state(&limits)));
     s.push(("state-integers.cbor".into(), cbor(&state_value(None))));
@@ -290,10 +305,11 @@ fn wire_seeds() -> Seeds {
     ]);
     s.push(("formation-integers.cbor".into(), cbor(&ints)));
 
-    for (name, stop, reason) in [("stop", true, "operator"), ("resume", false, "")] {
+    for (name, stop, reason, epoch) in [("stop", true, "operator", Some(4)), ("resume", false, "", None)] {
         let m = StopMsg {
             stop,
             reason: reason.into(),
+            epoch,
         };
         s.push((format!("stop-{name}.cbor"), wire::encode_stop(&m)));
     }

@@ -225,12 +225,18 @@ impl Controller {
         self.last
     }
 
+    /// Whether the last command regulated to the formation (`formation` or `avoid`
+    /// mode): the state's law fields are sent only then.
+    fn regulating(&self) -> bool {
+        matches!(self.last.mode, Mode::Formation | Mode::Avoid)
+    }
+
     /// How far into its feed-forward bump this robot is at `now_s`, s (negative while
     /// its start is ahead; `−bump_delay_s` at the peak with no start), for its state's
     /// `bump` field: while the last command regulated to the formation
     /// (`formation` or `avoid` mode), else `None`.
     pub fn bump_s(&self, now_s: f64) -> Option<f64> {
-        matches!(self.last.mode, Mode::Formation | Mode::Avoid)
+        self.regulating()
             .then(|| self.law_state.feed_forward.bump_s(now_s, &self.config.gains))
     }
 
@@ -243,15 +249,13 @@ impl Controller {
     /// The fleet's extent as this robot saw it on its last tick, for its state's `ext`
     /// field: while the last command regulated to the formation, else `None`.
     pub fn extent(&self) -> Option<Extent> {
-        matches!(self.last.mode, Mode::Formation | Mode::Avoid)
-            .then_some(self.law_state.extent)
-            .flatten()
+        self.regulating().then_some(self.law_state.extent).flatten()
     }
 
     /// This robot's formation reference carried to `now_s`, for its state's `fref`
     /// field: while the last command regulated to the formation, else `None`.
     pub fn formation_reference_m(&self, now_s: f64) -> Option<Vector2<f64>> {
-        matches!(self.last.mode, Mode::Formation | Mode::Avoid)
+        self.regulating()
             .then_some(self.law_state.formation_reference)
             .flatten()
             .map(|r| r.at(now_s))

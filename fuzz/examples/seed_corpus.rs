@@ -21,6 +21,7 @@ use cbor4ii::core::Value;
 use cbor4ii::core::enc::Encode;
 use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
+use mesh_node::control::lineage::{self, Lineage};
 use mesh_node::control::spread::{Extent, Extreme};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
@@ -110,6 +111,8 @@ fn state(mode: Mode) -> StateMsg {
             origin: 31337,
         }))),
         formation_reference_m: Some(Vector2::new(0.4, -1.6)),
+        heading_lineage: Some(Lineage::fresh(31337)),
+        formation_lineage: Some(Lineage(31337)),
         session: Some(3),
         halt: Some(wire::Halt {
             epoch: 2,
@@ -238,6 +241,8 @@ fn wire_seeds() -> Seeds {
         heading_reference: None,
         extent: None,
         formation_reference_m: None,
+        heading_lineage: None,
+        formation_lineage: None,
         session: None,
         halt: None,
         dropped: None,
@@ -265,6 +270,8 @@ fn wire_seeds() -> Seeds {
             }
         }))),
         formation_reference_m: Some(Vector2::new(-1e6, 1e6)),
+        heading_lineage: Some(Lineage(lineage::UNSETTLED | u64::from(u32::MAX))),
+        formation_lineage: Some(Lineage(0)),
         session: Some(u64::MAX),
         halt: Some(wire::Halt {
             epoch: u64::MAX,

@@ -17,9 +17,8 @@ use libfuzzer_sys::fuzz_target;
 use mesh_node::control::Pose;
 use mesh_node::inbox::Inbox;
 use mesh_node::wire::{
-    MAX_HEADING_REFERENCE,
-    MAX_COORDINATE_M, MAX_PAYLOAD_BYTES, RejectReason, decode_formation, decode_pose_in, decode_state, decode_stop,
-    encode_formation, encode_pose_in, encode_state, encode_stop,
+    MAX_COORDINATE_M, MAX_HEADING_REFERENCE, MAX_PAYLOAD_BYTES, RejectReason, decode_formation, decode_pose_in,
+    decode_state, decode_stop, encode_formation, encode_pose_in, encode_state, encode_stop,
 };
 use std::f64::consts::PI;
 
@@ -64,9 +63,13 @@ fn check_state(data: &[u8], key_id: &str) {
         "{m:?}"
     );
     assert!(m.bump_s.is_none_or(f64::is_finite), "{m:?}");
-    assert!(m.heading_reference.is_none_or(|z| z.norm() <= MAX_HEADING_REFERENCE), "{m:?}");
     assert!(
-        m.extent.is_none_or(|e| e.0.iter().all(|x| x.ahead_m.is_finite() && x.ahead_m >= 0.0)),
+        m.heading_reference.is_none_or(|z| z.norm() <= MAX_HEADING_REFERENCE),
+        "{m:?}"
+    );
+    assert!(
+        m.extent
+            .is_none_or(|e| e.0.iter().all(|x| x.ahead_m.is_finite() && x.ahead_m >= 0.0)),
         "{m:?}"
     );
     assert!(

@@ -5,6 +5,7 @@
 #![allow(missing_docs)] // criterion's macros generate the undocumented `benches` and `main`
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use mesh_node::control::lineage::Lineage;
 use mesh_node::control::spread::{Extent, Extreme};
 use mesh_node::control::{Gains, LawInput, LawState, Neighbour, Objective, Obstacle, Pose, command};
 use nalgebra::Vector2;
@@ -22,12 +23,14 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
                 bump_started_s: Some(1.0),
                 tag: k as u32,
                 heading_reference: Vector2::new(a.cos(), a.sin()),
+                heading_lineage: Some(Lineage::fresh(7)),
                 extent: Some(Extent([0, 1, 2, 3].map(|d| Extreme {
                     ahead_m: 0.1 * (k + d) as f64,
                     hops: (k % 4) as u32 + 1,
                     origin: 100 + ((k + d) % 5) as u32,
                 }))),
                 formation_reference_m: Some(Vector2::new(0.1 * k as f64, 0.0)),
+                formation_lineage: Some(Lineage::fresh(7)),
                 age_s: 0.05,
             }
         })

@@ -3,6 +3,7 @@
 //! for the drive, remember the command.
 
 use crate::base::integrate_unicycle;
+use crate::control::lineage::Lineage;
 use crate::control::{
     Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
     connectivity, heading_reference, safety, smoothing, wheels,
@@ -246,6 +247,12 @@ impl Controller {
         self.law_state.heading_reference
     }
 
+    /// The lineage of this robot's heading reference, for its state's `hlin` field
+    /// (`None` before its first tick).
+    pub fn heading_lineage(&self) -> Option<Lineage> {
+        self.law_state.heading_claim.map(|c| c.lineage)
+    }
+
     /// The fleet's extent as this robot saw it on its last tick, for its state's `ext`
     /// field: while the last command regulated to the formation, else `None`.
     pub fn extent(&self) -> Option<Extent> {
@@ -259,6 +266,15 @@ impl Controller {
             .then_some(self.law_state.formation_reference)
             .flatten()
             .map(|r| r.at(now_s))
+    }
+
+    /// The lineage of this robot's formation reference, for its state's `flin` field:
+    /// sent with `fref`.
+    pub fn formation_lineage(&self) -> Option<Lineage> {
+        matches!(self.last.mode, Mode::Formation | Mode::Avoid)
+            .then_some(self.law_state.formation_claim)
+            .flatten()
+            .map(|c| c.lineage)
     }
 
     /// How many neighbours the last tick used.
@@ -305,8 +321,10 @@ impl Controller {
                     bump_started_s: s.bump_s.map(|b| heard_at_s - b),
                     tag: heading_reference::tag_of(id.as_str().as_bytes()),
                     heading_reference: s.heading_reference.unwrap_or_else(|| s.pose.heading_unit()),
+                    heading_lineage: s.heading_lineage,
                     extent: s.extent,
                     formation_reference_m: s.formation_reference_m,
+                    formation_lineage: s.formation_lineage,
                     age_s: (now_s - heard_at_s).max(0.0),
                 });
             }
@@ -447,8 +465,10 @@ mod tests {
             formation_rev: 1,
             bump_s: None,
             heading_reference: None,
+            heading_lineage: None,
             extent: None,
             formation_reference_m: None,
+            formation_lineage: None,
         };
         c.table_mut().record(id("b"), peer, 0.0);
         c.table_mut().set_reachable(id("b"), true);
@@ -494,8 +514,10 @@ mod tests {
             formation_rev: 1,
             bump_s,
             heading_reference: None,
+            heading_lineage: None,
             extent: None,
             formation_reference_m: None,
+            formation_lineage: None,
         };
         assert_eq!(c.bump_s(0.0), None, "nothing commanded yet");
         let delay_s = c.config().gains.bump_delay_s;

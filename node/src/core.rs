@@ -436,8 +436,10 @@ impl NodeCore {
             formation_rev: m.rev,
             bump_s: m.bump_s,
             heading_reference: m.heading_reference,
+            heading_lineage: m.heading_lineage,
             extent: m.extent,
             formation_reference_m: m.formation_reference_m,
+            formation_lineage: m.formation_lineage,
         };
         self.controller.table_mut().record(m.id, state, now_s);
         if self.options.digest {
@@ -593,8 +595,10 @@ impl NodeCore {
             rejected: Some(self.inbox.rejected()),
             bump_s: self.controller.bump_s(now_s),
             heading_reference: self.controller.heading_reference(),
+            heading_lineage: self.controller.heading_lineage(),
             extent: self.controller.extent(),
             formation_reference_m: self.controller.formation_reference_m(now_s),
+            formation_lineage: self.controller.formation_lineage(),
             session: Some(self.session),
             halt: Some(self.halt),
             dropped: Some(self.dropped_states),

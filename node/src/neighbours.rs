@@ -7,6 +7,7 @@
 //! not. Entries are kept sorted by id, so iteration order (and therefore the law's
 //! floating-point sums) does not depend on the order messages arrived in.
 
+use crate::control::lineage::Lineage;
 use crate::control::{Extent, Mode, Pose};
 use crate::id::RobotId;
 use nalgebra::Vector2;
@@ -28,10 +29,14 @@ pub struct PeerState {
     pub bump_s: Option<f64>,
     /// Its heading reference (`mesh_node::control::heading_reference`), if it said.
     pub heading_reference: Option<Vector2<f64>>,
+    /// The lineage of its heading reference (`mesh_node::control::lineage`), if it said.
+    pub heading_lineage: Option<Lineage>,
     /// The fleet's extent as it saw it (`mesh_node::control::spread`), if it said.
     pub extent: Option<Extent>,
     /// Its formation reference (`mesh_node::control::formation_reference`), if it said.
     pub formation_reference_m: Option<Vector2<f64>>,
+    /// The lineage of its formation reference, if it said.
+    pub formation_lineage: Option<Lineage>,
 }
 
 /// Where a peer stands with this robot now.
@@ -234,8 +239,10 @@ mod tests {
             formation_rev: 1,
             bump_s: None,
             heading_reference: None,
+            heading_lineage: None,
             extent: None,
             formation_reference_m: None,
+            formation_lineage: None,
         }
     }
 

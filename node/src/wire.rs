@@ -8,6 +8,7 @@
 //! here panics on any input. Integers are accepted where a number is expected, so a
 //! client that writes `0` for `0.0` (Python's `cbor2` does) is understood.
 
+use crate::control::lineage::Lineage;
 use crate::control::spread::{Extent, Extreme};
 use crate::control::{Mode, Objective, Pose};
 use crate::controller::Formation;
@@ -142,6 +143,9 @@ pub struct StateMsg {
     /// The robot's heading reference, the vector its heading consensus runs on
     /// (optional on the wire; `mesh_node::control::heading_reference`).
     pub heading_reference: Option<Vector2<f64>>,
+    /// The lineage of the heading reference (optional on the wire;
+    /// `mesh_node::control::lineage`).
+    pub heading_lineage: Option<Lineage>,
     /// The fleet's extent as the robot sees it (optional on the wire; sent while the
     /// robot regulates to the formation; `mesh_node::control::spread`).
     pub extent: Option<Extent>,
@@ -149,6 +153,8 @@ pub struct StateMsg {
     /// the frame of virtual positions (optional on the wire; sent while the robot
     /// regulates to the formation; `mesh_node::control::formation_reference`).
     pub formation_reference_m: Option<Vector2<f64>>,
+    /// The lineage of the formation reference (optional on the wire; sent with it).
+    pub formation_lineage: Option<Lineage>,
     /// The sender's session epoch: a robot restarted takes a higher one, so its new
     /// states are not replays of the old session's (optional on the wire; absent
     /// counts as 0).
@@ -177,8 +183,10 @@ impl StateMsg {
             rejected: None,
             bump_s: None,
             heading_reference: None,
+            heading_lineage: None,
             extent: None,
             formation_reference_m: None,
+            formation_lineage: None,
             session: None,
             halt: None,
             dropped: None,
@@ -275,9 +283,13 @@ struct StateWire<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     href: Option<[f64; 2]>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    hlin: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     ext: Option<[(f64, u32, u32); 4]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     fref: Option<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    flin: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     sess: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -341,8 +353,10 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         rejected: m.rejected,
         bump: m.bump_s,
         href: m.heading_reference.map(|z| [z.x, z.y]),
+        hlin: m.heading_lineage.map(|l| l.0),
         ext: m.extent.map(|e| e.0.map(|x| (x.ahead_m, x.hops, x.origin))),
         fref: m.formation_reference_m.map(|c| [c.x, c.y]),
+        flin: m.formation_lineage.map(|l| l.0),
         sess: m.session,
         halt: m.halt.map(|h| (h.epoch, h.stopped)),
         dropped: m.dropped,
@@ -542,6 +556,17 @@ fn heading_reference(fields: &Fields, name: &str) -> Result<Vector2<f64>, Reject
     }
 }
 
+/// `hlin`, `flin`: a lineage (`mesh_node::control::lineage`).
+fn lineage(fields: &Fields, name: &str) -> Result<Lineage, Reject> {
+    let raw = fields.u64(name)?;
+    Lineage::from_wire(raw).ok_or_else(|| {
+        reject(
+            RejectReason::OutOfRange,
+            format!("{name:?} is {raw}: not a 32-bit tag with the unsettled flag (2^32)"),
+        )
+    })
+}
+
 fn small_integer(v: &Value, name: &str) -> Result<u32, Reject> {
     match v {
         Value::Integer(i) => u32::try_from(*i).map_err(|_| {
@@ -665,8 +690,10 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         rejected: f.optional("rejected", Fields::u64)?,
         bump_s: f.optional("bump", Fields::number)?,
         heading_reference: f.optional("href", heading_reference)?,
+        heading_lineage: f.optional("hlin", lineage)?,
         extent: f.optional("ext", extent)?,
         formation_reference_m: f.optional("fref", point)?,
+        formation_lineage: f.optional("flin", lineage)?,
         session: f.optional("sess", Fields::u64)?,
         halt: f.optional("halt", halt)?,
         dropped: f.optional("dropped", Fields::u64)?,
@@ -858,6 +885,7 @@ mod tests {
             rejected: Some(0),
             bump_s: Some(1.25),
             heading_reference: Some(Vector2::new(0.5, -1.25)),
+            heading_lineage: Some(Lineage::fresh(0xdead_beef)),
             extent: Some(Extent([
                 Extreme {
                     ahead_m: 0.5,
@@ -881,6 +909,7 @@ mod tests {
                 },
             ])),
             formation_reference_m: Some(Vector2::new(-3.5, 12.0)),
+            formation_lineage: Some(Lineage(42)),
             session: Some(1_765_000_000_123_456),
             halt: Some(Halt {
                 epoch: 42,
@@ -978,6 +1007,18 @@ mod tests {
         assert_eq!(href(1.5).unwrap().heading_reference, Some(Vector2::new(1.5, 0.0)));
         assert_eq!(href(2.5).unwrap_err().reason, RejectReason::OutOfRange);
         assert_eq!(href(f64::INFINITY).unwrap_err().reason, RejectReason::NonFinite);
+        assert_eq!((plain.heading_lineage, plain.formation_lineage), (None, None));
+        for name in ["hlin", "flin"] {
+            let lin = |v: Value| decode_state(&state_value("", Some((name, v))), "r3");
+            let l = lin(Value::Integer((1 << 32) | 5)).unwrap();
+            assert_eq!(l.heading_lineage.or(l.formation_lineage), Some(Lineage::fresh(5)));
+            assert_eq!(
+                lin(Value::Integer(1 << 33)).unwrap_err().reason,
+                RejectReason::OutOfRange
+            );
+            assert_eq!(lin(Value::Integer(-1)).unwrap_err().reason, RejectReason::WrongType);
+            assert_eq!(lin(Value::Float(1.0)).unwrap_err().reason, RejectReason::WrongType);
+        }
         let triple = |a: Value, h: i128| Value::Array(vec![a, Value::Integer(h), Value::Integer(7)]);
         let ext = |first: Value| {
             let mut items = vec![first];

@@ -3,6 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // test code: a failed unwrap is a failed test
 
 use mesh_node::control::avoidance::AvoidanceState;
+use mesh_node::control::lineage::Lineage;
 use mesh_node::control::{
     Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
     wheels::WheelSpeeds,
@@ -33,8 +34,10 @@ fn neighbour() -> impl Strategy<Value = Neighbour> {
                 bump_started_s,
                 tag,
                 heading_reference: Vector2::new(zx, zy),
+                heading_lineage: Some(Lineage::fresh(tag)),
                 extent: Some(Extent::alone(tag)),
                 formation_reference_m: Some(Vector2::new(zy, zx)),
+                formation_lineage: None,
                 age_s: 0.1,
             },
         )

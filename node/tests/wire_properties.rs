@@ -11,6 +11,7 @@ use cbor4ii::core::Value;
 use cbor4ii::core::enc::Encode;
 use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
+use mesh_node::control::lineage::Lineage;
 use mesh_node::control::spread::{Extent, Extreme};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
@@ -287,8 +288,10 @@ proptest! {
                 rejected: Some(1),
                 bump_s: Some(0.5),
                 heading_reference: Some(nalgebra::Vector2::new(0.6, -0.8)),
+                heading_lineage: Some(Lineage::fresh(9)),
                 extent: Some(Extent::alone(7)),
                 formation_reference_m: Some(nalgebra::Vector2::new(1.0, -2.0)),
+                formation_lineage: Some(Lineage(9)),
                 session: Some(77),
                 halt: Some(Halt { epoch: 5, stopped: true }),
                 dropped: Some(2),
@@ -348,8 +351,10 @@ proptest! {
             rejected: None,
             bump_s: Some(2.0),
             heading_reference: Some(nalgebra::Vector2::new(1.0, 0.5)),
+            heading_lineage: None,
             extent: Some(Extent::alone(3)),
             formation_reference_m: None,
+            formation_lineage: None,
             session: Some(seq / 2),
             halt: None,
             dropped: None,
@@ -380,11 +385,14 @@ proptest! {
         bump_s in proptest::option::of(0.0..1e9f64),
         href in proptest::option::of((-1.4..1.4f64, -1.4..1.4f64)),
         ext in proptest::option::of(prop::array::uniform4((0.0..1e6f64, any::<u32>(), any::<u32>()))),
+        lin in proptest::option::of(0..(1u64 << 33)),
     ) {
         let heading_reference = href.map(|(x, y)| nalgebra::Vector2::new(x, y));
         let extent = ext.map(|e| Extent(e.map(|(ahead_m, hops, origin)| Extreme { ahead_m, hops, origin })));
         let formation_reference_m = heading_reference.map(|z| z * 1000.0);
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, heading_reference, extent, formation_reference_m, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
+        let heading_lineage = lin.map(Lineage);
+        let formation_lineage = lin.map(|l| Lineage(l ^ 1));
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

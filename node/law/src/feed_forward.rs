@@ -9,7 +9,7 @@
 //! and a line of 30 robots came to rest 0.12 m from formed.)
 //!
 //! - Not settled: `v_d = k_0 e^{−τ}` (the bump's peak), so the group drives forward
-//!   while it forms.
+//!   while it forms; while the fleet is spread out, slower ([`drift_mps`], below).
 //! - Settled from `t_0` on: `v_d = k_0 σ(t)`, `σ(t) = exp(−τ / (1 − ((t − t_0)/n)²))`
 //!   for `t_0 ≤ t < t_0 + n`, else 0: `v_d` falls smoothly from the peak to 0 in `n`
 //!   seconds.
@@ -58,6 +58,23 @@
 //! and fig12 in lockstep come to rest 10, 11 and 5 s after they converge, and fig12 on
 //! zenoh 6 to 9 s after.
 
+//!
+//! **Decision (a spread-out fleet drifts slowly; beyond the paper):** at the peak the
+//! fleet drives at 0.37 m/s with the default gains, and a robot whose slot is ahead of
+//! it along the heading catches up at what its wheels have left, 0.13 m/s of a
+//! Create's 0.5: 100 robots starting on a circle 40 m across were still 4 m from formed
+//! on average after 280 s, most of them chasing their slots in avoidance. The drift
+//! exists to let a unicycle close its cross-track error near its slot, and a robot
+//! metres away drives straight at its slot anyway (the `k_x ε_x` term). So while the
+//! fleet's spread ([`super::spread`]) is above [`Gains::full_drift_spread_m`] (3 m)
+//! the drift falls as `full_drift_spread_m / spread`, to no less than
+//! [`Gains::min_drift_fraction`] (0.2) of the peak; the robots' spreads are estimates
+//! of one figure, so they drift at nearly one speed. Against the fixed peak, on the
+//! sweep of 210 scenarios: 75.2 % → 81.0 % formed; a lower peak instead (`k_0` 0.7)
+//! also formed more of the sweep, but paper-fig7 no longer formed its pentagon before
+//! the formation changed, since the last centimetres of cross-track error close at the
+//! drift's pace.
+
 use super::gains::Gains;
 
 /// The bump timer: when the robot's bump starts or started.
@@ -74,6 +91,19 @@ pub fn bump(s: f64, gains: &Gains) -> f64 {
     }
     let u = s / n;
     (-gains.tau / (1.0 - u * u)).exp()
+}
+
+/// The speed the fleet drives at while it forms, for a fleet spread over `spread_m`:
+/// the peak `k_0 e^{−τ}` within [`Gains::full_drift_spread_m`], falling as
+/// `full_drift_spread_m / spread_m` beyond, to no less than
+/// [`Gains::min_drift_fraction`] of the peak.
+pub fn drift_mps(spread_m: f64, gains: &Gains) -> f64 {
+    let fraction = if spread_m > gains.full_drift_spread_m {
+        (gains.full_drift_spread_m / spread_m).max(gains.min_drift_fraction)
+    } else {
+        1.0
+    };
+    gains.peak_feed_forward_mps() * fraction
 }
 
 /// How far the robot is from formed on one tick, against its neighbours.
@@ -112,7 +142,7 @@ impl FeedForward {
         }
         match self.bump_started_s {
             Some(t0) if t_s >= t0 => gains.k_0_mps * bump(t_s - t0, gains),
-            _ => gains.peak_feed_forward_mps(),
+            _ => progress.map_or(gains.peak_feed_forward_mps(), |p| drift_mps(p.spread_m, gains)),
         }
     }
 
@@ -156,6 +186,18 @@ mod tests {
             latest_neighbour_start_s: Some(start_s),
             ..p
         })
+    }
+
+    #[test]
+    fn a_spread_out_fleet_drifts_slower_down_to_its_floor() {
+        let g = Gains::default();
+        let peak = g.peak_feed_forward_mps();
+        assert_eq!(drift_mps(g.full_drift_spread_m, &g), peak);
+        assert!((drift_mps(2.0 * g.full_drift_spread_m, &g) - peak / 2.0).abs() < 1e-15);
+        assert_eq!(drift_mps(1e6, &g), peak * g.min_drift_fraction);
+        let mut ff = FeedForward::default();
+        assert!((ff.speed_mps(progress(6.0, false), 0.0, &g) - peak / 2.0).abs() < 1e-15);
+        assert_eq!(ff.speed_mps(None, 0.1, &g), peak, "no neighbours: no spread to go by");
     }
 
     #[test]

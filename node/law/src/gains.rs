@@ -19,6 +19,13 @@ pub struct Gains {
     /// not give it; default 1, a peak of 0.37 m/s, inside a Create's 0.5 m/s. Keep the
     /// peak below the drive's wheel limit: a fleet that saturates cannot catch up.
     pub k_0_mps: f64,
+    /// The fleet's spread within which it drifts at the full feed-forward peak while it
+    /// forms, m ([`super::feed_forward::drift_mps`]); beyond it the drift falls as this
+    /// over the spread. Default 3 m.
+    pub full_drift_spread_m: f64,
+    /// The least fraction of the peak a spread-out fleet drifts at, in (0, 1]: the
+    /// cross-track error of a robot far from its slot still closes. Default 0.2.
+    pub min_drift_fraction: f64,
     /// `τ` of (31)-(32), the bump's shape, dimensionless. Default 1.
     pub tau: f64,
     /// `κ` of (31), m/s: neighbours' commanded speeds closer than this count as agreeing.
@@ -55,6 +62,11 @@ pub struct Gains {
     /// each tick ([`super::heading_reference`], [`super::formation_reference`]), in
     /// (0, 1). Default 0.5.
     pub reference_mix: f64,
+    /// How long a robot holds a lineage of its own with neighbours before it settles,
+    /// s ([`super::lineage`]): a newcomer's unsettled lineage gives way to the fleet's
+    /// whatever its tag. It must exceed the time a newcomer takes to hear its first
+    /// neighbour. Default 2 s.
+    pub reference_settle_s: f64,
     /// How long a robot that has lost its last neighbour drives on with the fleet's
     /// feed-forward speed and heading reference (the consensus with no neighbour term,
     /// as on a switching graph) before it holds still, s. Default 3 s.
@@ -88,6 +100,8 @@ impl Default for Gains {
             k_y: 1.5,
             k_theta: 1.0,
             k_0_mps: 1.0,
+            full_drift_spread_m: 3.0,
+            min_drift_fraction: 0.2,
             tau: 1.0,
             kappa_mps: 0.05,
             bump_duration_s: 4.0,
@@ -97,6 +111,7 @@ impl Default for Gains {
             bump_delay_s: 3.0,
             formed_window_hops: 40,
             reference_mix: 0.5,
+            reference_settle_s: 2.0,
             alone_drift_s: 3.0,
             sensing_radius_m: 2.0,
             avoidance_horizon_s: 2.0,
@@ -148,6 +163,14 @@ impl Gains {
         positive("k_y", self.k_y)?;
         positive("k_theta", self.k_theta)?;
         non_negative("k_0_mps", self.k_0_mps)?;
+        positive("full_drift_spread_m", self.full_drift_spread_m)?;
+        positive("min_drift_fraction", self.min_drift_fraction)?;
+        if self.min_drift_fraction > 1.0 {
+            return Err(GainsError {
+                field: "min_drift_fraction",
+                reason: format!("must not exceed 1, got {}", self.min_drift_fraction),
+            });
+        }
         positive("tau", self.tau)?;
         positive("kappa_mps", self.kappa_mps)?;
         positive("bump_duration_s", self.bump_duration_s)?;
@@ -162,6 +185,7 @@ impl Gains {
             });
         }
         positive("reference_mix", self.reference_mix)?;
+        non_negative("reference_settle_s", self.reference_settle_s)?;
         non_negative("alone_drift_s", self.alone_drift_s)?;
         if self.reference_mix >= 1.0 {
             // At 1 a robot keeps nothing of its own reference, and on a graph with two

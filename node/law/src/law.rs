@@ -9,6 +9,7 @@ use super::feed_forward::Progress;
 use super::formation_reference;
 use super::gains::Gains;
 use super::heading_reference;
+use super::lineage::{Claim, Source};
 use super::regulation::{pose_error, regulate};
 use super::safety::limit_speed;
 use super::spread;
@@ -64,15 +65,28 @@ pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Com
     if !(me.is_finite() && offset_finite && input.t_s.is_finite() && period_ok) {
         return Command::still(Mode::Hold);
     }
-    let own_reference = state
-        .heading_reference
-        .unwrap_or_else(|| heading_reference::initial(me.heading_rad, heading_reference::tie_break_weight(input.tag)));
+    let mut claim = state.heading_claim.unwrap_or_else(|| Claim::fresh(input.tag));
+    let own_reference = match claim.step(
+        input.neighbours.iter().map(|n| n.heading_lineage),
+        input.period_s,
+        gains.reference_settle_s,
+    ) {
+        Source::Neighbour(k) => input.neighbours[k].heading_reference,
+        Source::Own => state.heading_reference.unwrap_or_else(|| {
+            heading_reference::initial(me.heading_rad, heading_reference::tie_break_weight(input.tag))
+        }),
+    };
     let reference = heading_reference::update(
         own_reference,
-        input.neighbours.iter().map(|n| n.heading_reference),
+        input
+            .neighbours
+            .iter()
+            .filter(|n| claim.mixes_with(n.heading_lineage))
+            .map(|n| n.heading_reference),
         gains.reference_mix,
     );
     state.heading_reference = Some(reference);
+    state.heading_claim = Some(claim);
     let heading_rad = heading_reference::heading_rad(reference, me.heading_rad);
     match input.objective {
         Objective::Heading => {
@@ -156,20 +170,41 @@ fn formation(
         None
     } else {
         let drift_mps = heading_unit * v_d;
-        let r = formation_reference::update(
-            state.formation_reference,
-            virtual_me.position_m,
-            input.neighbours.iter().map(|n| {
-                n.formation_reference_m
-                    .map_or(virtual_position(n.pose.position_m, n.offset_m), |c| {
-                        c + drift_mps * n.age_s
-                    })
+        // A neighbour's reference carried over its state's age at this robot's drift;
+        // one without a reference counts with its virtual position.
+        let carried = |n: &Neighbour| {
+            n.formation_reference_m
+                .map_or(virtual_position(n.pose.position_m, n.offset_m), |c| {
+                    c + drift_mps * n.age_s
+                })
+        };
+        let mut claim = state.formation_claim.unwrap_or_else(|| Claim::fresh(input.tag));
+        let own = match claim.step(
+            input.neighbours.iter().map(|n| n.formation_lineage),
+            input.period_s,
+            gains.reference_settle_s,
+        ) {
+            Source::Neighbour(k) => Some(formation_reference::FormationReference {
+                point_m: carried(&input.neighbours[k]),
+                t_s: input.t_s,
+                drift_mps,
             }),
+            Source::Own => state.formation_reference,
+        };
+        let r = formation_reference::update(
+            own,
+            virtual_me.position_m,
+            input
+                .neighbours
+                .iter()
+                .filter(|n| claim.mixes_with(n.formation_lineage))
+                .map(carried),
             gains.reference_mix,
             input.t_s,
             drift_mps,
         );
         state.formation_reference = Some(r);
+        state.formation_claim = Some(claim);
         Some(r.point_m)
     };
     let attractive_m = target.map_or(Vector2::zeros(), |p| p - virtual_me.position_m);

@@ -12,6 +12,8 @@
 //!   reference vector, not by averaging headings on the circle (which can twist).
 //! - [`formation_reference`]: robots regulate to their slots around a shared reference
 //!   point the fleet runs consensus on, not to the neighbour mean of (18).
+//! - [`lineage`]: the lowest lineage's references flood the fleet one hop a tick, so
+//!   the fleet agrees in as many ticks as its diameter.
 //! - [`feed_forward`]: the feed-forward speed keeps its peak until the whole fleet is
 //!   formed ([`spread`]), and the fleet agrees on one start for its bump.
 //! - [`avoidance`]: reciprocal velocity obstacles ([`orca`]) in place of (41)-(50).
@@ -29,6 +31,7 @@ pub mod formation_reference;
 pub mod gains;
 pub mod heading_reference;
 pub mod law;
+pub mod lineage;
 pub mod orca;
 pub mod regulation;
 pub mod safety;

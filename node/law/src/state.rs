@@ -3,6 +3,7 @@
 use super::avoidance::AvoidanceState;
 use super::feed_forward::FeedForward;
 use super::formation_reference::FormationReference;
+use super::lineage::Claim;
 use super::spread::Extent;
 use nalgebra::Vector2;
 
@@ -16,6 +17,9 @@ pub struct LawState {
     /// The heading reference `z_i` ([`super::heading_reference`]); `None` until the
     /// first tick, which starts it from the robot's heading.
     pub heading_reference: Option<Vector2<f64>>,
+    /// The lineage of the heading reference ([`super::lineage`]); `None` until the
+    /// first tick.
+    pub heading_claim: Option<Claim>,
     /// The fleet's extent as of the last tick under the formation objective
     /// ([`super::spread`]), for the robot's state.
     pub extent: Option<Extent>,
@@ -23,16 +27,26 @@ pub struct LawState {
     pub last_neighbour_s: Option<f64>,
     /// The formation reference ([`super::formation_reference`]), if one has started.
     pub formation_reference: Option<FormationReference>,
+    /// The lineage of the formation reference ([`super::lineage`]), if one has started.
+    pub formation_claim: Option<Claim>,
 }
 
 impl LawState {
     /// The state a new formation (or a stop) starts from: the bump timer, the avoidance
-    /// latch, the extent, the formation reference and the time alone start again; the
-    /// heading reference is kept, since the agreement on a heading does not depend on
-    /// the formation.
+    /// latch, the extent and the time alone start again. The heading and formation
+    /// references and their lineages are kept: the fleet already agrees on them, and
+    /// the new formation forms around the point the old one did, with nothing to agree
+    /// on again. The formation reference stops drifting where the last tick left it,
+    /// for as long as the robot holds: the drift was the old command's.
     pub fn restart(&mut self) {
         *self = Self {
             heading_reference: self.heading_reference,
+            heading_claim: self.heading_claim,
+            formation_reference: self.formation_reference.map(|r| FormationReference {
+                drift_mps: Vector2::zeros(),
+                ..r
+            }),
+            formation_claim: self.formation_claim,
             ..Self::default()
         };
     }

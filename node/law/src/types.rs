@@ -1,5 +1,6 @@
 //! The plain values the law works on.
 
+use super::lineage::Lineage;
 use super::spread::Extent;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
@@ -143,18 +144,23 @@ pub struct Neighbour {
     /// The neighbour's heading reference ([`super::heading_reference`]): what its state
     /// said, or its unit heading when it did not say.
     pub heading_reference: Vector2<f64>,
+    /// The lineage of its heading reference ([`super::lineage`]), if it said.
+    pub heading_lineage: Option<Lineage>,
     /// The fleet's extent as the neighbour saw it ([`super::spread`]), if it said.
     pub extent: Option<Extent>,
     /// The neighbour's formation reference ([`super::formation_reference`]) when its
     /// state was sent, if it said.
     pub formation_reference_m: Option<Vector2<f64>>,
+    /// The lineage of its formation reference ([`super::lineage`]), if it said.
+    pub formation_lineage: Option<Lineage>,
     /// How old the neighbour's state is, s (its pose is already carried forward to now).
     pub age_s: f64,
 }
 
 impl Neighbour {
     /// A neighbour at `pose` with offset `offset_m` that said nothing more: standing
-    /// still, no bump, tag 0, its unit heading as its heading reference, heard now.
+    /// still, no bump, tag 0, its unit heading as its heading reference, no lineages,
+    /// heard now.
     pub fn new(pose: Pose, offset_m: Vector2<f64>) -> Self {
         Self {
             pose,
@@ -164,8 +170,10 @@ impl Neighbour {
             bump_started_s: None,
             tag: 0,
             heading_reference: pose.heading_unit(),
+            heading_lineage: None,
             extent: None,
             formation_reference_m: None,
+            formation_lineage: None,
             age_s: 0.0,
         }
     }

@@ -104,6 +104,7 @@ fn state(mode: Mode) -> StateMsg {
         neighbours: Some(3),
         rejected: Some(0),
         bump_s: Some(1.5),
+        bump_origin: Some(31337),
         heading_reference: Some(Vector2::new(0.6, -0.8)),
         extent: Some(Extent([0.4, 0.0, 1.1, 0.2].map(|ahead_m| Extreme {
             ahead_m,
@@ -238,6 +239,7 @@ fn wire_seeds() -> Seeds {
         neighbours: None,
         rejected: None,
         bump_s: None,
+        bump_origin: None,
         heading_reference: None,
         extent: None,
         formation_reference_m: None,
@@ -261,6 +263,7 @@ fn wire_seeds() -> Seeds {
         neighbours: Some(u32::MAX),
         rejected: Some(u64::MAX),
         bump_s: Some(f64::MAX),
+        bump_origin: Some(u32::MAX),
         heading_reference: Some(Vector2::new(0.0, wire::MAX_HEADING_REFERENCE)),
         extent: Some(Extent([0.0, 2.0 * wire::MAX_COORDINATE_M, 1.0, 0.5].map(|ahead_m| {
             Extreme {

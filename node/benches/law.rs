@@ -21,6 +21,7 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
                 commanded_speed_mps: 0.2,
                 own_speed_when_heard_mps: 0.2,
                 bump_started_s: Some(1.0),
+                bump_origin: k as u32,
                 tag: k as u32,
                 heading_reference: Vector2::new(a.cos(), a.sin()),
                 heading_lineage: Some(Lineage::fresh(7)),

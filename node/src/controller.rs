@@ -241,6 +241,12 @@ impl Controller {
             .then(|| self.law_state.feed_forward.bump_s(now_s, &self.config.gains))
     }
 
+    /// The tag of the robot that set this robot's bump start, for its state's `bori`
+    /// field: sent with `bump`.
+    pub fn bump_origin(&self) -> Option<u32> {
+        matches!(self.last.mode, Mode::Formation | Mode::Avoid).then(|| self.law_state.feed_forward.origin(self.tag))
+    }
+
     /// This robot's heading reference, for its state's `href` field (`None` before its
     /// first tick).
     pub fn heading_reference(&self) -> Option<Vector2<f64>> {
@@ -305,6 +311,7 @@ impl Controller {
                 Objective::Formation => self.formation.offset_m(&id),
             };
             if let Some(offset_m) = offset_m {
+                let tag = heading_reference::tag_of(id.as_str().as_bytes());
                 // Carried forward to now at the speeds it commanded (see `step`).
                 let mut pose_now = s.pose;
                 integrate_unicycle(
@@ -319,7 +326,8 @@ impl Controller {
                     commanded_speed_mps: s.commanded_speed_mps,
                     own_speed_when_heard_mps: self.own_speeds.at(heard_at_s).unwrap_or(self.last.v_mps),
                     bump_started_s: s.bump_s.map(|b| heard_at_s - b),
-                    tag: heading_reference::tag_of(id.as_str().as_bytes()),
+                    bump_origin: s.bump_origin.unwrap_or(tag),
+                    tag,
                     heading_reference: s.heading_reference.unwrap_or_else(|| s.pose.heading_unit()),
                     heading_lineage: s.heading_lineage,
                     extent: s.extent,
@@ -464,6 +472,7 @@ mod tests {
             mode: Mode::Formation,
             formation_rev: 1,
             bump_s: None,
+            bump_origin: None,
             heading_reference: None,
             heading_lineage: None,
             extent: None,
@@ -513,6 +522,7 @@ mod tests {
             mode: Mode::Formation,
             formation_rev: 1,
             bump_s,
+            bump_origin: None,
             heading_reference: None,
             heading_lineage: None,
             extent: None,

@@ -27,6 +27,8 @@ pub struct PeerState {
     pub formation_rev: u64,
     /// How far into its feed-forward bump it was, s (0: at the peak), if it said.
     pub bump_s: Option<f64>,
+    /// The tag of the robot that set its bump start, if it said.
+    pub bump_origin: Option<u32>,
     /// Its heading reference (`mesh_node::control::heading_reference`), if it said.
     pub heading_reference: Option<Vector2<f64>>,
     /// The lineage of its heading reference (`mesh_node::control::lineage`), if it said.
@@ -238,6 +240,7 @@ mod tests {
             mode: Mode::Formation,
             formation_rev: 1,
             bump_s: None,
+            bump_origin: None,
             heading_reference: None,
             heading_lineage: None,
             extent: None,

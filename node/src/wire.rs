@@ -140,6 +140,9 @@ pub struct StateMsg {
     /// would wait; optional on the wire; sent while the robot regulates to the
     /// formation).
     pub bump_s: Option<f64>,
+    /// The tag of the robot that set that bump start (optional on the wire; sent with
+    /// `bump`).
+    pub bump_origin: Option<u32>,
     /// The robot's heading reference, the vector its heading consensus runs on
     /// (optional on the wire; `mesh_node::control::heading_reference`).
     pub heading_reference: Option<Vector2<f64>>,
@@ -182,6 +185,7 @@ impl StateMsg {
             neighbours: None,
             rejected: None,
             bump_s: None,
+            bump_origin: None,
             heading_reference: None,
             heading_lineage: None,
             extent: None,
@@ -281,6 +285,8 @@ struct StateWire<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     bump: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    bori: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     href: Option<[f64; 2]>,
     #[serde(skip_serializing_if = "Option::is_none")]
     hlin: Option<u64>,
@@ -352,6 +358,7 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         neighbours: m.neighbours,
         rejected: m.rejected,
         bump: m.bump_s,
+        bori: m.bump_origin,
         href: m.heading_reference.map(|z| [z.x, z.y]),
         hlin: m.heading_lineage.map(|l| l.0),
         ext: m.extent.map(|e| e.0.map(|x| (x.ahead_m, x.hops, x.origin))),
@@ -689,6 +696,7 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
             .map(|n| n.min(u64::from(u32::MAX)) as u32),
         rejected: f.optional("rejected", Fields::u64)?,
         bump_s: f.optional("bump", Fields::number)?,
+        bump_origin: f.optional("bori", |f, name| small_integer(f.get(name)?, name))?,
         heading_reference: f.optional("href", heading_reference)?,
         heading_lineage: f.optional("hlin", lineage)?,
         extent: f.optional("ext", extent)?,
@@ -884,6 +892,7 @@ mod tests {
             neighbours: Some(3),
             rejected: Some(0),
             bump_s: Some(1.25),
+            bump_origin: Some(31337),
             heading_reference: Some(Vector2::new(0.5, -1.25)),
             heading_lineage: Some(Lineage::fresh(0xdead_beef)),
             extent: Some(Extent([
@@ -1008,6 +1017,13 @@ mod tests {
         assert_eq!(href(2.5).unwrap_err().reason, RejectReason::OutOfRange);
         assert_eq!(href(f64::INFINITY).unwrap_err().reason, RejectReason::NonFinite);
         assert_eq!((plain.heading_lineage, plain.formation_lineage), (None, None));
+        assert_eq!(plain.bump_origin, None);
+        let bori = |v: Value| decode_state(&state_value("", Some(("bori", v))), "r3");
+        assert_eq!(bori(Value::Integer(7)).unwrap().bump_origin, Some(7));
+        assert_eq!(
+            bori(Value::Integer(1 << 32)).unwrap_err().reason,
+            RejectReason::WrongType
+        );
         for name in ["hlin", "flin"] {
             let lin = |v: Value| decode_state(&state_value("", Some((name, v))), "r3");
             let l = lin(Value::Integer((1 << 32) | 5)).unwrap();

@@ -32,6 +32,7 @@ fn neighbour() -> impl Strategy<Value = Neighbour> {
                 commanded_speed_mps: v,
                 own_speed_when_heard_mps: own,
                 bump_started_s,
+                bump_origin: tag ^ 1,
                 tag,
                 heading_reference: Vector2::new(zx, zy),
                 heading_lineage: Some(Lineage::fresh(tag)),

@@ -287,6 +287,7 @@ proptest! {
                 neighbours: Some(4),
                 rejected: Some(1),
                 bump_s: Some(0.5),
+                bump_origin: Some(12),
                 heading_reference: Some(nalgebra::Vector2::new(0.6, -0.8)),
                 heading_lineage: Some(Lineage::fresh(9)),
                 extent: Some(Extent::alone(7)),
@@ -350,6 +351,7 @@ proptest! {
             neighbours: None,
             rejected: None,
             bump_s: Some(2.0),
+            bump_origin: None,
             heading_reference: Some(nalgebra::Vector2::new(1.0, 0.5)),
             heading_lineage: None,
             extent: Some(Extent::alone(3)),
@@ -392,7 +394,7 @@ proptest! {
         let formation_reference_m = heading_reference.map(|z| z * 1000.0);
         let heading_lineage = lin.map(Lineage);
         let formation_lineage = lin.map(|l| Lineage(l ^ 1));
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, bump_origin: bump_s.map(|_| seq as u32), heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

@@ -155,25 +155,32 @@ impl TickObserver for RestWatch {
 }
 
 /// Errors below the tolerance at each robot add up along a line; the fleet must not
-/// stop before the whole line is formed. (A line abreast: a file along the heading of
-/// this length does not come to rest within the run, docs/control-law.md, known
-/// limits.)
+/// stop before the whole line is formed. Both a rank abreast and a file along the
+/// heading (where bumps that fall apart are formation error) must come to rest formed.
 #[test]
 fn a_long_line_does_not_stop_before_it_is_formed() {
     let n = 16;
-    let starts = (0..n).map(|i| (((i * 7) % 5) as f64 * 0.3, i as f64 * 0.8, 0.0));
-    let slots = (0..n).map(|i| (0.0, i as f64 * 0.9));
-    let text = format!(
-        "duration_s = 300.0\n[graph]\nkind = \"fixed\"\nedges = {}\n{}\n[[formations]]\nat_s = 0.0\noffsets_m = {}\n",
-        path_edges(n),
-        robots(starts),
-        offsets(slots)
-    );
-    let mut watch = RestWatch::default();
-    let r = run(&Scenario::parse(&text, "long-line").unwrap(), &mut watch).unwrap();
-    let at_rest = watch.error_at_rest_m.expect("the line never came to rest");
-    assert!(
-        at_rest < CONVERGED_FORMATION_ERROR_M,
-        "came to rest {at_rest} m from formed:\n{r}"
-    );
+    for (name, along) in [("rank", false), ("file", true)] {
+        let place = |lateral: f64, ahead: f64| if along { (ahead, lateral) } else { (lateral, ahead) };
+        let starts = (0..n).map(|i| {
+            let (x, y) = place(((i * 7) % 5) as f64 * 0.3, i as f64 * 0.8);
+            (x, y, 0.0)
+        });
+        let slots = (0..n).map(|i| place(0.0, i as f64 * 0.9));
+        let text = format!(
+            "duration_s = 300.0\n[graph]\nkind = \"fixed\"\nedges = {}\n{}\n[[formations]]\nat_s = 0.0\noffsets_m = {}\n",
+            path_edges(n),
+            robots(starts),
+            offsets(slots)
+        );
+        let mut watch = RestWatch::default();
+        let r = run(&Scenario::parse(&text, name).unwrap(), &mut watch).unwrap();
+        let at_rest = watch
+            .error_at_rest_m
+            .unwrap_or_else(|| panic!("the {name} never came to rest"));
+        assert!(
+            at_rest < CONVERGED_FORMATION_ERROR_M,
+            "the {name} came to rest {at_rest} m from formed:\n{r}"
+        );
+    }
 }

@@ -130,11 +130,13 @@ fn headings_straddling_pi_meet_near_pi_the_short_way() {
     };
     let r = run(&sc, &mut watch).unwrap();
     assert!(r.converged_at_s.is_some(), "{r}");
+    // The fleet agrees on one of its references (the lowest lineage's), so it ends on a
+    // heading inside the arc it started in: from 170 deg through 180 to -165 deg.
     for p in &r.final_poses {
         let off_pi = std::f64::consts::PI - p.theta_rad.abs();
         assert!(
-            off_pi < 10f64.to_radians(),
-            "{} ends at {} deg, not near 180",
+            off_pi < 15.5f64.to_radians(),
+            "{} ends at {} deg, outside the arc the headings started in",
             p.id,
             p.theta_rad.to_degrees()
         );

@@ -57,6 +57,18 @@
 //! contract without the field) does not hold this robot's bump. With this, fig4, fig7
 //! and fig12 in lockstep come to rest 10, 11 and 5 s after they converge, and fig12 on
 //! zenoh 6 to 9 s after.
+//!
+//! **Decision (one start, not a staircase of them):** left alone within the
+//! tolerance, starts along a path could differ by up to `bump_sync_s` a hop, and
+//! robots whose bumps fall apart come apart: once the fleet's references agreed
+//! exactly (`super::lineage`), the robots of a line of 16 abreast found it formed within
+//! a tick or two of each other, set starts a fraction of the tolerance apart, and the
+//! line formed, fell apart by `ε_reform` and went back to the peak every 18 s for the
+//! whole run. So each start carries the tag of the robot that set it (its origin, the
+//! state's `bori` field), and within the tolerance a robot takes a neighbour's start of
+//! a lower origin; copies of one origin's start, later by their delay on the way, are
+//! still left alone. The fleet ends on one origin's start; that line now converges at
+//! 12.9 s and rests at 28.4 s.
 
 //!
 //! **Decision (a spread-out fleet drifts slowly; beyond the paper):** at the peak the
@@ -81,6 +93,18 @@ use super::gains::Gains;
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FeedForward {
     bump_started_s: Option<f64>,
+    /// The tag of the robot that set the start held (meaningful with a start).
+    origin: u32,
+}
+
+/// A neighbour's bump start as this robot reads it, and the tag of the robot that set
+/// it (its origin).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BumpStart {
+    /// When the bump starts or started, s on this robot's law clock.
+    pub start_s: f64,
+    /// The tag of the robot that set it.
+    pub origin: u32,
 }
 
 /// The bump `σ` of (32) at `s = t − t_0` seconds after it started, for `k_0 = 1`.
@@ -115,10 +139,14 @@ pub struct Progress {
     /// The largest difference between a neighbour's last commanded linear speed and
     /// the robot's own when that state was heard, m/s.
     pub speed_gap_mps: f64,
-    /// The latest bump start among the neighbours that say where their bump is, s on
+    /// The latest bump start among the neighbours that say where their bump is, on
     /// the law's clock (a neighbour at the peak: `bump_delay_s` after its state was
-    /// heard).
-    pub latest_neighbour_start_s: Option<f64>,
+    /// heard, set by itself).
+    pub latest_neighbour_start: Option<BumpStart>,
+    /// The neighbours' bump start of the lowest origin.
+    pub lowest_origin_start: Option<BumpStart>,
+    /// This robot's tag: the origin of a start it sets.
+    pub tag: u32,
 }
 
 impl FeedForward {
@@ -129,14 +157,21 @@ impl FeedForward {
         match (progress, self.bump_started_s) {
             (Some(p), Some(_)) if p.spread_m >= gains.reform_tolerance_m => self.bump_started_s = None,
             (Some(p), Some(t0)) => {
-                if let Some(latest) = p.latest_neighbour_start_s.filter(|s| s.is_finite())
-                    && latest > t0 + gains.bump_sync_s
-                {
-                    self.bump_started_s = Some(latest.min(latest_start_s));
+                let finite = |b: &BumpStart| b.start_s.is_finite();
+                let later = p
+                    .latest_neighbour_start
+                    .filter(|b| finite(b) && b.start_s > t0 + gains.bump_sync_s);
+                let lower = p
+                    .lowest_origin_start
+                    .filter(|b| finite(b) && b.origin < self.origin && (b.start_s - t0).abs() <= gains.bump_sync_s);
+                if let Some(b) = later.or(lower) {
+                    self.bump_started_s = Some(b.start_s.min(latest_start_s));
+                    self.origin = b.origin;
                 }
             }
             (Some(p), None) if p.speed_gap_mps < gains.kappa_mps && p.spread_m < gains.formed_tolerance_m => {
-                self.bump_started_s = Some(latest_start_s)
+                self.bump_started_s = Some(latest_start_s);
+                self.origin = p.tag;
             }
             _ => {}
         }
@@ -150,6 +185,16 @@ impl FeedForward {
     /// run out.
     pub fn bump_started_s(&self) -> Option<f64> {
         self.bump_started_s
+    }
+
+    /// The tag of the robot that set the start held, for the state's `bori` field;
+    /// `tag` (this robot's own) at the peak with no start set.
+    pub fn origin(&self, tag: u32) -> u32 {
+        if self.bump_started_s.is_some() {
+            self.origin
+        } else {
+            tag
+        }
     }
 
     /// How far into its bump the robot is at `t_s`, s (what the state's `bump` field
@@ -176,16 +221,58 @@ mod tests {
         Some(Progress {
             spread_m,
             speed_gap_mps: if speeds_agree { 0.0 } else { 1.0 },
-            latest_neighbour_start_s: None,
+            latest_neighbour_start: None,
+            lowest_origin_start: None,
+            tag: 5,
         })
     }
 
-    /// Formed, with speeds apart, and the latest neighbour bump started at `start_s`.
+    /// Formed, with speeds apart, and the latest neighbour bump started at `start_s`
+    /// by a robot of a higher tag than this one's.
     fn neighbour_started(start_s: f64) -> Option<Progress> {
+        started_by(start_s, 9)
+    }
+
+    fn started_by(start_s: f64, origin: u32) -> Option<Progress> {
+        let b = Some(BumpStart { start_s, origin });
         progress(0.0, false).map(|p| Progress {
-            latest_neighbour_start_s: Some(start_s),
+            latest_neighbour_start: b,
+            lowest_origin_start: b,
             ..p
         })
+    }
+
+    #[test]
+    fn a_start_within_the_tolerance_follows_the_lowest_origin() {
+        let g = immediate();
+        let mut ff = FeedForward::default();
+        ff.speed_mps(progress(0.0, true), 1.0, &g);
+        assert_eq!((ff.bump_started_s(), ff.origin(0)), (Some(1.0), 5), "its own start");
+        let close = 1.0 + 0.5 * g.bump_sync_s;
+        ff.speed_mps(started_by(close, 9), 1.1, &g);
+        assert_eq!(
+            ff.bump_started_s(),
+            Some(1.0),
+            "a higher origin within the tolerance changes nothing"
+        );
+        ff.speed_mps(started_by(close, 3), 1.2, &g);
+        assert_eq!(
+            (ff.bump_started_s(), ff.origin(0)),
+            (Some(close), 3),
+            "a lower one is taken"
+        );
+        ff.speed_mps(started_by(close + 0.5 * g.bump_sync_s, 3), 1.3, &g);
+        assert_eq!(
+            ff.bump_started_s(),
+            Some(close),
+            "nor copies of it that came later on the way"
+        );
+        ff.speed_mps(started_by(close - 2.0 * g.bump_sync_s, 1), 1.4, &g);
+        assert_eq!(
+            ff.bump_started_s(),
+            Some(close),
+            "nor a lower origin outside the tolerance"
+        );
     }
 
     #[test]

@@ -16,8 +16,10 @@
 //! p_id = c_i                                  the robot regulates (30) to c_i + o_i
 //! ```
 //!
-//! `c_i` starts at the robot's own virtual position when it takes up a formation, so
-//! the fleet agrees on a convex combination of where its robots were, as (18) does.
+//! `c_i` starts at the robot's own virtual position when it first takes up a
+//! formation and is kept through later ones; a robot that hears a lower lineage takes
+//! that neighbour's reference over ([`super::lineage`]), so the fleet agrees on one
+//! robot's point within as many ticks as it has hops, and mixing corrects the rest.
 //! The consensus runs on numbers, at the rate of the graph, not of the robots' turning;
 //! each robot then tracks a target that is already the fleet's. A neighbour's `c_j` is
 //! carried forward over its state's age at this robot's own drift (they agree once the

@@ -26,7 +26,10 @@
 //! the unit headings that is exactly robots facing outward on a circle, so each robot
 //! starts from its unit heading scaled by a weight in `[1, 2)` taken from a hash of its
 //! id ([`tie_break_weight`]): headings that cancel exactly no longer give references
-//! that cancel, and the fleet agrees on the heading of the heavier side. Only an exact
+//! that cancel. (With [`super::lineage`], a robot that hears a lower lineage takes
+//! that neighbour's reference over, so the fleet agrees on one robot's reference and
+//! mixing only corrects what is left apart; the weights still keep mixed references
+//! from cancelling.) Only an exact
 //! algebraic relation between the weights could still cancel; a reference shorter than
 //! [`MIN_REFERENCE`] leaves the robot on its own heading rather than on a direction of
 //! rounding noise.

@@ -5,7 +5,7 @@ use super::angle::wrap;
 use super::avoidance::{self, Decision};
 use super::connectivity;
 use super::consensus::virtual_position;
-use super::feed_forward::Progress;
+use super::feed_forward::{BumpStart, Progress};
 use super::formation_reference;
 use super::gains::Gains;
 use super::heading_reference;
@@ -148,11 +148,10 @@ fn formation(
             .iter()
             .map(|n| (n.commanded_speed_mps - n.own_speed_when_heard_mps).abs())
             .fold(0.0, f64::max),
-        latest_neighbour_start_s: input
-            .neighbours
-            .iter()
-            .filter_map(|n| n.bump_started_s)
-            .reduce(f64::max),
+        latest_neighbour_start: neighbour_starts(input.neighbours)
+            .reduce(|a, b| if b.start_s > a.start_s { b } else { a }),
+        lowest_origin_start: neighbour_starts(input.neighbours).reduce(|a, b| if b.origin < a.origin { b } else { a }),
+        tag: input.tag,
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
     let target = if input.neighbours.is_empty() && !drifting {
@@ -234,6 +233,16 @@ fn formation(
     };
     let v_mps = speed_limit(me, v, w_radps, input, gains);
     Command { v_mps, w_radps, mode }
+}
+
+/// The neighbours' bump starts, of those that say where their bump is.
+fn neighbour_starts(neighbours: &[Neighbour]) -> impl Iterator<Item = BumpStart> + '_ {
+    neighbours.iter().filter_map(|n| {
+        n.bump_started_s.map(|start_s| BumpStart {
+            start_s,
+            origin: n.bump_origin,
+        })
+    })
 }
 
 /// `v_mps` limited by the [`super::safety`] layer for `input`'s obstacles and by

@@ -139,6 +139,9 @@ pub struct Neighbour {
     /// was (negative while its start is ahead; at the peak with no start set it says
     /// minus the delay it would wait). `None` when the state did not say.
     pub bump_started_s: Option<f64>,
+    /// The tag of the robot that set that start (the neighbour's own when its state
+    /// did not say).
+    pub bump_origin: u32,
     /// The neighbour's tag ([`super::heading_reference::tag_of`] of its id).
     pub tag: u32,
     /// The neighbour's heading reference ([`super::heading_reference`]): what its state
@@ -168,6 +171,7 @@ impl Neighbour {
             commanded_speed_mps: 0.0,
             own_speed_when_heard_mps: 0.0,
             bump_started_s: None,
+            bump_origin: 0,
             tag: 0,
             heading_reference: pose.heading_unit(),
             heading_lineage: None,

@@ -388,7 +388,8 @@ impl Controller {
         let (drive, gains, period_s) = (&self.config.drive, &self.config.gains, self.config.period_s);
         let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
         c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &self.obstacles, gains, period_s);
-        c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, &self.neighbours, gains, period_s);
+        let drift_mps = self.law_state.drift_mps();
+        c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, drift_mps, &self.neighbours, gains, period_s);
         c
     }
 }

@@ -70,6 +70,7 @@ pub struct AvoidanceState {
 pub fn lines(
     me: &Pose,
     velocity_mps: Vector2<f64>,
+    drift_mps: Vector2<f64>,
     obstacles: &[Obstacle],
     neighbours: &[Neighbour],
     gains: &Gains,
@@ -96,7 +97,13 @@ pub fn lines(
     };
     // At most one line per link and one per obstacle: allocated once.
     let mut lines: Vec<Line> = Vec::with_capacity(neighbours.len() + obstacles.len());
-    lines.extend(connectivity::lines(me.position_m, neighbours, gains, period_s));
+    lines.extend(connectivity::lines(
+        me.position_m,
+        drift_mps,
+        neighbours,
+        gains,
+        period_s,
+    ));
     lines.extend(
         obstacles
             .iter()
@@ -135,8 +142,9 @@ pub enum Decision {
 }
 
 /// Decides between the formation command, driving at `command_speed_mps` along the
-/// heading, and avoidance, for a robot with `neighbours` among `obstacles`; `wish_mps` is where the formation wants the robot (world
-/// velocity), `speed_mps` its speed now, `max_speed_mps` the fastest it may go.
+/// heading, and avoidance, for a robot with `neighbours` among `obstacles`; `wish_mps`
+/// is where the formation wants the robot and `drift_mps` the fleet's drift (world
+/// velocities), `speed_mps` its speed now, `max_speed_mps` the fastest it may go.
 #[allow(clippy::too_many_arguments)]
 pub fn decide(
     me: &Pose,
@@ -144,6 +152,7 @@ pub fn decide(
     speed_mps: f64,
     command_speed_mps: f64,
     wish_mps: Vector2<f64>,
+    drift_mps: Vector2<f64>,
     max_speed_mps: f64,
     obstacles: &[Obstacle],
     state: &mut AvoidanceState,
@@ -157,7 +166,15 @@ pub fn decide(
         return Decision::Keep;
     }
     let heading = me.heading_unit();
-    let (lines, hard) = lines(me, heading * speed_mps, obstacles, neighbours, gains, period_s);
+    let (lines, hard) = lines(
+        me,
+        heading * speed_mps,
+        drift_mps,
+        obstacles,
+        neighbours,
+        gains,
+        period_s,
+    );
     let tolerance_mps = if state.avoiding {
         -gains.kappa_mps
     } else {
@@ -210,6 +227,7 @@ mod tests {
             command,
             command,
             wish,
+            Vector2::zeros(),
             0.5,
             obstacles,
             state,
@@ -272,7 +290,20 @@ mod tests {
         let wish = Vector2::new(0.3, 0.0);
         for tick in 0..20 {
             let t_s = STUCK_AFTER_S + 0.1 * tick as f64;
-            let Decision::Avoid(u) = decide(&me, &[], 0.0, 0.3, wish, 0.5, &wall, &mut s, &g, t_s, 0.1) else {
+            let Decision::Avoid(u) = decide(
+                &me,
+                &[],
+                0.0,
+                0.3,
+                wish,
+                Vector2::zeros(),
+                0.5,
+                &wall,
+                &mut s,
+                &g,
+                t_s,
+                0.1,
+            ) else {
                 panic!("must avoid")
             };
             assert!(u.y < 0.0, "to the right, tick {tick}: {u}");

@@ -10,6 +10,18 @@
 //! slack, the opening speed is held to `min(√(2 a g), g / T)` for that share `g`, and
 //! the heading's turn over the period counts.
 //!
+//! The share is measured in the frame of the fleet's drift (the formation reference's
+//! velocity, which every robot of a formed fleet shares), but only as far as the share
+//! reaches: a robot may open the link by `g' + clamp(d · u, −g', g')` for the drift `d`,
+//! the unit vector `u` from the neighbour to it and its share `g'` in m/s, and the
+//! neighbour, whose `u` is the opposite, by `g' − clamp(d · u, −g', g')`. The two still
+//! open it by at most `2 g'` together, and either keeps its bound by stopping, which a
+//! unicycle can always do (the whole drift frame would ask a robot facing away to move
+//! along `u`: 7 scenarios of the sweep split). Measured from the ground instead, a robot
+//! whose neighbour drives on with the fleet fell back until its share matched the
+//! drift, and could be held there short of the distance at which the link stops being
+//! needed (below), 1 m from its slot for the whole run.
+//!
 //! Not every link is needed: keeping all of them would freeze the fleet in its start
 //! graph, where a formation must be free to rearrange its links (a crowd that had to
 //! string out into a line on a short radio stood still). Only the links of the
@@ -49,10 +61,11 @@ pub struct NeededLink {
     pub opening_max_mps: f64,
 }
 
-/// The links of a robot at `me_m` that it must keep, with how fast each may open;
-/// none without a link range.
+/// The links of a robot at `me_m` that it must keep, with how fast each may open in
+/// a fleet drifting at `drift_mps` (world frame); none without a link range.
 pub fn needed_links<'a>(
     me_m: Vector2<f64>,
+    drift_mps: Vector2<f64>,
     neighbours: &'a [Neighbour],
     gains: &'a Gains,
     period_s: f64,
@@ -66,30 +79,41 @@ pub fn needed_links<'a>(
         if distance_m < 1e-9 || bypassed(me_m, j, neighbours) {
             return None;
         }
+        let away = away / distance_m;
+        let share_mps = allowed_closing_mps(0.5 * (keep_m - distance_m), gains, period_s);
         Some(NeededLink {
-            away: away / distance_m,
-            opening_max_mps: allowed_closing_mps(0.5 * (keep_m - distance_m), gains, period_s),
+            away,
+            opening_max_mps: share_mps + drift_mps.dot(&away).clamp(-share_mps, share_mps),
         })
     })
 }
 
-/// The half-planes of velocities that keep every needed link, in the form of
-/// [`super::orca::Line`], for avoidance to choose within.
+/// The half-planes of velocities that keep every needed link in a fleet drifting at
+/// `drift_mps`, in the form of [`super::orca::Line`], for avoidance to choose within.
 pub fn lines<'a>(
     me_m: Vector2<f64>,
+    drift_mps: Vector2<f64>,
     neighbours: &'a [Neighbour],
     gains: &'a Gains,
     period_s: f64,
 ) -> impl Iterator<Item = Line> + 'a {
-    needed_links(me_m, neighbours, gains, period_s).map(|l| Line {
+    needed_links(me_m, drift_mps, neighbours, gains, period_s).map(|l| Line {
         point: l.away * l.opening_max_mps,
         direction: Vector2::new(-l.away.y, l.away.x),
     })
 }
 
-/// Limits `v_mps` so that no needed link opens beyond `range − margin`; `v_mps`
-/// unchanged without a link range.
-pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, neighbours: &[Neighbour], gains: &Gains, period_s: f64) -> f64 {
+/// Limits `v_mps` so that no needed link opens beyond `range − margin` in a fleet
+/// drifting at `drift_mps`; `v_mps` unchanged without a link range.
+pub fn limit_speed(
+    me: &Pose,
+    v_mps: f64,
+    w_radps: f64,
+    drift_mps: Vector2<f64>,
+    neighbours: &[Neighbour],
+    gains: &Gains,
+    period_s: f64,
+) -> f64 {
     if gains.link_range_m.is_none() {
         return v_mps;
     }
@@ -99,7 +123,7 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, neighbours: &[Neighbour]
     let travel = me.heading_unit() * v_mps.signum();
     let turn_rad = w_radps * period_s;
     let mut speed = v_mps.abs();
-    for link in needed_links(me.position_m, neighbours, gains, period_s) {
+    for link in needed_links(me.position_m, drift_mps, neighbours, gains, period_s) {
         let worst_angle = worst_angle_rad(travel, link.away, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 {
             continue;
@@ -128,7 +152,15 @@ mod tests {
     fn without_a_range_nothing_is_limited() {
         let me = Pose::new(0.0, 0.0, 0.0);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, &[at(-2.95, 0.0)], &Gains::default(), 0.1),
+            limit_speed(
+                &me,
+                0.4,
+                0.0,
+                Vector2::zeros(),
+                &[at(-2.95, 0.0)],
+                &Gains::default(),
+                0.1
+            ),
             0.4
         );
     }
@@ -138,14 +170,57 @@ mod tests {
         let g = ranged();
         let behind = [at(-(3.0 - g.link_margin_m), 0.0)];
         let away = Pose::new(0.0, 0.0, 0.0);
-        assert_eq!(limit_speed(&away, 0.4, 0.0, &behind, &g, 0.1), 0.0);
-        assert_eq!(limit_speed(&away, -0.4, 0.0, &behind, &g, 0.1), -0.4, "closing is free");
+        assert_eq!(limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &behind, &g, 0.1), 0.0);
+        assert_eq!(
+            limit_speed(&away, -0.4, 0.0, Vector2::zeros(), &behind, &g, 0.1),
+            -0.4,
+            "closing is free"
+        );
         let near = [at(-1.0, 0.0)];
-        assert_eq!(limit_speed(&away, 0.4, 0.0, &near, &g, 0.1), 0.4, "slack enough");
-        let v = limit_speed(&away, 0.4, 0.0, &[at(-2.85, 0.0)], &g, 0.1);
+        assert_eq!(
+            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &near, &g, 0.1),
+            0.4,
+            "slack enough"
+        );
+        let v = limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[at(-2.85, 0.0)], &g, 0.1);
         assert!(v > 0.0 && v < 0.4, "{v}");
         let square = Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
-        assert_eq!(limit_speed(&square, 0.4, 0.0, &behind, &g, 0.1), 0.4, "square to it");
+        assert_eq!(
+            limit_speed(&square, 0.4, 0.0, Vector2::zeros(), &behind, &g, 0.1),
+            0.4,
+            "square to it"
+        );
+    }
+
+    #[test]
+    fn the_drift_lends_each_end_at_most_its_share_and_the_two_together_nothing() {
+        let g = ranged();
+        let (a, b) = (Vector2::new(0.0, 0.0), Vector2::new(-2.85, 0.0));
+        let opening = |me: Vector2<f64>, other: Vector2<f64>, drift: Vector2<f64>| {
+            let link = [Neighbour::new(Pose::new(other.x, other.y, 0.0), Vector2::zeros())];
+            let links: Vec<_> = needed_links(me, drift, &link, &g, 0.1).collect();
+            links[0].opening_max_mps
+        };
+        let share = opening(a, b, Vector2::zeros());
+        assert!(share > 0.0 && share < 0.4, "{share}");
+        for drift in [(0.37, 0.0), (-0.37, 0.0), (0.1, 0.3), (0.05, -0.5), (2.0, 0.0)] {
+            let drift = Vector2::new(drift.0, drift.1);
+            let (mine, theirs) = (opening(a, b, drift), opening(b, a, drift));
+            assert!((0.0..=2.0 * share + 1e-12).contains(&mine), "{drift:?}: {mine}");
+            assert!(
+                (mine + theirs - 2.0 * share).abs() < 1e-12,
+                "{drift:?}: {mine} + {theirs}"
+            );
+        }
+        // Driving on with a fleet drifting away from the neighbour at 0.37 m/s: the robot
+        // keeps up with it (twice its share), the neighbour behind may not fall back.
+        let drift = Vector2::new(0.37, 0.0);
+        let ahead = Pose::new(a.x, a.y, 0.0);
+        let behind = [Neighbour::new(Pose::new(b.x, b.y, 0.0), Vector2::zeros())];
+        assert_eq!(limit_speed(&ahead, 0.6, 0.0, drift, &behind, &g, 0.1), 2.0 * share);
+        let back = Pose::new(b.x, b.y, std::f64::consts::PI);
+        let front = [Neighbour::new(ahead, Vector2::zeros())];
+        assert_eq!(limit_speed(&back, 0.3, 0.0, drift, &front, &g, 0.1), 0.0);
     }
 
     #[test]
@@ -154,10 +229,13 @@ mod tests {
         let me = Pose::new(0.0, 0.0, 0.0);
         let far = at(-2.9, 0.0);
         let between = at(-1.45, 0.5);
-        assert_eq!(limit_speed(&me, 0.4, 0.0, &[far, between], &g, 0.1), 0.4);
+        assert_eq!(
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, between], &g, 0.1),
+            0.4
+        );
         let aside = at(-1.45, 2.6);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, &[far, aside], &g, 0.1),
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, aside], &g, 0.1),
             0.0,
             "farther from the far end than the link is long"
         );

@@ -210,6 +210,7 @@ fn formation(
 
     let formation_command = target.map(|p| regulate(&pose_error(&virtual_me, p, heading_rad), v_d, gains));
     let wish_mps = target.map_or(Vector2::zeros(), |_| heading_unit * v_d + attractive_m * gains.k_x);
+    let drift_mps = state.drift_mps();
     let max_speed_mps = gains
         .peak_feed_forward_mps()
         .max(wish_mps.norm().min(2.0 * gains.peak_feed_forward_mps()));
@@ -219,6 +220,7 @@ fn formation(
         input.speed_mps,
         formation_command.map_or(0.0, |(v, _)| v),
         wish_mps,
+        drift_mps,
         max_speed_mps,
         input.obstacles,
         &mut state.avoidance,
@@ -231,7 +233,7 @@ fn formation(
         (Decision::Keep, Some(command)) => (command, Mode::Formation),
         (Decision::Keep, None) => return Command::still(Mode::Hold),
     };
-    let v_mps = speed_limit(me, v, w_radps, input, gains);
+    let v_mps = speed_limit(me, v, w_radps, drift_mps, input, gains);
     Command { v_mps, w_radps, mode }
 }
 
@@ -246,10 +248,26 @@ fn neighbour_starts(neighbours: &[Neighbour]) -> impl Iterator<Item = BumpStart>
 }
 
 /// `v_mps` limited by the [`super::safety`] layer for `input`'s obstacles and by
-/// [`connectivity`] for its neighbours: what the robot may drive at with `w_radps`.
-fn speed_limit(me: &Pose, v_mps: f64, w_radps: f64, input: &LawInput<'_>, gains: &Gains) -> f64 {
+/// [`connectivity`] for its neighbours in a fleet drifting at `drift_mps`: what the
+/// robot may drive at with `w_radps`.
+fn speed_limit(
+    me: &Pose,
+    v_mps: f64,
+    w_radps: f64,
+    drift_mps: Vector2<f64>,
+    input: &LawInput<'_>,
+    gains: &Gains,
+) -> f64 {
     let safe_mps = limit_speed(me, v_mps, w_radps, input.obstacles, gains, input.period_s);
-    connectivity::limit_speed(me, safe_mps, w_radps, input.neighbours, gains, input.period_s)
+    connectivity::limit_speed(
+        me,
+        safe_mps,
+        w_radps,
+        drift_mps,
+        input.neighbours,
+        gains,
+        input.period_s,
+    )
 }
 
 #[cfg(test)]

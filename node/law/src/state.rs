@@ -50,4 +50,10 @@ impl LawState {
             ..Self::default()
         };
     }
+
+    /// The fleet's drift as this robot's formation reference moves, m/s (world frame):
+    /// zero without one, and while it holds.
+    pub fn drift_mps(&self) -> Vector2<f64> {
+        self.formation_reference.map_or(Vector2::zeros(), |r| r.drift_mps)
+    }
 }

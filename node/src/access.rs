@@ -4,6 +4,7 @@
 
 use crate::RobotId;
 use crate::keys::Fleet;
+use crate::ros2::Ros2Keys;
 
 /// `s` as a JSON string literal.
 pub(crate) fn json_string(s: &str) -> String {
@@ -34,9 +35,12 @@ pub(crate) fn json_string(s: &str) -> String {
 /// | operator | put `formation` and `stop`; what an observer may |
 /// | observer | subscribe to `state/*`, `digest/*`, `relay/stop/*`, `formation`, `stop` and to `alive/*` tokens (also a one-off token query); query `formation` |
 /// | localiser | put `pose_in/*` |
+/// | ROS 2 participant | subscribe to the robot's ROS 2 topics (its face's and its base's `cmd_vel`); put the base's `odom`; subscribe to and query the `@ros2_lv` tokens of the robot's domain |
 ///
 /// A robot sends (egress) its state, token, declarations, formation queries and
-/// replies to every session with one of these roles, and nothing to any other.
+/// replies to every session with one of the fleet's roles, its ROS 2 samples, tokens
+/// and subscriptions to the ROS 2 participants (an `rmw_zenohd` router, ROS 2 tools, a
+/// base's bridge), and nothing to any other.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct AccessPolicy {
     /// The fleet whose keys the rules name.
@@ -49,16 +53,28 @@ pub struct AccessPolicy {
     pub observers: Vec<RobotId>,
     /// Who may publish external poses (`pose_in`): a motion-capture bridge.
     pub localisers: Vec<RobotId>,
+    /// The ROS 2 participants and the robot's ROS 2 keys, when it has any.
+    pub ros2: Option<Ros2Access>,
+}
+
+/// The ROS 2 participants of a robot's access policy.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Ros2Access {
+    /// Their certificates' common names.
+    pub participants: Vec<RobotId>,
+    /// The keys they may use with this robot.
+    pub keys: Ros2Keys,
 }
 
 impl AccessPolicy {
     /// The roles, in the order their names are checked.
-    pub fn roles(&self) -> [(&'static str, &[RobotId]); 4] {
+    pub fn roles(&self) -> [(&'static str, &[RobotId]); 5] {
         [
             ("robots", &self.robots),
             ("operators", &self.operators),
             ("observers", &self.observers),
             ("localisers", &self.localisers),
+            ("ros2", self.ros2.as_ref().map_or(&[], |r| &r.participants)),
         ]
     }
 
@@ -213,6 +229,44 @@ impl AccessPolicy {
                 "{{ id: \"{role}\", subjects: [\"{role}\"], rules: [{granted}] }}"
             ));
         }
+        if let Some(ros2) = self.ros2.as_ref().filter(|r| !r.participants.is_empty()) {
+            let exact = |ks: &[String]| ks.iter().map(|k| json_string(k)).collect::<Vec<_>>().join(", ");
+            let k = &ros2.keys;
+            let everything: Vec<String> = k
+                .published
+                .iter()
+                .chain(&k.subscribed)
+                .chain([&k.graph])
+                .cloned()
+                .collect();
+            rule(
+                "ros2-out",
+                "egress",
+                &["put", "declare_subscriber", "liveliness_token"],
+                exact(&everything),
+            );
+            rule(
+                "ros2-subscribe",
+                "ingress",
+                &["declare_subscriber"],
+                exact(&k.published),
+            );
+            rule("ros2-odometry", "ingress", &["put"], exact(&k.subscribed));
+            rule(
+                "ros2-graph",
+                "ingress",
+                &["declare_liveliness_subscriber", "liveliness_query"],
+                exact(std::slice::from_ref(&k.graph)),
+            );
+            subjects.push(format!(
+                "{{ id: \"ros2\", cert_common_names: [{}] }}",
+                names(&ros2.participants)
+            ));
+            policies.push(
+                "{ id: \"ros2\", subjects: [\"ros2\"], rules: [\"ros2-out\", \"ros2-subscribe\", \"ros2-odometry\", \"ros2-graph\"] }"
+                    .to_owned(),
+            );
+        }
         format!(
             "{{ enabled: true, default_permission: \"deny\", rules: [{}], subjects: [{}], policies: [{}] }}",
             rules.join(", "),
@@ -234,6 +288,7 @@ mod tests {
             operators: ids(&["operator"]),
             observers: ids(&["viz"]),
             localisers: vec![],
+            ros2: None,
         }
     }
 

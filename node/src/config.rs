@@ -4,11 +4,12 @@
 //! through as it is; `[mesh.tls]` and `[mesh.acl]` add mutual TLS and access control.
 
 use crate::RobotId;
-use crate::access::AccessPolicy;
+use crate::access::{AccessPolicy, Ros2Access};
 use crate::control::{DriveLimits, Gains};
 use crate::controller::ControllerConfig;
 use crate::keys::Fleet;
 use crate::mesh::MeshSettings;
+use crate::ros2::Ros2Keys;
 use crate::tls::{TLS_PREFIX, TlsFile, TlsIdentity};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
@@ -91,6 +92,10 @@ pub struct AclConfig {
     pub observers: Vec<String>,
     /// Who may publish external poses (`pose_in`). Default none.
     pub localisers: Vec<String>,
+    /// The ROS 2 participants that may see the robot's ROS 2 face and drive its
+    /// `--base ros2`: an `rmw_zenohd` router, ROS 2 tools, a base's bridge. Default none;
+    /// `[ros2] enabled` and `--base ros2` need at least one.
+    pub ros2: Vec<String>,
 }
 
 /// What the command line adds to `[mesh]`.
@@ -250,15 +255,17 @@ impl RobotConfig {
         })
     }
 
-    /// The `[ros2]` table, validated; `face` says whether the face is to run (it is, when
-    /// `enabled`) and `base` whether a ROS 2 base is (`--base ros2`). Their keys are
-    /// outside the fleet's, so under `[mesh.acl]` either is refused.
+    /// The `[ros2]` table, validated; `base` says whether a ROS 2 base is to run
+    /// (`--base ros2`). Under `[mesh.acl]` the face (`enabled`) and the base need the
+    /// ROS 2 participants listed (`ros2 = [...]`): no one else may reach their keys.
     pub fn ros2(&self, base: bool) -> Result<crate::ros2::face::Ros2Config, ConfigError> {
         self.ros2.validate().map_err(|reason| invalid("ros2", reason))?;
-        if (self.ros2.enabled || base) && self.mesh.acl.is_some() {
+        if (self.ros2.enabled || base) && self.mesh.acl.as_ref().is_some_and(|a| a.ros2.is_empty()) {
             return Err(invalid(
-                "ros2",
-                "ROS 2 topics lie outside the fleet's keys, which [mesh.acl] does not allow".to_owned(),
+                "mesh.acl.ros2",
+                "the ROS 2 face and --base ros2 need the certificate common names of the ROS 2 \
+                 participants (a router, ROS 2 tools, the base's bridge): ros2 = [...]"
+                    .to_owned(),
             ));
         }
         Ok(self.ros2.clone())
@@ -326,7 +333,7 @@ impl RobotConfig {
                     "a robot with TLS needs an access policy: [mesh.acl] robots = [...], operators = [...] (docs/security.md)",
                 ));
             }
-            (Some(acl), Some(_)) => Some(access_policy(acl, fleet, id)?),
+            (Some(acl), Some(_)) => Some(access_policy(acl, &self.ros2, fleet, id)?),
         };
         let settings = MeshSettings {
             zenoh_config_file: self.mesh.zenoh_config.clone(),
@@ -367,8 +374,14 @@ impl RobotConfig {
     }
 }
 
-/// `[mesh.acl]` validated into the policy for `fleet`; `id` must be one of the robots.
-fn access_policy(acl: &AclConfig, fleet: Fleet, id: RobotId) -> Result<AccessPolicy, ConfigError> {
+/// `[mesh.acl]` validated into the policy for robot `id` of `fleet` with `ros2`; `id`
+/// must be one of the robots.
+fn access_policy(
+    acl: &AclConfig,
+    ros2: &crate::ros2::face::Ros2Config,
+    fleet: Fleet,
+    id: RobotId,
+) -> Result<AccessPolicy, ConfigError> {
     let names = |role: &str, list: &[String]| -> Result<Vec<RobotId>, ConfigError> {
         list.iter()
             .map(|n| RobotId::new(n).map_err(|e| invalid(&format!("mesh.acl.{role}"), e.to_string())))
@@ -380,6 +393,15 @@ fn access_policy(acl: &AclConfig, fleet: Fleet, id: RobotId) -> Result<AccessPol
         operators: names("operators", &acl.operators)?,
         observers: names("observers", &acl.observers)?,
         localisers: names("localisers", &acl.localisers)?,
+        ros2: if acl.ros2.is_empty() {
+            None
+        } else {
+            ros2.validate().map_err(|reason| invalid("ros2", reason))?;
+            Some(Ros2Access {
+                participants: names("ros2", &acl.ros2)?,
+                keys: Ros2Keys::of(ros2, &id),
+            })
+        },
     };
     policy.validate().map_err(|e| {
         let (role, reason) = e.split_once(": ").unwrap_or(("", e.as_str()));
@@ -522,6 +544,25 @@ mod tests {
         assert!(e.starts_with("mesh.listen: with TLS every endpoint is tls/"), "{e}");
         let e = error(&format!("{TLS}{ACL}"));
         assert!(e.starts_with("mesh.tls.ca_file: certs/ca.crt: cannot read"), "{e}");
+        let e = error(&format!("{TLS}{ACL}ros2 = [\"r2\"]\n"));
+        assert!(e.starts_with("mesh.acl.ros2: \"r2\" is also in robots"), "{e}");
+        let e = error(&format!("{TLS}{ACL}ros2 = [\"rviz\"]\n[ros2]\nnamespace = \"2x\"\n"));
+        assert!(e.starts_with("ros2: ros2.namespace must be ROS 2 name tokens"), "{e}");
+    }
+
+    #[test]
+    fn under_an_acl_the_ros2_face_and_base_need_their_participants() {
+        let face =
+            |acl: &str| toml::from_str::<RobotConfig>(&format!("{TLS}{ACL}{acl}[ros2]\nenabled = true\n")).unwrap();
+        let e = face("").ros2(false).unwrap_err().to_string();
+        assert!(
+            e.starts_with("mesh.acl.ros2: the ROS 2 face and --base ros2 need"),
+            "{e}"
+        );
+        let base = toml::from_str::<RobotConfig>(&format!("{TLS}{ACL}")).unwrap();
+        assert!(base.ros2(false).is_ok(), "no face, no base: nothing to open");
+        assert!(base.ros2(true).is_err(), "a ROS 2 base needs its participants too");
+        assert!(face("ros2 = [\"rviz\"]\n").ros2(true).is_ok());
     }
 
     #[test]

@@ -18,7 +18,6 @@ use mesh_node::operator::{FleetWatch, Row};
 use mesh_node::process::{init_logging, shutdown_signal};
 use mesh_node::ros2::base::Ros2Base;
 use mesh_node::ros2::face::Ros2Config;
-use mesh_node::ros2::namespace_of;
 use mesh_node::runtime::{Node, NodeOptions};
 use mesh_node::wire::{self, StopMsg};
 use nalgebra::Vector2;
@@ -201,7 +200,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
         }
         BaseKind::Ros2 => {
             let session = mesh::open(&settings).await?;
-            let ns = ros2.base_namespace.clone().unwrap_or_else(|| namespace_of(&id));
+            let ns = ros2.base_namespace_for(&id);
             let timeout = Duration::from_millis(ros2.odom_timeout_ms);
             let base = Ros2Base::declare(&session, &ros2, ros2.base_keys, &ns, timeout, start).await?;
             tracing::info!(namespace = %ns, keys = ?ros2.base_keys, "driving a ROS 2 base");

@@ -582,6 +582,9 @@ pub async fn query_formation(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::access::Ros2Access;
+    use crate::ros2::Ros2Keys;
+    use crate::ros2::face::Ros2Config;
 
     #[test]
     fn settings_make_valid_zenoh_configs() {
@@ -627,6 +630,10 @@ mod tests {
                 operators: ids(&["operator"]),
                 observers: ids(&["viz"]),
                 localisers: vec![],
+                ros2: Some(Ros2Access {
+                    participants: ids(&["rviz"]),
+                    keys: Ros2Keys::of(&Ros2Config::default(), &RobotId::new("r1").unwrap()),
+                }),
             }),
             ..MeshSettings::explicit(listen, connect)
         }
@@ -647,6 +654,10 @@ mod tests {
             "\"default_permission\":\"deny\"",
             "\"cert_common_names\":[\"r1\",\"r2\"]",
             "mesh/lab/state/r2",
+            "\"cert_common_names\":[\"rviz\"]",
+            "\"id\":\"ros2-odometry\"",
+            "0/r1/odom/nav_msgs::msg::dds_::Odometry_/*",
+            "@ros2_lv/0/**",
         ] {
             assert!(json.contains(expected), "{expected} missing from {json}");
         }

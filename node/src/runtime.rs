@@ -67,10 +67,7 @@ impl<B: Base, C: Clock> Node<B, C> {
     /// Shows the robot to ROS 2 tools ([`crate::ros2::face`]): odometry, pose and
     /// transform every tick, in the namespace `config` names or the robot's id.
     pub async fn enable_ros2(&mut self, config: &Ros2Config) -> Result<(), MeshError> {
-        let ns = config
-            .namespace
-            .clone()
-            .unwrap_or_else(|| crate::ros2::namespace_of(&self.core.options().id));
+        let ns = config.namespace_for(&self.core.options().id);
         self.ros2 = Some(Ros2Face::declare(self.link.session(), config, &ns).await?);
         Ok(())
     }

@@ -23,10 +23,11 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 /// The names every test's CA issues certificates for: three robots that run, a fourth
-/// robot identity (`r9`) a test session uses, the operator, an observer, and `r7`, a
-/// fleet certificate whose name the robots' access policy does not list (revoked).
+/// robot identity (`r9`) a test session uses, the operator, an observer, `r7`, a fleet
+/// certificate whose name the robots' access policy does not list (revoked), and `rviz`,
+/// a ROS 2 participant.
 const ROBOTS: [&str; 3] = ["r0", "r1", "r2"];
-const NAMES: [&str; 7] = ["r0", "r1", "r2", "r9", "operator", "viz", "r7"];
+const NAMES: [&str; 8] = ["r0", "r1", "r2", "r9", "operator", "viz", "r7", "rviz"];
 
 /// The zenoh target whose TRACE lines say what the access control allowed and denied.
 const ACL_LOG: &str = "info,zenoh=warn,zenoh::net::routing::interceptor::access_control=trace";
@@ -60,6 +61,11 @@ impl Robots {
 /// Writes `<id>.toml` (TLS files relative to it, under `certs/`) and starts the robots:
 /// `r0` listens, the others connect to it and find each other by gossip.
 fn start_robots(dir: &Scratch, fleet: &str, env: &[(&str, &str)]) -> Robots {
+    start_robots_with(dir, fleet, env, "", "")
+}
+
+/// As [`start_robots`], with `acl` added to `[mesh.acl]` and `tail` to the file.
+fn start_robots_with(dir: &Scratch, fleet: &str, env: &[(&str, &str)], acl: &str, tail: &str) -> Robots {
     let ports: Vec<u16> = ROBOTS.iter().map(|_| free_port()).collect();
     let mut processes = Vec::new();
     for (k, id) in ROBOTS.iter().enumerate() {
@@ -71,8 +77,8 @@ fn start_robots(dir: &Scratch, fleet: &str, env: &[(&str, &str)]) -> Robots {
         let toml = format!(
             "fleet = \"{fleet}\"\nid = \"{id}\"\n\n[mesh]\nlisten = [\"{}\"]\nconnect = [{connect}]\nmulticast_scouting = false\n\n\
              [mesh.tls]\nca_file = \"certs/ca.crt\"\ncert_file = \"certs/{id}.crt\"\nkey_file = \"certs/{id}.key\"\n\n\
-             [mesh.acl]\nrobots = [\"r0\", \"r1\", \"r2\", \"r9\"]\noperators = [\"operator\"]\nobservers = [\"viz\"]\n\n\
-             [start]\nx_m = {}\ny_m = {}\n",
+             [mesh.acl]\nrobots = [\"r0\", \"r1\", \"r2\", \"r9\"]\noperators = [\"operator\"]\nobservers = [\"viz\"]\n{acl}\n\
+             [start]\nx_m = {}\ny_m = {}\n{tail}",
             tls_endpoint(ports[k]),
             2.0 * k as f64,
             (k % 2) as f64,
@@ -703,4 +709,117 @@ fn bad_tls_settings_are_named_before_anything_joins() {
         ],
         &["with TLS every endpoint is tls/HOST:PORT"],
     );
+}
+
+/// A subscriber of `session` on `key_expr` that counts its samples by key into `counts`.
+async fn count_samples(session: &zenoh::Session, key_expr: &str, counts: &Counts) -> zenoh::pubsub::Subscriber<()> {
+    let c = counts.clone();
+    session
+        .declare_subscriber(key_expr.to_owned())
+        .callback(move |sample| {
+            *c.lock()
+                .unwrap()
+                .entry(sample.key_expr().as_str().to_owned())
+                .or_default() += 1;
+        })
+        .await
+        .unwrap()
+}
+
+type Counts = Arc<std::sync::Mutex<BTreeMap<String, usize>>>;
+
+fn total(counts: &Counts) -> usize {
+    counts.lock().unwrap().values().sum()
+}
+
+/// The liveliness tokens `session` gets for `key_expr`.
+async fn tokens(session: &zenoh::Session, key_expr: &str) -> Vec<String> {
+    let replies = session.liveliness().get(key_expr.to_owned()).await.unwrap();
+    let mut tokens = Vec::new();
+    while let Ok(r) = replies.recv_async().await {
+        if let Ok(sample) = r.result() {
+            tokens.push(sample.key_expr().as_str().to_owned());
+        }
+    }
+    tokens
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn under_an_acl_only_the_ros2_participants_see_the_ros2_face() {
+    let dir = Scratch::new("sec-ros2");
+    let certs = dir.path("certs");
+    fleet_certs(&certs, &NAMES);
+    let fleet_name = "secros";
+    let fleet = Fleet::new(fleet_name).unwrap();
+    let robots = start_robots_with(
+        &dir,
+        fleet_name,
+        &[],
+        "ros2 = [\"rviz\"]\n",
+        "\n[ros2]\nenabled = true\n",
+    );
+
+    // Both ask for each robot's odometry of any type hash, as a ROS 2 tool that knows
+    // the topic and its type would. The observer asks for the fleet's states after
+    // that: once the states arrive, the robots have had both its declarations.
+    let odometry_of = |id: &str| format!("0/{id}/odom/nav_msgs::msg::dds_::Odometry_/*");
+    let observer = mesh::open(&member_settings(&certs, "viz", robots.endpoints()))
+        .await
+        .unwrap();
+    let mut subscribers = Vec::new();
+    let observer_ros2: Counts = Arc::default();
+    let odometry: Counts = Arc::default();
+    for id in ROBOTS {
+        subscribers.push(count_samples(&observer, &odometry_of(id), &observer_ros2).await);
+    }
+    let observer_states: Counts = Arc::default();
+    subscribers.push(count_samples(&observer, &fleet.state_all(), &observer_states).await);
+    let rviz = mesh::open(&member_settings(&certs, "rviz", robots.endpoints()))
+        .await
+        .unwrap();
+    for id in ROBOTS {
+        subscribers.push(count_samples(&rviz, &odometry_of(id), &odometry).await);
+    }
+    let odometry_keys = |c: &Counts| c.lock().unwrap().len();
+    assert!(
+        wait_for(Duration::from_secs(45), || total(&observer_states) > 0
+            && odometry_keys(&odometry) == 3)
+        .await,
+        "states to the observer: {}; odometry to rviz: {:?}\n{}",
+        total(&observer_states),
+        odometry.lock().unwrap(),
+        robots.logs().join("\n")
+    );
+    // From then on the robots publish their faces on: rviz gets them, the observer,
+    // whose subscription the robots have, gets none.
+    let before = total(&odometry);
+    assert!(
+        wait_for(Duration::from_secs(10), || total(&odometry) >= before + 30).await,
+        "{:?}",
+        odometry.lock().unwrap()
+    );
+    for id in ROBOTS {
+        assert!(
+            odometry
+                .lock()
+                .unwrap()
+                .keys()
+                .any(|k| k.starts_with(&format!("0/{id}/odom/nav_msgs::msg::dds_::Odometry_/RIHS01_"))),
+            "{id}: {:?}",
+            odometry.lock().unwrap()
+        );
+    }
+    assert_eq!(total(&observer_ros2), 0, "{:?}", observer_ros2.lock().unwrap());
+
+    // The ROS 2 graph: rviz sees each robot's node token, the observer none.
+    let graph = tokens(&rviz, "@ros2_lv/0/**").await;
+    for id in ROBOTS {
+        assert!(
+            graph.iter().any(|t| t.ends_with(&format!("/NN/%/%{id}/mesh_node"))),
+            "{id}: {graph:?}"
+        );
+    }
+    assert_eq!(tokens(&observer, "@ros2_lv/0/**").await, Vec::<String>::new());
+    rviz.close().await.unwrap();
+    observer.close().await.unwrap();
 }

@@ -54,6 +54,24 @@ fn zerr(e: zenoh::Error) -> MeshError {
     MeshError::Zenoh(e.to_string())
 }
 
+/// The topics of a base in namespace `ns`: `/<ns>/cmd_vel` and `/<ns>/odom`.
+fn base_topics(ns: &str) -> (String, String) {
+    (format!("/{ns}/cmd_vel"), format!("/{ns}/odom"))
+}
+
+/// The keys a base in namespace `ns` takes its `cmd_vel` on and gives its `odom` on, in
+/// `keys`' form (the odometry of any type hash).
+pub(crate) fn base_keys(config: &Ros2Config, keys: BaseKeys, ns: &str) -> (String, String) {
+    let (cmd_topic, odom_topic) = base_topics(ns);
+    match keys {
+        BaseKeys::RmwZenoh => (
+            data_key(config.domain_id, &cmd_topic, &TWIST, config.distro.type_hash(&TWIST)),
+            data_key(config.domain_id, &odom_topic, &ODOMETRY, "*"),
+        ),
+        BaseKeys::Bridge => (format!("{ns}/cmd_vel"), format!("{ns}/odom")),
+    }
+}
+
 impl Ros2Base {
     /// Declares the `cmd_vel` publisher and the `odom` subscriber of the base in
     /// namespace `ns` (e.g. `create3`, or `lab/tb4`) on `session`; odometry older than
@@ -67,14 +85,8 @@ impl Ros2Base {
         origin: Pose,
     ) -> Result<Self, MeshError> {
         let (d, distro) = (config.domain_id, config.distro);
-        let (cmd_topic, odom_topic) = (format!("/{ns}/cmd_vel"), format!("/{ns}/odom"));
-        let (cmd_key, odom_key) = match keys {
-            BaseKeys::RmwZenoh => (
-                data_key(d, &cmd_topic, &TWIST, distro.type_hash(&TWIST)),
-                data_key(d, &odom_topic, &ODOMETRY, "*"),
-            ),
-            BaseKeys::Bridge => (format!("{ns}/cmd_vel"), format!("{ns}/odom")),
-        };
+        let (cmd_topic, odom_topic) = base_topics(ns);
+        let (cmd_key, odom_key) = base_keys(config, keys, ns);
         let mut tokens = Vec::new();
         let mut gid = Vec::new();
         if keys == BaseKeys::RmwZenoh {

@@ -93,6 +93,16 @@ impl Default for Ros2Config {
 }
 
 impl Ros2Config {
+    /// The namespace of robot `id`: `namespace`, or its id as a ROS 2 token.
+    pub fn namespace_for(&self, id: &crate::RobotId) -> String {
+        self.namespace.clone().unwrap_or_else(|| super::namespace_of(id))
+    }
+
+    /// The namespace of robot `id`'s base: `base_namespace`, or as `namespace`.
+    pub fn base_namespace_for(&self, id: &crate::RobotId) -> String {
+        self.base_namespace.clone().unwrap_or_else(|| self.namespace_for(id))
+    }
+
     /// Checks the domain and the namespace.
     pub fn validate(&self) -> Result<(), String> {
         if self.domain_id > 232 {

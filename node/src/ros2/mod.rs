@@ -38,9 +38,60 @@ pub fn namespace_of(id: &RobotId) -> String {
     }
 }
 
+/// The keys a robot's ROS 2 face and `--base ros2` use, which the access control opens
+/// to the ROS 2 participants ([`crate::access::AccessPolicy`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Ros2Keys {
+    /// What the robot puts: its face's odometry, pose and transforms (of any type hash,
+    /// so that a subscriber may leave the hash open) and its base's `cmd_vel`.
+    pub published: Vec<String>,
+    /// What it takes: its base's odometry.
+    pub subscribed: Vec<String>,
+    /// The liveliness tokens of the ROS 2 graph in its domain, `@ros2_lv/<domain>/**`.
+    pub graph: String,
+}
+
+impl Ros2Keys {
+    /// The keys of robot `id` with `config`.
+    pub fn of(config: &face::Ros2Config, id: &RobotId) -> Self {
+        let topics = topics_of(&config.namespace_for(id));
+        let (cmd_vel, odom) = base::base_keys(config, config.base_keys, &config.base_namespace_for(id));
+        let mut published: Vec<String> = topics
+            .iter()
+            .zip(&face::TYPES)
+            .map(|(topic, ty)| face::data_key(config.domain_id, topic, ty, "*"))
+            .collect();
+        published.push(cmd_vel);
+        Self {
+            published,
+            subscribed: vec![odom],
+            graph: format!("@ros2_lv/{}/**", config.domain_id),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_robots_keys_are_its_topics_and_its_bases() {
+        let id = RobotId::new("r1").unwrap_or_else(|e| panic!("{e}"));
+        let config = face::Ros2Config {
+            domain_id: 7,
+            base_namespace: Some("create3".into()),
+            base_keys: base::BaseKeys::Bridge,
+            ..face::Ros2Config::default()
+        };
+        let keys = Ros2Keys::of(&config, &id);
+        assert_eq!(keys.published.len(), 4);
+        assert_eq!(keys.published[0], "7/r1/odom/nav_msgs::msg::dds_::Odometry_/*");
+        assert_eq!(keys.published[1], "7/r1/pose/geometry_msgs::msg::dds_::PoseStamped_/*");
+        assert_eq!(keys.published[2], "7/tf/tf2_msgs::msg::dds_::TFMessage_/*");
+        assert_eq!(keys.published[3], "create3/cmd_vel");
+        assert_eq!(keys.subscribed, ["create3/odom"]);
+        assert_eq!(keys.graph, "@ros2_lv/7/**");
+    }
 
     #[test]
     fn namespaces_are_ros2_tokens() {

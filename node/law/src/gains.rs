@@ -56,7 +56,8 @@ pub struct Gains {
     pub bump_delay_s: f64,
     /// Over how many hops the fleet's spread is relayed ([`super::spread`]): it must
     /// exceed the fleet's diameter in hops, and a robot that is no longer the farthest
-    /// one can still count for this many control ticks. Default 40.
+    /// one can still count for this many control ticks. Default 100, above the diameter
+    /// of any fleet of up to 100 robots (a path of 100 has 99 hops).
     pub formed_window_hops: u32,
     /// `μ`, how far a robot's heading reference moves towards its neighbours' mean on
     /// each tick ([`super::heading_reference`], [`super::formation_reference`]), in
@@ -109,7 +110,7 @@ impl Default for Gains {
             reform_tolerance_m: 0.1,
             bump_sync_s: 0.25,
             bump_delay_s: 3.0,
-            formed_window_hops: 40,
+            formed_window_hops: 100,
             reference_mix: 0.5,
             reference_settle_s: 2.0,
             alone_drift_s: 3.0,

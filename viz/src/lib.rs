@@ -2,7 +2,7 @@
 //!
 //! This crate owns turning views of a fleet ([`mesh_node::fleet::FleetView`]) into Rerun
 //! entities ([`logger::MeshLogger`]), the default layout a newcomer sees
-//! ([`blueprint::default_blueprint`]), where a recording goes ([`sink::Output`]), and the
+//! ([`blueprint::send_default`]), where a recording goes ([`sink::Output`]), and the
 //! passive `mesh-viz` observer that watches a live mesh, and the same views as an MCAP
 //! file of ROS 2 messages ([`mcap_log::McapLog`]). It must not know how the
 //! views were produced: the simulator and the observer both feed it.

@@ -80,11 +80,11 @@ pub fn open(app_id: &'static str, output: &Output) -> Result<rerun::RecordingStr
         let uri = url.parse().map_err(|e| VizError::Viewer(format!("{url}: {e}")))?;
         sinks.push(Box::new(GrpcSink::new(uri)));
     }
-    rerun::RecordingStreamBuilder::new(app_id)
+    let rec = rerun::RecordingStreamBuilder::new(app_id)
         .enabled(true)
-        .with_blueprint(crate::blueprint::default_blueprint())
-        .set_sinks(sinks)
-        .map_err(VizError::from)
+        .set_sinks(sinks)?;
+    crate::blueprint::send_default(&rec)?;
+    Ok(rec)
 }
 
 #[cfg(test)]

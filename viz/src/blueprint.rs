@@ -91,10 +91,7 @@ fn time_axes(
         end: TimeRangeBoundary::Infinite,
     });
     for path in plots {
-        props.log(
-            format!("{path}/TimeAxis"),
-            &TimeAxis::new().with_view_range(whole_run.clone()),
-        )?;
+        props.log(format!("{path}/TimeAxis"), &TimeAxis::new().with_view_range(whole_run))?;
     }
     Ok(written
         .take()

@@ -28,6 +28,12 @@ pub struct Gains {
     pub min_drift_fraction: f64,
     /// `τ` of (31)-(32), the bump's shape, dimensionless. Default 1.
     pub tau: f64,
+    /// Beyond this distance from its slot a robot drives straight at it (it tracks the
+    /// velocity the formation wishes it, as in avoidance), m; within half of it (30)
+    /// regulates again. (30) is a regulator about the slot: far to one side of it, its
+    /// heading term holds the robot at a fixed heading error that balances the
+    /// cross-track term, creeping at the drift. Default 1 m.
+    pub approach_m: f64,
     /// `κ` of (31), m/s: neighbours' commanded speeds closer than this count as agreeing.
     /// Default 0.05 m/s.
     pub kappa_mps: f64,
@@ -104,6 +110,7 @@ impl Default for Gains {
             full_drift_spread_m: 3.0,
             min_drift_fraction: 0.2,
             tau: 1.0,
+            approach_m: 1.0,
             kappa_mps: 0.05,
             bump_duration_s: 4.0,
             formed_tolerance_m: 0.05,
@@ -173,6 +180,7 @@ impl Gains {
             });
         }
         positive("tau", self.tau)?;
+        positive("approach_m", self.approach_m)?;
         positive("kappa_mps", self.kappa_mps)?;
         positive("bump_duration_s", self.bump_duration_s)?;
         positive("formed_tolerance_m", self.formed_tolerance_m)?;

@@ -208,12 +208,28 @@ fn formation(
     };
     let attractive_m = target.map_or(Vector2::zeros(), |p| p - virtual_me.position_m);
 
-    let formation_command = target.map(|p| regulate(&pose_error(&virtual_me, p, heading_rad), v_d, gains));
     let wish_mps = target.map_or(Vector2::zeros(), |_| heading_unit * v_d + attractive_m * gains.k_x);
     let drift_mps = state.drift_mps();
     let max_speed_mps = gains
         .peak_feed_forward_mps()
         .max(wish_mps.norm().min(2.0 * gains.peak_feed_forward_mps()));
+    // Far from its slot the robot drives straight at it; near it, (30) regulates. The
+    // two thresholds are apart so that the switch does not chatter.
+    let distance_m = attractive_m.norm();
+    state.approaching = target.is_some()
+        && distance_m
+            > if state.approaching {
+                0.5 * gains.approach_m
+            } else {
+                gains.approach_m
+            };
+    let formation_command = target.map(|p| {
+        if state.approaching {
+            avoidance::track(me, wish_mps.cap_magnitude(max_speed_mps))
+        } else {
+            regulate(&pose_error(&virtual_me, p, heading_rad), v_d, gains)
+        }
+    });
     let decision = avoidance::decide(
         me,
         input.neighbours,
@@ -357,6 +373,49 @@ mod tests {
         );
         assert_eq!(c.mode, Mode::Formation);
         assert!(c.v_mps > 0.0 && c.w_radps.abs() < 1e-12);
+    }
+
+    #[test]
+    fn far_from_its_slot_a_robot_turns_to_it_and_drives_at_it() {
+        let g = Gains::default();
+        // The neighbour's reference, of a lower lineage, is taken over: the robot's slot
+        // is at `slot`.
+        let at = |slot: Vector2<f64>| Neighbour {
+            formation_reference_m: Some(slot),
+            formation_lineage: Some(crate::lineage::Lineage::fresh(1)),
+            ..neighbour(0.0, 0.5, 0.0)
+        };
+        let step = |heading_rad: f64, ns: &[Neighbour], state: &mut LawState| {
+            let i = LawInput {
+                tag: 5,
+                ..input(Pose::new(0.0, 0.0, heading_rad), ns, &[], Objective::Formation)
+            };
+            command(&i, state, &g)
+        };
+        let behind = [at(Vector2::new(-20.0, 0.0))];
+        let mut s = LawState::default();
+        let c = step(0.0, &behind, &mut s);
+        assert!(s.approaching);
+        assert_eq!(c.v_mps, 0.0, "facing away, it turns in place");
+        assert!(c.w_radps.abs() > 1.0, "{c:?}");
+        let c = step(std::f64::consts::PI, &behind, &mut s);
+        assert!(
+            c.v_mps > 0.3 && c.w_radps.abs() < 1e-6,
+            "facing it, straight at it: {c:?}"
+        );
+        // Between half of `approach_m` and all of it, the robot keeps what it did.
+        let after = |approaching: bool, slot_x_m: f64| {
+            let mut s = LawState {
+                approaching,
+                ..LawState::default()
+            };
+            step(std::f64::consts::PI, &[at(Vector2::new(slot_x_m, 0.0))], &mut s);
+            s.approaching
+        };
+        assert!(after(true, -0.8), "still approaching at 0.8 m");
+        assert!(!after(false, -0.8), "still regulating at 0.8 m");
+        assert!(!after(true, -0.4), "regulating again within half of approach_m");
+        assert!(after(false, -1.2), "approaching beyond approach_m");
     }
 
     #[test]

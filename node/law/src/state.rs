@@ -29,6 +29,9 @@ pub struct LawState {
     pub formation_reference: Option<FormationReference>,
     /// The lineage of the formation reference ([`super::lineage`]), if one has started.
     pub formation_claim: Option<Claim>,
+    /// Whether the robot drives straight at its slot, being far from it
+    /// ([`Gains::approach_m`](super::gains::Gains::approach_m)).
+    pub approaching: bool,
 }
 
 impl LawState {

@@ -213,6 +213,12 @@ pub fn run_with(
         n
     ];
     let mut asked_again = vec![false; n];
+    // The links the last states came over: a robot's neighbours on a tick are those it
+    // heard over them, as in the discrete-time model, where tick t + 1 uses the states of
+    // tick t over the graph of tick t. (Gating them by the next tick's graph as well kept
+    // only the links two consecutive graphs share: on a sequence switched every tick
+    // whose graphs share none, no robot ever had a neighbour.)
+    let mut heard_over: Vec<Vec<usize>> = vec![Vec::new(); n];
     // Each robot's body as the others' range sensors show it.
     let mut bodies: Vec<Obstacle> = Vec::with_capacity(n);
     let (mut kept, mut kept_from) = (Vec::<bool>::new(), Vec::<usize>::with_capacity(n + 1));
@@ -269,7 +275,7 @@ pub fn run_with(
             bodies.extend(poses.iter().zip(&commands).map(|(p, c)| Obstacle::robot_at(p, c.v_mps)));
             for_each_robot(threads, &mut cores, &mut outboxes, |i, c, out| {
                 out.link_ids.clear();
-                out.link_ids.extend(links[i].iter().map(|&j| ids[j]));
+                out.link_ids.extend(heard_over[i].iter().map(|&j| ids[j]));
                 c.set_reachable_exactly(&out.link_ids);
                 let sensed = &mut out.sensed;
                 grid.for_each_within(&positions, positions[i], gains.sensing_radius_m, |j, _| {
@@ -328,6 +334,9 @@ pub fn run_with(
                     *asked |= o == Output::QueryFormation;
                 }
             });
+            for (heard, now) in heard_over.iter_mut().zip(links) {
+                heard.clone_from(now);
+            }
             // Formation queries, answered by the links with the newest they hold.
             for i in (0..n).filter(|&i| outboxes[i].asking || asked_again[i]) {
                 let newest = links[i]

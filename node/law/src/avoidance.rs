@@ -198,7 +198,11 @@ pub fn decide(
     } else {
         Vector2::zeros()
     };
-    let slow = u.norm() < gains.kappa_mps;
+    // Away from its slot (beyond half of `approach_m`, where the formation wishes more
+    // than the drift), being carried along with a drifting fleet is no progress: slow is
+    // then measured against the drift.
+    let away = (wish_mps - drift_mps).norm() > gains.k_x * 0.5 * gains.approach_m;
+    let slow = (if away { u - drift_mps } else { u }).norm() < gains.kappa_mps;
     state.avoiding = true;
     // Once stuck, the robot keeps giving way to its right until it stops avoiding.
     state.slow_since_s = match (stuck, slow, state.slow_since_s) {
@@ -276,6 +280,35 @@ mod tests {
         assert_eq!(v, 0.0, "no driving backwards");
         assert!(w < 0.0, "turns the short way round: {w}");
         assert_eq!(track(&me, Vector2::zeros()), (0.0, 0.0));
+    }
+
+    #[test]
+    fn carried_along_by_a_drifting_fleet_away_from_its_slot_is_slow() {
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let drift = Vector2::new(0.1, 0.0);
+        // Hemmed in by robots that drive on with the fleet: beside it on both sides and
+        // ahead.
+        let around = [(0.0, 0.45), (0.0, -0.45), (0.45, 0.0)].map(|(x, y)| Obstacle::robot(Vector2::new(x, y), drift));
+        let g = Gains::default();
+        let slow_since = |wish: Vector2<f64>| {
+            let mut s = AvoidanceState::default();
+            let d = decide(&me, &[], 0.1, 0.3, wish, drift, 0.5, &around, &mut s, &g, 0.0, 0.1);
+            let Decision::Avoid(u) = d else {
+                panic!("must avoid: {d:?}")
+            };
+            assert!((u - drift).norm() < g.kappa_mps, "it can only go with the fleet: {u}");
+            s.slow_since_s
+        };
+        assert_eq!(
+            slow_since(drift + Vector2::new(0.0, 3.0) * g.k_x),
+            Some(0.0),
+            "3 m from its slot"
+        );
+        assert_eq!(
+            slow_since(drift + Vector2::new(0.0, 0.3) * g.k_x),
+            None,
+            "0.3 m from it"
+        );
     }
 
     #[test]

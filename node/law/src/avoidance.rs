@@ -198,10 +198,10 @@ pub fn decide(
     } else {
         Vector2::zeros()
     };
-    // Away from its slot (beyond half of `approach_m`, where the formation wishes more
+    // Away from its slot (beyond the regulation radius, where the formation wishes more
     // than the drift), being carried along with a drifting fleet is no progress: slow is
     // then measured against the drift.
-    let away = (wish_mps - drift_mps).norm() > gains.k_x * 0.5 * gains.approach_m;
+    let away = (wish_mps - drift_mps).norm() > gains.k_x * gains.regulation_radius_m();
     let slow = (if away { u - drift_mps } else { u }).norm() < gains.kappa_mps;
     state.avoiding = true;
     // Once stuck, the robot keeps giving way to its right until it stops avoiding.

@@ -231,6 +231,12 @@ impl Gains {
         Ok(())
     }
 
+    /// Within this distance of its slot (half of `approach_m`) a robot regulates by (30)
+    /// again, having driven straight at its slot; m.
+    pub fn regulation_radius_m(&self) -> f64 {
+        0.5 * self.approach_m
+    }
+
     /// The feed-forward speed's peak, `k_0 e^{-τ}`, m/s.
     pub fn peak_feed_forward_mps(&self) -> f64 {
         self.k_0_mps * (-self.tau).exp()

@@ -219,7 +219,7 @@ fn formation(
     state.approaching = target.is_some()
         && distance_m
             > if state.approaching {
-                0.5 * gains.approach_m
+                gains.regulation_radius_m()
             } else {
                 gains.approach_m
             };

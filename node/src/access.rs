@@ -22,6 +22,15 @@ pub(crate) fn json_string(s: &str) -> String {
     out
 }
 
+/// `items` as JSON string literals, comma-separated.
+fn json_list<S: AsRef<str>>(items: impl IntoIterator<Item = S>) -> String {
+    items
+        .into_iter()
+        .map(|s| json_string(s.as_ref()))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 /// Who may do what on one fleet's keys, by certificate common name (zenoh access
 /// control, default deny). Common names follow the id rule `[A-Za-z0-9_-]{1,32}`; a
 /// robot's is its id. Each name has one role.
@@ -107,18 +116,8 @@ impl AccessPolicy {
     /// The zenoh `access_control` section (JSON5) for these rules.
     pub fn zenoh_json5(&self) -> String {
         let f = format!("mesh/{}", self.fleet);
-        let keys = |ks: &[&str]| -> String {
-            ks.iter()
-                .map(|k| json_string(&format!("{f}/{k}")))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        let names = |ns: &[RobotId]| {
-            ns.iter()
-                .map(|n| json_string(n.as_str()))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
+        let keys = |ks: &[&str]| json_list(ks.iter().map(|k| format!("{f}/{k}")));
+        let names = |ns: &[RobotId]| json_list(ns.iter().map(RobotId::as_str));
         let mut rules = Vec::new();
         let mut rule = |id: &str, flow: &str, messages: &[&str], key_exprs: String| {
             let messages = messages
@@ -230,33 +229,25 @@ impl AccessPolicy {
             ));
         }
         if let Some(ros2) = self.ros2.as_ref().filter(|r| !r.participants.is_empty()) {
-            let exact = |ks: &[String]| ks.iter().map(|k| json_string(k)).collect::<Vec<_>>().join(", ");
             let k = &ros2.keys;
-            let everything: Vec<String> = k
-                .published
-                .iter()
-                .chain(&k.subscribed)
-                .chain([&k.graph])
-                .cloned()
-                .collect();
             rule(
                 "ros2-out",
                 "egress",
                 &["put", "declare_subscriber", "liveliness_token"],
-                exact(&everything),
+                json_list(k.published.iter().chain(&k.subscribed).chain([&k.graph])),
             );
             rule(
                 "ros2-subscribe",
                 "ingress",
                 &["declare_subscriber"],
-                exact(&k.published),
+                json_list(&k.published),
             );
-            rule("ros2-odometry", "ingress", &["put"], exact(&k.subscribed));
+            rule("ros2-odometry", "ingress", &["put"], json_list(&k.subscribed));
             rule(
                 "ros2-graph",
                 "ingress",
                 &["declare_liveliness_subscriber", "liveliness_query"],
-                exact(std::slice::from_ref(&k.graph)),
+                json_list([&k.graph]),
             );
             subjects.push(format!(
                 "{{ id: \"ros2\", cert_common_names: [{}] }}",

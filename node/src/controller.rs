@@ -244,7 +244,7 @@ impl Controller {
     /// The tag of the robot that set this robot's bump start, for its state's `bori`
     /// field: sent with `bump`.
     pub fn bump_origin(&self) -> Option<u32> {
-        matches!(self.last.mode, Mode::Formation | Mode::Avoid).then(|| self.law_state.feed_forward.origin(self.tag))
+        self.regulating().then(|| self.law_state.feed_forward.origin(self.tag))
     }
 
     /// This robot's heading reference, for its state's `href` field (`None` before its
@@ -277,7 +277,7 @@ impl Controller {
     /// The lineage of this robot's formation reference, for its state's `flin` field:
     /// sent with `fref`.
     pub fn formation_lineage(&self) -> Option<Lineage> {
-        matches!(self.last.mode, Mode::Formation | Mode::Avoid)
+        self.regulating()
             .then_some(self.law_state.formation_claim)
             .flatten()
             .map(|c| c.lineage)

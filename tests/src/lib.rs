@@ -209,6 +209,22 @@ impl Drop for Child {
     }
 }
 
+/// The keys of the liveliness tokens that `session` gets for `key_expr`, from one query.
+pub async fn liveliness_tokens(session: &zenoh::Session, key_expr: &str) -> Vec<String> {
+    let replies = session
+        .liveliness()
+        .get(key_expr.to_owned())
+        .await
+        .unwrap_or_else(|e| panic!("cannot query the tokens of {key_expr}: {e}"));
+    let mut tokens = Vec::new();
+    while let Ok(r) = replies.recv_async().await {
+        if let Ok(sample) = r.result() {
+            tokens.push(sample.key_expr().as_str().to_owned());
+        }
+    }
+    tokens
+}
+
 /// Polls `condition` every 20 ms until it holds or `timeout` passes; true if it held.
 pub async fn wait_for(timeout: std::time::Duration, mut condition: impl FnMut() -> bool) -> bool {
     let deadline = tokio::time::Instant::now() + timeout;

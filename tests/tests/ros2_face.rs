@@ -150,13 +150,7 @@ async fn a_robot_with_ros2_on_is_seen_in_rmw_zenoh_formats() {
     );
 
     // Liveliness: the node and one token per publisher, naming the same keys.
-    let replies = session.liveliness().get("@ros2_lv/3/**").await.unwrap();
-    let mut tokens = Vec::new();
-    while let Ok(r) = replies.recv_async().await {
-        if let Ok(sample) = r.result() {
-            tokens.push(sample.key_expr().as_str().to_owned());
-        }
-    }
+    let mut tokens = mesh_tests::liveliness_tokens(&session, "@ros2_lv/3/**").await;
     tokens.sort();
     let zid_of = |t: &str| t.split('/').nth(2).unwrap().to_owned();
     assert_eq!(tokens.len(), 4, "{tokens:?}");

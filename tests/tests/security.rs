@@ -15,7 +15,7 @@ use mesh_node::keys::Fleet;
 use mesh_node::mesh::{self, MeshSettings};
 use mesh_node::tls::TlsIdentity;
 use mesh_node::wire::{self, PoseInMsg, StateMsg, StopMsg};
-use mesh_tests::{Child, Scratch, Watcher, fleet_certs, free_port, run, tls_endpoint, wait_for};
+use mesh_tests::{Child, Scratch, Watcher, fleet_certs, free_port, liveliness_tokens, run, tls_endpoint, wait_for};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
@@ -732,18 +732,6 @@ fn total(counts: &Counts) -> usize {
     counts.lock().unwrap().values().sum()
 }
 
-/// The liveliness tokens `session` gets for `key_expr`.
-async fn tokens(session: &zenoh::Session, key_expr: &str) -> Vec<String> {
-    let replies = session.liveliness().get(key_expr.to_owned()).await.unwrap();
-    let mut tokens = Vec::new();
-    while let Ok(r) = replies.recv_async().await {
-        if let Ok(sample) = r.result() {
-            tokens.push(sample.key_expr().as_str().to_owned());
-        }
-    }
-    tokens
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn under_an_acl_only_the_ros2_participants_see_the_ros2_face() {
     let dir = Scratch::new("sec-ros2");
@@ -812,14 +800,17 @@ async fn under_an_acl_only_the_ros2_participants_see_the_ros2_face() {
     assert_eq!(total(&observer_ros2), 0, "{:?}", observer_ros2.lock().unwrap());
 
     // The ROS 2 graph: rviz sees each robot's node token, the observer none.
-    let graph = tokens(&rviz, "@ros2_lv/0/**").await;
+    let graph = liveliness_tokens(&rviz, "@ros2_lv/0/**").await;
     for id in ROBOTS {
         assert!(
             graph.iter().any(|t| t.ends_with(&format!("/NN/%/%{id}/mesh_node"))),
             "{id}: {graph:?}"
         );
     }
-    assert_eq!(tokens(&observer, "@ros2_lv/0/**").await, Vec::<String>::new());
+    assert_eq!(
+        liveliness_tokens(&observer, "@ros2_lv/0/**").await,
+        Vec::<String>::new()
+    );
     rviz.close().await.unwrap();
     observer.close().await.unwrap();
 }

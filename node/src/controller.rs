@@ -262,7 +262,10 @@ impl Controller {
     /// The fleet's extent as this robot saw it on its last tick, for its state's `ext`
     /// field: while the last command regulated to the formation, else `None`.
     pub fn extent(&self) -> Option<Extent> {
-        self.regulating().then_some(self.law_state.extent).flatten()
+        self.regulating()
+            .then_some(self.law_state.extent)
+            .flatten()
+            .map(|e| e.extent)
     }
 
     /// This robot's formation reference carried to `now_s`, for its state's `fref`

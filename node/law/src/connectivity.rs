@@ -88,8 +88,18 @@ pub fn needed_links<'a>(
     })
 }
 
+/// How far inside each needed link's half-plane avoidance plans, m/s. A unicycle drives
+/// along its heading, not at the velocity planned, so a plan on the boundary itself
+/// opens the link by the heading's error, and [`limit_speed`] stops it: a robot at
+/// `range − margin` with its heading along the boundary (nothing left to turn it) stood
+/// where it was for good, and a radio fleet of 10 froze that way for 240 s. A plan that
+/// closes the link by this much leaves its heading that much of an error (1.5° at the
+/// drive's 0.74 m/s).
+pub const PLAN_MARGIN_MPS: f64 = 0.02;
+
 /// The half-planes of velocities that keep every needed link in a fleet drifting at
-/// `drift_mps`, in the form of [`super::orca::Line`], for avoidance to choose within.
+/// `drift_mps`, [`PLAN_MARGIN_MPS`] inside, in the form of [`super::orca::Line`], for
+/// avoidance to choose within.
 pub fn lines<'a>(
     me_m: Vector2<f64>,
     drift_mps: Vector2<f64>,
@@ -98,7 +108,7 @@ pub fn lines<'a>(
     period_s: f64,
 ) -> impl Iterator<Item = Line> + 'a {
     needed_links(me_m, drift_mps, neighbours, gains, period_s).map(|l| Line {
-        point: l.away * l.opening_max_mps,
+        point: l.away * (l.opening_max_mps - PLAN_MARGIN_MPS),
         direction: Vector2::new(-l.away.y, l.away.x),
     })
 }

@@ -125,13 +125,16 @@ fn formation(
         position_m: virtual_position(me.position_m, input.offset_m),
         ..*me
     };
-    let extent = spread::update(
+    let estimate = spread::update(
         input.tag,
         virtual_me.position_m,
+        state.extent.as_ref(),
+        state.drift_mps() * input.period_s,
         input.neighbours,
         gains.formed_window_hops,
     );
-    state.extent = Some(extent);
+    state.extent = Some(estimate);
+    let extent = estimate.extent;
     // Alone for a moment (a switching graph, a lost state): the consensus term is
     // zero and the robot drives on with the fleet's feed-forward; alone for longer, it
     // holds.

@@ -30,6 +30,18 @@
 //! bounds how long the value of a robot that is no longer the farthest can go round a
 //! cycle: a state is relayed once a tick, so hops are ticks of age. The window must
 //! exceed the fleet's diameter in hops for the farthest robot to count everywhere.
+//!
+//! **Decision (a memory, for graphs that are only jointly connected):** on a switching
+//! graph the way to the farthest robot comes and goes, and an estimate from the
+//! neighbours of the moment forgot it: a robot alone for a slot saw a spread of 0, and
+//! pairs of robots that met only each other for most of a sequence started their bumps
+//! while the fleet drove on without them, fell behind, went back to the peak, and did
+//! it again for the whole run. So a robot keeps its last [`Estimate`]: an extreme whose
+//! way here is no longer heard (neither the neighbour it came through nor the robot it
+//! measures) stays a candidate, a hop older each tick, so the window bounds it as it
+//! bounds a relay, its robot taken to have driven on with the fleet. While its way is
+//! heard, what that neighbour says now replaces it, so on a fixed graph the memory
+//! changes nothing.
 
 use super::consensus::virtual_position;
 use super::types::Neighbour;
@@ -80,34 +92,76 @@ impl Extent {
     }
 }
 
-/// Robot `tag` at virtual position `me_m`: its extent from its neighbours'.
-pub fn update(tag: u32, me_m: Vector2<f64>, neighbours: &[Neighbour], window_hops: u32) -> Extent {
+/// What a robot keeps of its extent from one tick to the next: the extent, the virtual
+/// position it was measured from, and the neighbour each extreme was heard through.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    /// The extent.
+    pub extent: Extent,
+    /// The robot's virtual position when it was measured, m.
+    pub from_m: Vector2<f64>,
+    /// The tag of the neighbour each extreme came through (the robot's own for itself).
+    pub via: [u32; 4],
+}
+
+/// Robot `tag` at virtual position `me_m`: its extent from its neighbours' and from
+/// what it kept of its last one (`last`), in a fleet that drove on by `fleet_moved_m`
+/// since.
+pub fn update(
+    tag: u32,
+    me_m: Vector2<f64>,
+    last: Option<&Estimate>,
+    fleet_moved_m: Vector2<f64>,
+    neighbours: &[Neighbour],
+    window_hops: u32,
+) -> Estimate {
     // How far each neighbour is ahead along each of DIRECTIONS.
     let steps = |n: &Neighbour| {
         let r = virtual_position(n.pose.position_m, n.offset_m) - me_m;
         DIRECTIONS.map(|u| r.dot(&u))
     };
-    let mut out = Extent::alone(tag);
+    let mut out = Estimate {
+        extent: Extent::alone(tag),
+        from_m: me_m,
+        via: [tag; 4],
+    };
     for n in neighbours {
-        for (best, step_m) in out.0.iter_mut().zip(steps(n)) {
+        for ((best, via), step_m) in out.extent.0.iter_mut().zip(&mut out.via).zip(steps(n)) {
             if step_m > best.ahead_m {
                 *best = Extreme {
                     ahead_m: step_m,
                     hops: 1,
                     origin: n.tag,
                 };
+                *via = n.tag;
             }
         }
     }
+    // What is kept of the last tick, along each direction: an extreme whose way here is
+    // gone (its neighbour is no longer heard), aged a hop, its robot taken to have
+    // driven on with the fleet.
+    let kept: [Option<Extreme>; 4] = std::array::from_fn(|d| {
+        let last = last?;
+        let e = last.extent.0[d];
+        let way_heard = neighbours.iter().any(|n| n.tag == last.via[d] || n.tag == e.origin);
+        let hops = e.hops.saturating_add(1);
+        let ahead_m = e.ahead_m + (last.from_m + fleet_moved_m - me_m).dot(&DIRECTIONS[d]);
+        (e.origin != tag && !way_heard && hops <= window_hops && ahead_m.is_finite()).then_some(Extreme {
+            ahead_m,
+            hops,
+            origin: e.origin,
+        })
+    });
     for (k, n) in neighbours.iter().enumerate() {
         let Some(relayed) = n.extent.as_ref() else { continue };
         for (d, step_m) in steps(n).into_iter().enumerate() {
             let e = &relayed.0[d];
             let hops = e.hops.saturating_add(1);
             let ahead_m = e.ahead_m + step_m;
-            if hops > window_hops || ahead_m <= out.0[d].ahead_m || !ahead_m.is_finite() || e.origin == tag {
+            if hops > window_hops || ahead_m <= out.extent.0[d].ahead_m || !ahead_m.is_finite() || e.origin == tag {
                 continue;
             }
+            let fresher_kept = kept[d].is_some_and(|x| x.origin == e.origin && x.hops < hops);
             let fresher_elsewhere = neighbours.iter().enumerate().any(|(l, m)| {
                 m.tag == e.origin
                     || (l != k
@@ -115,13 +169,26 @@ pub fn update(tag: u32, me_m: Vector2<f64>, neighbours: &[Neighbour], window_hop
                             .as_ref()
                             .is_some_and(|x| x.0[d].origin == e.origin && x.0[d].hops < e.hops))
             });
-            if !fresher_elsewhere {
-                out.0[d] = Extreme {
+            if !(fresher_kept || fresher_elsewhere) {
+                out.extent.0[d] = Extreme {
                     ahead_m,
                     hops,
                     origin: e.origin,
                 };
+                out.via[d] = n.tag;
             }
+        }
+    }
+    for (d, kept) in kept.into_iter().enumerate() {
+        let Some(e) = kept else { continue };
+        let fresher_relayed = neighbours.iter().any(|m| {
+            m.extent
+                .as_ref()
+                .is_some_and(|x| x.0[d].origin == e.origin && x.0[d].hops.saturating_add(1) < e.hops)
+        });
+        if e.ahead_m > out.extent.0[d].ahead_m && !fresher_relayed {
+            out.extent.0[d] = e;
+            out.via[d] = last.map_or(tag, |l| l.via[d]);
         }
     }
     out
@@ -145,20 +212,27 @@ mod tests {
     /// times from each other's last extents.
     fn path(xs: &[f64], ticks: usize, window_hops: u32) -> Vec<Extent> {
         let n = xs.len();
-        let mut ext: Vec<Option<Extent>> = vec![None; n];
+        let mut ext: Vec<Option<Estimate>> = vec![None; n];
         for _ in 0..ticks {
             ext = (0..n)
                 .map(|i| {
                     let ns: Vec<Neighbour> = [i.wrapping_sub(1), i + 1]
                         .into_iter()
                         .filter(|&j| j < n)
-                        .map(|j| relay(j as u32, xs[j], 0.0, ext[j]))
+                        .map(|j| relay(j as u32, xs[j], 0.0, ext[j].map(|e| e.extent)))
                         .collect();
-                    Some(update(i as u32, Vector2::new(xs[i], 0.0), &ns, window_hops))
+                    Some(update(
+                        i as u32,
+                        Vector2::new(xs[i], 0.0),
+                        ext[i].as_ref(),
+                        Vector2::zeros(),
+                        &ns,
+                        window_hops,
+                    ))
                 })
                 .collect();
         }
-        ext.into_iter().flatten().collect()
+        ext.into_iter().flatten().map(|e| e.extent).collect()
     }
 
     #[test]
@@ -188,7 +262,15 @@ mod tests {
             hops: 2,
             origin: me_tag,
         };
-        let e = update(me_tag, Vector2::zeros(), &[relay(1, 0.1, 0.0, Some(echoed))], 40);
+        let e = update(
+            me_tag,
+            Vector2::zeros(),
+            None,
+            Vector2::zeros(),
+            &[relay(1, 0.1, 0.0, Some(echoed))],
+            40,
+        )
+        .extent;
         assert!((e.0[0].ahead_m - 0.1).abs() < 1e-12, "{:?}", e.0[0]);
         // Of two relays of one origin, the one over fewer hops counts, even if smaller.
         let via = |hops, ahead_m| {
@@ -203,15 +285,124 @@ mod tests {
         let e = update(
             me_tag,
             Vector2::zeros(),
+            None,
+            Vector2::zeros(),
             &[relay(1, 0.0, 0.0, via(2, 1.0)), relay(2, 0.0, 0.0, via(4, 1.5))],
             40,
-        );
+        )
+        .extent;
         assert_eq!(e.0[0].ahead_m, 1.0);
         assert_eq!(e.0[0].hops, 3);
     }
 
     #[test]
-    fn alone_the_spread_is_zero() {
-        assert_eq!(update(1, Vector2::new(3.0, 4.0), &[], 40).spread_m(), 0.0);
+    fn alone_from_the_start_the_spread_is_zero() {
+        assert_eq!(
+            update(1, Vector2::new(3.0, 4.0), None, Vector2::zeros(), &[], 40)
+                .extent
+                .spread_m(),
+            0.0
+        );
+    }
+
+    /// A robot at the origin that heard robot 9 at `x_m` along +x through neighbour 2,
+    /// `hops` hops away.
+    fn heard_through_2(x_m: f64, hops: u32) -> Estimate {
+        let mut extent = Extent::alone(1);
+        extent.0[0] = Extreme {
+            ahead_m: x_m,
+            hops,
+            origin: 9,
+        };
+        Estimate {
+            extent,
+            from_m: Vector2::zeros(),
+            via: [2, 1, 1, 1],
+        }
+    }
+
+    #[test]
+    fn an_extreme_outlives_the_link_it_came_by_for_the_window() {
+        // On a switching graph the way to the farthest robot comes and goes: alone now,
+        // the robot keeps what it heard, from where it has moved to, a hop older a tick.
+        // The fleet drove on by 0.3 m along +y meanwhile, and robot 9 with it.
+        let last = heard_through_2(2.0, 3);
+        let moved = Vector2::new(0.0, 0.3);
+        let e = update(1, Vector2::new(0.5, 0.3), Some(&last), moved, &[], 40);
+        assert_eq!(
+            e.extent.0[0],
+            Extreme {
+                ahead_m: 1.5,
+                hops: 4,
+                origin: 9
+            }
+        );
+        assert_eq!(e.via[0], 2);
+        let e = update(1, Vector2::zeros(), Some(&last), Vector2::zeros(), &[], 3);
+        assert_eq!(e.extent.spread_m(), 0.0, "past the window");
+    }
+
+    #[test]
+    fn what_the_way_says_now_replaces_what_was_kept() {
+        // Neighbour 2 is heard again and no longer relays robot 9: 9 is not the farthest
+        // any more, and only 2 itself counts.
+        let last = heard_through_2(2.0, 3);
+        let e = update(
+            1,
+            Vector2::zeros(),
+            Some(&last),
+            Vector2::zeros(),
+            &[relay(2, 0.5, 0.0, None)],
+            40,
+        );
+        assert_eq!(
+            e.extent.0[0],
+            Extreme {
+                ahead_m: 0.5,
+                hops: 1,
+                origin: 2
+            }
+        );
+        // Another neighbour relaying 9 over more hops than kept does not count either.
+        let mut stale = Extent::alone(3);
+        stale.0[0] = Extreme {
+            ahead_m: 2.5,
+            hops: 6,
+            origin: 9,
+        };
+        let e = update(
+            1,
+            Vector2::zeros(),
+            Some(&last),
+            Vector2::zeros(),
+            &[relay(3, 0.0, 0.0, Some(stale))],
+            40,
+        );
+        assert_eq!(
+            e.extent.0[0],
+            Extreme {
+                ahead_m: 2.0,
+                hops: 4,
+                origin: 9
+            }
+        );
+        // Over fewer hops, it replaces the kept value.
+        stale.0[0].hops = 1;
+        let e = update(
+            1,
+            Vector2::zeros(),
+            Some(&last),
+            Vector2::zeros(),
+            &[relay(3, 0.0, 0.0, Some(stale))],
+            40,
+        );
+        assert_eq!(
+            e.extent.0[0],
+            Extreme {
+                ahead_m: 2.5,
+                hops: 2,
+                origin: 9
+            }
+        );
     }
 }

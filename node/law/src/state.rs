@@ -4,7 +4,7 @@ use super::avoidance::AvoidanceState;
 use super::feed_forward::FeedForward;
 use super::formation_reference::FormationReference;
 use super::lineage::Claim;
-use super::spread::Extent;
+use super::spread::Estimate;
 use nalgebra::Vector2;
 
 /// One robot's law state; start from `default()`.
@@ -21,8 +21,8 @@ pub struct LawState {
     /// first tick.
     pub heading_claim: Option<Claim>,
     /// The fleet's extent as of the last tick under the formation objective
-    /// ([`super::spread`]), for the robot's state.
-    pub extent: Option<Extent>,
+    /// ([`super::spread`]), for the robot's state and its next tick.
+    pub extent: Option<Estimate>,
     /// When the robot last had a neighbour under the formation it holds, s.
     pub last_neighbour_s: Option<f64>,
     /// The formation reference ([`super::formation_reference`]), if one has started.

@@ -28,6 +28,7 @@
 
 pub mod blueprint;
 pub mod colors;
+pub mod links;
 pub mod logger;
 pub mod mcap_log;
 pub mod observer;

@@ -1,12 +1,13 @@
 //! Fleet views into Rerun entities (the table in the crate docs).
 
 use crate::colors;
+use crate::links::Links;
 use mesh_node::RobotId;
 use mesh_node::control::{Mode, Objective};
 use mesh_node::fleet::FleetView;
 use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
 use rerun::RecordingStream;
-use std::collections::{BTreeSet, VecDeque};
+use std::collections::VecDeque;
 use std::time::Duration;
 
 /// Why logging failed.
@@ -51,7 +52,8 @@ pub struct MeshLogger {
     options: DrawOptions,
     ids: Vec<RobotId>,
     trails: Vec<VecDeque<[f32; 2]>>,
-    links: BTreeSet<(usize, usize)>,
+    links: Links,
+    links_before: Links,
     rev: u64,
     stopped: Vec<bool>,
     styled: bool,
@@ -70,7 +72,8 @@ impl MeshLogger {
             options,
             ids: Vec::new(),
             trails: Vec::new(),
-            links: BTreeSet::new(),
+            links: Links::default(),
+            links_before: Links::default(),
             rev: 0,
             stopped: Vec::new(),
             styled: false,
@@ -112,7 +115,8 @@ impl MeshLogger {
         self.ids = ids.to_vec();
         self.trails = vec![VecDeque::with_capacity(self.options.trail_len.min(4096)); ids.len()];
         self.stopped = vec![false; ids.len()];
-        self.links.clear();
+        self.links = Links::default();
+        self.links_before = Links::default();
         self.styled = false;
         let names: Vec<String> = ids.iter().map(|id| id.to_string()).collect();
         let colors: Vec<rerun::Color> = (0..ids.len())
@@ -148,15 +152,18 @@ impl MeshLogger {
         rec.set_duration_secs("sim_time", v.t_s.max(0.0));
         let n = v.ids.len();
         let positions: Vec<[f32; 2]> = v.poses.iter().map(|p| xy(p.position_m)).collect();
-        let robot_colors: Vec<rerun::Color> = (0..n)
-            .map(colors::robot)
-            .map(|c| rerun::Color::from_rgb(c[0], c[1], c[2]))
-            .collect();
         let body = self.options.body_radius_m as f32;
 
         // Colours, labels and radii only when the robots change (they stay in force,
         // latest-at, for the ticks after); positions every tick.
         let styled = std::mem::replace(&mut self.styled, true);
+        let robot_colors: Vec<rerun::Color> = match styled {
+            true => Vec::new(),
+            false => (0..n)
+                .map(colors::robot)
+                .map(|c| rerun::Color::from_rgb(c[0], c[1], c[2]))
+                .collect(),
+        };
         let robots = rerun::Points2D::update_fields().with_positions(positions.iter().copied());
         let robots = match styled {
             true => robots,
@@ -211,20 +218,17 @@ impl MeshLogger {
             };
             rec.log("world/trails", &trails)?;
         }
-        let links: BTreeSet<(usize, usize)> = v
-            .links
-            .iter()
-            .enumerate()
-            .flat_map(|(i, ns)| ns.iter().filter(move |j| **j < n).map(move |&j| (i.min(j), i.max(j))))
-            .filter(|(i, j)| i != j)
-            .collect();
+        std::mem::swap(&mut self.links, &mut self.links_before);
+        self.links.fill(v.links, n);
         let link = rerun::Color::from_rgb(colors::LINK[0], colors::LINK[1], colors::LINK[2]);
-        rec.log(
-            "world/links",
-            &rerun::LineStrips2D::new(links.iter().map(|&(i, j)| vec![positions[i], positions[j]]))
-                .with_colors([link])
-                .with_radii([0.008f32]),
-        )?;
+        let mut segments = rerun::LineStrips2D::new(Vec::<[[f32; 2]; 2]>::new())
+            .with_colors([link])
+            .with_radii([0.008f32]);
+        segments.strips = Some(rerun::SerializedComponentBatch::new(
+            self.links.segments(&positions),
+            rerun::LineStrips2D::descriptor_strips(),
+        ));
+        rec.log("world/links", &segments)?;
         if v.formation.objective == Objective::Formation && v.formation.offsets_m.len() == n && n > 0 {
             let mean_p = v.poses.iter().fold(nalgebra::Vector2::zeros(), |s, p| s + p.position_m) / n as f64;
             let mean_o = v.formation.offsets_m.iter().sum::<nalgebra::Vector2<f64>>() / n as f64;
@@ -286,31 +290,24 @@ impl MeshLogger {
             });
             self.formed = formed;
         }
-        let name = |i: usize| v.ids[i].to_string();
-        let gained: Vec<String> = links
-            .difference(&self.links)
-            .map(|&(i, j)| format!("+{}-{}", name(i), name(j)))
-            .collect();
-        let lost: Vec<String> = self
-            .links
-            .difference(&links)
-            .map(|&(i, j)| format!("-{}-{}", name(i), name(j)))
-            .collect();
         // Link changes go to their own log: on a switching graph they come every tick
         // and would bury what an operator looks for in the events.
-        if !gained.is_empty() || !lost.is_empty() {
-            let changes = gained.len() + lost.len();
+        let (gained, lost) = self.links.changes(&self.links_before);
+        let changes = gained.len() + lost.len();
+        if changes > 0 {
             let text = if changes <= 12 {
-                format!("links {}", gained.into_iter().chain(lost).collect::<Vec<_>>().join(" "))
+                let name = |i: u32| &v.ids[i as usize];
+                let gained = gained.iter().map(|&(i, j)| format!("+{}-{}", name(i), name(j)));
+                let lost = lost.iter().map(|&(i, j)| format!("-{}-{}", name(i), name(j)));
+                format!("links {}", gained.chain(lost).collect::<Vec<_>>().join(" "))
             } else {
-                format!("links: {changes} changed ({} now)", links.len())
+                format!("links: {changes} changed ({} now)", self.links.len())
             };
             rec.log(
                 "links",
                 &rerun::TextLog::new(text).with_level(rerun::TextLogLevel::DEBUG),
             )?;
         }
-        self.links = links;
         for (i, c) in v.commands.iter().enumerate() {
             let now = c.mode == Mode::Stopped;
             if now != self.stopped[i] {

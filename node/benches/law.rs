@@ -55,6 +55,7 @@ fn bench(c: &mut Criterion) {
                 offset_m: Vector2::new(0.5, 0.5),
                 tag: 99,
                 neighbours: &ns,
+                lately: &[],
                 obstacles: &obstacles,
                 objective: Objective::Formation,
                 speed_mps: 0.2,

@@ -119,6 +119,8 @@ pub struct Controller {
     sensed_robots: Vec<Obstacle>,
     rejected_obstacles: u64,
     neighbours: Vec<Neighbour>,
+    /// Peers lost lately ([`NeighbourTable::lately_lost`]), for the links to keep.
+    lately: Vec<Neighbour>,
     obstacles: Vec<Obstacle>,
 }
 
@@ -139,6 +141,7 @@ impl Controller {
             sensed_robots: Vec::new(),
             rejected_obstacles: 0,
             neighbours: Vec::new(),
+            lately: Vec::new(),
             obstacles: Vec::new(),
         }
     }
@@ -306,9 +309,17 @@ impl Controller {
         self.table.prune(now_s);
         let gains = &self.config.gains;
         self.neighbours.clear();
+        self.lately.clear();
         self.obstacles.clear();
         self.own_speeds.forget_before(now_s - self.config.neighbour_timeout_s);
-        for (id, s, heard_at_s) in self.table.neighbours(now_s, pose.position_m) {
+        let lately_s = gains.link_memory_s;
+        let lately = self.table.lately_lost(now_s, lately_s, pose.position_m);
+        for (into_lately, (id, s, heard_at_s)) in self
+            .table
+            .neighbours(now_s, pose.position_m)
+            .map(|n| (false, n))
+            .chain(lately.map(|n| (true, n)))
+        {
             let offset_m = match self.formation.formation().objective {
                 Objective::Heading => Some(Vector2::zeros()),
                 Objective::Formation => self.formation.offset_m(&id),
@@ -323,7 +334,7 @@ impl Controller {
                     s.commanded_turn_radps,
                     (now_s - heard_at_s).max(0.0),
                 );
-                self.neighbours.push(Neighbour {
+                let n = Neighbour {
                     pose: pose_now,
                     offset_m,
                     commanded_speed_mps: s.commanded_speed_mps,
@@ -337,7 +348,11 @@ impl Controller {
                     formation_reference_m: s.formation_reference_m,
                     formation_lineage: s.formation_lineage,
                     age_s: (now_s - heard_at_s).max(0.0),
-                });
+                };
+                match into_lately {
+                    false => self.neighbours.push(n),
+                    true => self.lately.push(n),
+                }
             }
         }
         let sensing_m = gains.sensing_radius_m;
@@ -366,6 +381,7 @@ impl Controller {
                     offset_m,
                     tag: self.tag,
                     neighbours: &self.neighbours,
+                    lately: &self.lately,
                     obstacles: &self.obstacles,
                     objective: self.formation.formation().objective,
                     speed_mps: self.last.v_mps,
@@ -392,7 +408,16 @@ impl Controller {
         let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
         c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &self.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
-        c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, drift_mps, &self.neighbours, gains, period_s);
+        c.v_mps = connectivity::limit_speed(
+            &pose,
+            c.v_mps,
+            c.w_radps,
+            drift_mps,
+            &self.neighbours,
+            &self.lately,
+            gains,
+            period_s,
+        );
         c
     }
 }

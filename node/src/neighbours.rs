@@ -167,6 +167,29 @@ impl NeighbourTable {
         })
     }
 
+    /// The peers at `now_s` that would be neighbours but for the age of their last
+    /// state, older than the timeout and at most `memory_s` old: on a lossy radio,
+    /// links that are still there. In id order, each with the time its state was heard.
+    pub fn lately_lost(
+        &self,
+        now_s: f64,
+        memory_s: f64,
+        own_position_m: Vector2<f64>,
+    ) -> impl Iterator<Item = (RobotId, &PeerState, f64)> {
+        self.entries.iter().filter_map(move |e| {
+            let state = e.state.as_ref()?;
+            let in_range = self
+                .max_range_m
+                .is_none_or(|range| (state.pose.position_m - own_position_m).norm() <= range);
+            let age_s = now_s - e.heard_at_s;
+            (e.reachable && in_range && age_s > self.timeout_s && age_s <= memory_s).then_some((
+                e.id,
+                state,
+                e.heard_at_s,
+            ))
+        })
+    }
+
     /// Where `id` stands at `now_s` for a robot at `own_position_m`; a peer the table
     /// does not hold counts as [`Standing::TokenGone`].
     pub fn standing(&self, id: &RobotId, now_s: f64, own_position_m: Vector2<f64>) -> Standing {
@@ -272,6 +295,19 @@ mod tests {
         assert_eq!(t.neighbours(0.6, Vector2::zeros()).count(), 0, "token gone");
         assert_eq!(t.standing(&id("b"), 0.6, Vector2::zeros()), Standing::TokenGone);
         assert_eq!(t.standing(&id("zz"), 0.6, Vector2::zeros()), Standing::TokenGone);
+    }
+
+    #[test]
+    fn a_reachable_peer_past_the_timeout_is_lately_lost_for_the_memory() {
+        let mut t = NeighbourTable::new(0.3, Some(5.0));
+        t.record(id("b"), state(1.0), 0.0);
+        t.set_reachable(id("b"), true);
+        let lost = |t: &NeighbourTable, now_s| t.lately_lost(now_s, 1.0, Vector2::zeros()).count();
+        assert_eq!((t.neighbours(0.2, Vector2::zeros()).count(), lost(&t, 0.2)), (1, 0));
+        assert_eq!((t.neighbours(0.5, Vector2::zeros()).count(), lost(&t, 0.5)), (0, 1));
+        assert_eq!(lost(&t, 1.5), 0, "past the memory");
+        t.set_reachable(id("b"), false);
+        assert_eq!(lost(&t, 0.5), 0, "token gone");
     }
 
     #[test]

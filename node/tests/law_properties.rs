@@ -71,6 +71,7 @@ fn run(
         offset_m: Vector2::new(0.5, -0.5),
         tag: 3,
         neighbours,
+        lately: &[],
         obstacles,
         objective,
         speed_mps: 0.2,

@@ -67,12 +67,14 @@ pub struct AvoidanceState {
 /// `velocity_mps`, and how many of them come first as hard ones: the links it must
 /// keep ([`super::connectivity`]) and the static obstacles within the sensing radius,
 /// then the other robots within it (ORCA, [`super::orca`]).
+#[allow(clippy::too_many_arguments)]
 pub fn lines(
     me: &Pose,
     velocity_mps: Vector2<f64>,
     drift_mps: Vector2<f64>,
     obstacles: &[Obstacle],
     neighbours: &[Neighbour],
+    lately: &[Neighbour],
     gains: &Gains,
     period_s: f64,
 ) -> (Vec<Line>, usize) {
@@ -96,11 +98,12 @@ pub fn lines(
         )
     };
     // At most one line per link and one per obstacle: allocated once.
-    let mut lines: Vec<Line> = Vec::with_capacity(neighbours.len() + obstacles.len());
+    let mut lines: Vec<Line> = Vec::with_capacity(neighbours.len() + lately.len() + obstacles.len());
     lines.extend(connectivity::lines(
         me.position_m,
         drift_mps,
         neighbours,
+        lately,
         gains,
         period_s,
     ));
@@ -149,6 +152,7 @@ pub enum Decision {
 pub fn decide(
     me: &Pose,
     neighbours: &[Neighbour],
+    lately: &[Neighbour],
     speed_mps: f64,
     command_speed_mps: f64,
     wish_mps: Vector2<f64>,
@@ -172,6 +176,7 @@ pub fn decide(
         drift_mps,
         obstacles,
         neighbours,
+        lately,
         gains,
         period_s,
     );
@@ -227,6 +232,7 @@ mod tests {
     ) -> Decision {
         decide(
             me,
+            &[],
             &[],
             command,
             command,
@@ -292,7 +298,7 @@ mod tests {
         let g = Gains::default();
         let slow_since = |wish: Vector2<f64>| {
             let mut s = AvoidanceState::default();
-            let d = decide(&me, &[], 0.1, 0.3, wish, drift, 0.5, &around, &mut s, &g, 0.0, 0.1);
+            let d = decide(&me, &[], &[], 0.1, 0.3, wish, drift, 0.5, &around, &mut s, &g, 0.0, 0.1);
             let Decision::Avoid(u) = d else {
                 panic!("must avoid: {d:?}")
             };
@@ -325,6 +331,7 @@ mod tests {
             let t_s = STUCK_AFTER_S + 0.1 * tick as f64;
             let Decision::Avoid(u) = decide(
                 &me,
+                &[],
                 &[],
                 0.0,
                 0.3,

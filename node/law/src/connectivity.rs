@@ -34,6 +34,12 @@
 //! speed cannot cross in one tick of 0.1 s, so the minimum spanning tree of one tick is
 //! still linked on the next, and a fleet connected at the start stays connected (Ji &
 //! Egerstedt 2007 keep every link; this keeps the fewest that still guarantee it).
+//!
+//! A link outlives its neighbour by [`Gains::link_memory_s`]: on a lossy radio a peer
+//! whose last three states were lost is no neighbour (past the neighbour timeout), but
+//! the link is still there, and a robot that forgot it drove off and split its fleet.
+//! Such a peer, lost lately, counts for the links to keep, at its last pose carried
+//! forward; it bypasses no link, since it may no longer be where it was.
 
 use super::gains::Gains;
 use super::orca::Line;
@@ -41,14 +47,13 @@ use super::safety::{allowed_closing_mps, worst_angle_rad};
 use super::types::{Neighbour, Pose};
 use nalgebra::Vector2;
 
-/// Whether the link to `neighbours[j]` may open: it is not an edge of the relative
-/// neighbourhood graph, a neighbour `k` being closer than it to both ends.
-fn bypassed(me_m: Vector2<f64>, j: usize, neighbours: &[Neighbour]) -> bool {
-    let pj = neighbours[j].pose.position_m;
+/// Whether the link to a robot at `pj` may open: it is not an edge of the relative
+/// neighbourhood graph, a neighbour being closer than it to both ends.
+fn bypassed(me_m: Vector2<f64>, pj: Vector2<f64>, neighbours: &[Neighbour]) -> bool {
     let d_ij = (pj - me_m).norm();
-    neighbours.iter().enumerate().any(|(k, n)| {
+    neighbours.iter().any(|n| {
         let pk = n.pose.position_m;
-        k != j && (pk - me_m).norm() < d_ij && (pk - pj).norm() < d_ij
+        (pk - me_m).norm() < d_ij && (pk - pj).norm() < d_ij
     })
 }
 
@@ -62,21 +67,29 @@ pub struct NeededLink {
 }
 
 /// The links of a robot at `me_m` that it must keep, with how fast each may open in
-/// a fleet drifting at `drift_mps` (world frame); none without a link range.
+/// a fleet drifting at `drift_mps` (world frame); none without a link range. The links
+/// are to its `neighbours` and to the peers it has `lately` lost (heard within
+/// [`Gains::link_memory_s`], their states past the neighbour timeout); only neighbours
+/// bypass a link, since a peer not heard lately may no longer be where it was.
 pub fn needed_links<'a>(
     me_m: Vector2<f64>,
     drift_mps: Vector2<f64>,
     neighbours: &'a [Neighbour],
+    lately: &'a [Neighbour],
     gains: &'a Gains,
     period_s: f64,
 ) -> impl Iterator<Item = NeededLink> + 'a {
     let range_m = gains.link_range_m.unwrap_or(f64::INFINITY);
     let keep_m = range_m - gains.link_margin_m;
-    let limited: &[Neighbour] = if gains.link_range_m.is_some() { neighbours } else { &[] };
-    limited.iter().enumerate().filter_map(move |(j, n)| {
+    let (limited, lately): (&[Neighbour], &[Neighbour]) = if gains.link_range_m.is_some() {
+        (neighbours, lately)
+    } else {
+        (&[], &[])
+    };
+    limited.iter().chain(lately).filter_map(move |n| {
         let away = me_m - n.pose.position_m;
         let distance_m = away.norm();
-        if distance_m < 1e-9 || bypassed(me_m, j, neighbours) {
+        if distance_m < 1e-9 || bypassed(me_m, n.pose.position_m, neighbours) {
             return None;
         }
         let away = away / distance_m;
@@ -104,23 +117,27 @@ pub fn lines<'a>(
     me_m: Vector2<f64>,
     drift_mps: Vector2<f64>,
     neighbours: &'a [Neighbour],
+    lately: &'a [Neighbour],
     gains: &'a Gains,
     period_s: f64,
 ) -> impl Iterator<Item = Line> + 'a {
-    needed_links(me_m, drift_mps, neighbours, gains, period_s).map(|l| Line {
+    needed_links(me_m, drift_mps, neighbours, lately, gains, period_s).map(|l| Line {
         point: l.away * (l.opening_max_mps - PLAN_MARGIN_MPS),
         direction: Vector2::new(-l.away.y, l.away.x),
     })
 }
 
-/// Limits `v_mps` so that no needed link opens beyond `range − margin` in a fleet
-/// drifting at `drift_mps`; `v_mps` unchanged without a link range.
+/// Limits `v_mps` so that no needed link (to `neighbours` and peers lost `lately`,
+/// [`needed_links`]) opens beyond `range − margin` in a fleet drifting at `drift_mps`;
+/// `v_mps` unchanged without a link range.
+#[allow(clippy::too_many_arguments)]
 pub fn limit_speed(
     me: &Pose,
     v_mps: f64,
     w_radps: f64,
     drift_mps: Vector2<f64>,
     neighbours: &[Neighbour],
+    lately: &[Neighbour],
     gains: &Gains,
     period_s: f64,
 ) -> f64 {
@@ -133,7 +150,7 @@ pub fn limit_speed(
     let travel = me.heading_unit() * v_mps.signum();
     let turn_rad = w_radps * period_s;
     let mut speed = v_mps.abs();
-    for link in needed_links(me.position_m, drift_mps, neighbours, gains, period_s) {
+    for link in needed_links(me.position_m, drift_mps, neighbours, lately, gains, period_s) {
         let worst_angle = worst_angle_rad(travel, link.away, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 {
             continue;
@@ -168,6 +185,7 @@ mod tests {
                 0.0,
                 Vector2::zeros(),
                 &[at(-2.95, 0.0)],
+                &[],
                 &Gains::default(),
                 0.1
             ),
@@ -180,23 +198,26 @@ mod tests {
         let g = ranged();
         let behind = [at(-(3.0 - g.link_margin_m), 0.0)];
         let away = Pose::new(0.0, 0.0, 0.0);
-        assert_eq!(limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &behind, &g, 0.1), 0.0);
         assert_eq!(
-            limit_speed(&away, -0.4, 0.0, Vector2::zeros(), &behind, &g, 0.1),
+            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &behind, &[], &g, 0.1),
+            0.0
+        );
+        assert_eq!(
+            limit_speed(&away, -0.4, 0.0, Vector2::zeros(), &behind, &[], &g, 0.1),
             -0.4,
             "closing is free"
         );
         let near = [at(-1.0, 0.0)];
         assert_eq!(
-            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &near, &g, 0.1),
+            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &near, &[], &g, 0.1),
             0.4,
             "slack enough"
         );
-        let v = limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[at(-2.85, 0.0)], &g, 0.1);
+        let v = limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[at(-2.85, 0.0)], &[], &g, 0.1);
         assert!(v > 0.0 && v < 0.4, "{v}");
         let square = Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
         assert_eq!(
-            limit_speed(&square, 0.4, 0.0, Vector2::zeros(), &behind, &g, 0.1),
+            limit_speed(&square, 0.4, 0.0, Vector2::zeros(), &behind, &[], &g, 0.1),
             0.4,
             "square to it"
         );
@@ -208,7 +229,7 @@ mod tests {
         let (a, b) = (Vector2::new(0.0, 0.0), Vector2::new(-2.85, 0.0));
         let opening = |me: Vector2<f64>, other: Vector2<f64>, drift: Vector2<f64>| {
             let link = [Neighbour::new(Pose::new(other.x, other.y, 0.0), Vector2::zeros())];
-            let links: Vec<_> = needed_links(me, drift, &link, &g, 0.1).collect();
+            let links: Vec<_> = needed_links(me, drift, &link, &[], &g, 0.1).collect();
             links[0].opening_max_mps
         };
         let share = opening(a, b, Vector2::zeros());
@@ -227,10 +248,26 @@ mod tests {
         let drift = Vector2::new(0.37, 0.0);
         let ahead = Pose::new(a.x, a.y, 0.0);
         let behind = [Neighbour::new(Pose::new(b.x, b.y, 0.0), Vector2::zeros())];
-        assert_eq!(limit_speed(&ahead, 0.6, 0.0, drift, &behind, &g, 0.1), 2.0 * share);
+        assert_eq!(limit_speed(&ahead, 0.6, 0.0, drift, &behind, &[], &g, 0.1), 2.0 * share);
         let back = Pose::new(b.x, b.y, std::f64::consts::PI);
         let front = [Neighbour::new(ahead, Vector2::zeros())];
-        assert_eq!(limit_speed(&back, 0.3, 0.0, drift, &front, &g, 0.1), 0.0);
+        assert_eq!(limit_speed(&back, 0.3, 0.0, drift, &front, &[], &g, 0.1), 0.0);
+    }
+
+    #[test]
+    fn a_link_to_a_peer_lost_lately_is_kept_and_such_a_peer_bypasses_nothing() {
+        // Its last states were lost on the radio: it is no neighbour, the link is there.
+        let g = ranged();
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let lost = [at(-(3.0 - g.link_margin_m), 0.0)];
+        assert_eq!(limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[], &lost, &g, 0.1), 0.0);
+        let far = at(-2.9, 0.0);
+        let between = at(-1.45, 0.5);
+        assert_eq!(
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[between], &g, 0.1),
+            0.0,
+            "a lost peer between may have moved: the link to the far one is kept"
+        );
     }
 
     #[test]
@@ -240,12 +277,12 @@ mod tests {
         let far = at(-2.9, 0.0);
         let between = at(-1.45, 0.5);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, between], &g, 0.1),
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, between], &[], &g, 0.1),
             0.4
         );
         let aside = at(-1.45, 2.6);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, aside], &g, 0.1),
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, aside], &[], &g, 0.1),
             0.0,
             "farther from the far end than the link is long"
         );

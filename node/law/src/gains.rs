@@ -98,6 +98,11 @@ pub struct Gains {
     /// How far inside the link range a needed link is kept, m. Default 0.1 m, what two
     /// robots at 0.5 m/s open in one tick of 0.1 s.
     pub link_margin_m: f64,
+    /// How long a robot keeps a link to a peer whose states have stopped coming, s
+    /// ([`super::connectivity`]): past the neighbour timeout the peer is no neighbour,
+    /// but a lossy radio loses three states in a row now and then, and the link is still
+    /// there. Default 1 s.
+    pub link_memory_s: f64,
 }
 
 impl Default for Gains {
@@ -128,6 +133,7 @@ impl Default for Gains {
             max_decel_mps2: 1.0,
             link_range_m: None,
             link_margin_m: 0.1,
+            link_memory_s: 1.0,
         }
     }
 }
@@ -210,6 +216,7 @@ impl Gains {
         non_negative("safety_margin_m", self.safety_margin_m)?;
         positive("max_decel_mps2", self.max_decel_mps2)?;
         positive("link_margin_m", self.link_margin_m)?;
+        positive("link_memory_s", self.link_memory_s)?;
         if let Some(range_m) = self.link_range_m {
             positive("link_range_m", range_m)?;
             if range_m <= self.link_margin_m {

@@ -29,6 +29,10 @@ pub struct LawInput<'a> {
     pub tag: u32,
     /// The graph neighbours `N_i` with their offsets, speeds and shared state.
     pub neighbours: &'a [Neighbour],
+    /// Peers that were neighbours until their states stopped coming, within
+    /// [`Gains::link_memory_s`]: only the links to keep read them
+    /// ([`super::connectivity`]).
+    pub lately: &'a [Neighbour],
     /// Every robot heard and every static obstacle (any order).
     pub obstacles: &'a [Obstacle],
     /// Formation or heading-only consensus.
@@ -236,6 +240,7 @@ fn formation(
     let decision = avoidance::decide(
         me,
         input.neighbours,
+        input.lately,
         input.speed_mps,
         formation_command.map_or(0.0, |(v, _)| v),
         wish_mps,
@@ -284,6 +289,7 @@ fn speed_limit(
         w_radps,
         drift_mps,
         input.neighbours,
+        input.lately,
         gains,
         input.period_s,
     )
@@ -310,6 +316,7 @@ mod tests {
             offset_m: Vector2::zeros(),
             tag: 0,
             neighbours,
+            lately: &[],
             obstacles,
             objective,
             speed_mps: 0.0,

@@ -41,8 +41,7 @@ fn fig4_converges_after_avoiding_and_comes_to_rest() {
 
 #[test]
 fn fig7_converges_to_the_pentagon_then_again_to_the_line_and_comes_to_rest() {
-    // At rest at 40.4 s of the 45 s run (docs/control-law.md): still for the last 4 s.
-    let r = assert_comes_to_rest(&scenario("paper-fig7"), 4.0);
+    let r = assert_comes_to_rest(&scenario("paper-fig7"), 5.0);
     assert_converged_without_collisions(&r);
     assert_eq!(r.formations.len(), 2, "{r}");
     let (pentagon, line) = (&r.formations[0], &r.formations[1]);
@@ -56,7 +55,7 @@ fn fig7_converges_to_the_pentagon_then_again_to_the_line_and_comes_to_rest() {
 
 #[test]
 fn fig12_converges_with_create_bodies_and_comes_to_rest() {
-    // At rest at 24.1 s of the 40 s run (docs/control-law.md): still for the last 15 s.
+    // At rest at 24.4 s of the 40 s run (docs/control-law.md): still for the last 15 s.
     let r = assert_comes_to_rest(&scenario("paper-fig12"), 15.0);
     assert_converged_without_collisions(&r);
     assert_eq!(r.robots, 4);

@@ -24,6 +24,20 @@
 //! each robot then tracks a target that is already the fleet's. A neighbour's `c_j` is
 //! carried forward over its state's age at this robot's own drift (they agree once the
 //! fleet does). A neighbour that does not share one counts with its virtual position.
+//!
+//! **Decision (along the drift, the farthest ahead):** once one lineage's reference has
+//! flooded the fleet, what is left apart comes from the drift: each robot moves its
+//! reference on at its own `v_d`, which follows its own estimate of the fleet's spread
+//! ([`super::feed_forward::drift_mps`]), and those estimates change hop by hop, a tick
+//! a hop apart. The references part along the drift, and mixing closes that at the rate
+//! of its slowest mode, on a ring of 100 robots about `2π²μ/n²` a tick, a time constant
+//! of 100 s: half the rings of 100 in the sweep ended 0.16 to 0.45 m from formed, one
+//! side of the ring ahead of the other. So along the robot's own drift the reference
+//! takes the farthest ahead of its own and its neighbours' (a max-consensus, which
+//! agrees in as many ticks as the fleet has hops on any graph, and holds on switching
+//! ones), and only across the drift the mean. While the robot does not drift (holding,
+//! or its bump run out) it mixes along the drift too. The fleet then drives at its
+//! fastest robot's drift where it did at their mean.
 
 use nalgebra::Vector2;
 
@@ -47,8 +61,9 @@ impl FormationReference {
 }
 
 /// One consensus step at `t_s`: `own` (or, for a first step, `start_m`) carried to
-/// now and mixed by `mix` with the mean of `neighbours`' references; `drift_mps` is
-/// the fleet's drift from now on.
+/// now and mixed by `mix` with the mean of `neighbours`' references across its drift,
+/// and the farthest ahead of them and itself along it (all mixed while it does not
+/// drift); `drift_mps` is the fleet's drift from now on.
 pub fn update(
     own: Option<FormationReference>,
     start_m: Vector2<f64>,
@@ -58,11 +73,20 @@ pub fn update(
     drift_mps: Vector2<f64>,
 ) -> FormationReference {
     let mine = own.map_or(start_m, |r| r.at(t_s));
-    let (sum, n) = neighbours.fold((Vector2::zeros(), 0usize), |(s, n), c| (s + c, n + 1));
+    // Across the drift, the mean; along it, the farthest ahead (not while it holds).
+    let along = own
+        .map(|r| r.drift_mps)
+        .filter(|d| d.norm_squared() > 1e-18)
+        .map(|d| d.normalize());
+    let ahead = |c: &Vector2<f64>| along.map_or(0.0, |u| c.dot(&u));
+    let (sum, n, farthest) = neighbours.fold((Vector2::zeros(), 0usize, ahead(&mine)), |(s, n, f), c| {
+        (s + c, n + 1, f.max(ahead(&c)))
+    });
     let point_m = if n == 0 {
         mine
     } else {
-        mine + (sum / n as f64 - mine) * mix
+        let mixed = mine + (sum / n as f64 - mine) * mix;
+        along.map_or(mixed, |u| mixed + u * (farthest - mixed.dot(&u)))
     };
     FormationReference {
         point_m,

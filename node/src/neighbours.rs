@@ -151,6 +151,23 @@ impl NeighbourTable {
         e.state.is_some() && now_s - e.heard_at_s <= self.timeout_s
     }
 
+    /// The reachable peers within range of `own_position_m` whose last state is of an
+    /// age `aged` accepts at `now_s`, in id order, each with the time it was heard, s.
+    fn reachable_aged(
+        &self,
+        now_s: f64,
+        own_position_m: Vector2<f64>,
+        aged: impl Fn(f64) -> bool,
+    ) -> impl Iterator<Item = (RobotId, &PeerState, f64)> {
+        self.entries.iter().filter_map(move |e| {
+            let state = e.state.as_ref()?;
+            let in_range = self
+                .max_range_m
+                .is_none_or(|range| (state.pose.position_m - own_position_m).norm() <= range);
+            (e.reachable && in_range && aged(now_s - e.heard_at_s)).then_some((e.id, state, e.heard_at_s))
+        })
+    }
+
     /// The neighbours at `now_s` for a robot at `own_position_m`, in id order, each with
     /// the time its state was heard, s.
     pub fn neighbours(
@@ -158,13 +175,8 @@ impl NeighbourTable {
         now_s: f64,
         own_position_m: Vector2<f64>,
     ) -> impl Iterator<Item = (RobotId, &PeerState, f64)> {
-        self.entries.iter().filter_map(move |e| {
-            let state = e.state.as_ref()?;
-            let in_range = self
-                .max_range_m
-                .is_none_or(|range| (state.pose.position_m - own_position_m).norm() <= range);
-            (e.reachable && in_range && self.fresh(e, now_s)).then_some((e.id, state, e.heard_at_s))
-        })
+        let timeout_s = self.timeout_s;
+        self.reachable_aged(now_s, own_position_m, move |age_s| age_s <= timeout_s)
     }
 
     /// The peers at `now_s` that would be neighbours but for the age of their last
@@ -176,17 +188,9 @@ impl NeighbourTable {
         memory_s: f64,
         own_position_m: Vector2<f64>,
     ) -> impl Iterator<Item = (RobotId, &PeerState, f64)> {
-        self.entries.iter().filter_map(move |e| {
-            let state = e.state.as_ref()?;
-            let in_range = self
-                .max_range_m
-                .is_none_or(|range| (state.pose.position_m - own_position_m).norm() <= range);
-            let age_s = now_s - e.heard_at_s;
-            (e.reachable && in_range && age_s > self.timeout_s && age_s <= memory_s).then_some((
-                e.id,
-                state,
-                e.heard_at_s,
-            ))
+        let timeout_s = self.timeout_s;
+        self.reachable_aged(now_s, own_position_m, move |age_s| {
+            age_s > timeout_s && age_s <= memory_s
         })
     }
 

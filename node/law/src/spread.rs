@@ -363,46 +363,26 @@ mod tests {
                 origin: 2
             }
         );
-        // Another neighbour relaying 9 over more hops than kept does not count either.
-        let mut stale = Extent::alone(3);
-        stale.0[0] = Extreme {
-            ahead_m: 2.5,
-            hops: 6,
-            origin: 9,
-        };
-        let e = update(
-            1,
-            Vector2::zeros(),
-            Some(&last),
-            Vector2::zeros(),
-            &[relay(3, 0.0, 0.0, Some(stale))],
-            40,
-        );
-        assert_eq!(
-            e.extent.0[0],
-            Extreme {
-                ahead_m: 2.0,
-                hops: 4,
-                origin: 9
-            }
-        );
-        // Over fewer hops, it replaces the kept value.
-        stale.0[0].hops = 1;
-        let e = update(
-            1,
-            Vector2::zeros(),
-            Some(&last),
-            Vector2::zeros(),
-            &[relay(3, 0.0, 0.0, Some(stale))],
-            40,
-        );
-        assert_eq!(
-            e.extent.0[0],
-            Extreme {
+        // Another neighbour relaying 9 over more hops than kept does not count either;
+        // over fewer hops, it replaces the kept value.
+        let relaying_9 = |hops: u32| {
+            let mut x = Extent::alone(3);
+            x.0[0] = Extreme {
                 ahead_m: 2.5,
-                hops: 2,
-                origin: 9
-            }
-        );
+                hops,
+                origin: 9,
+            };
+            let e = update(
+                1,
+                Vector2::zeros(),
+                Some(&last),
+                Vector2::zeros(),
+                &[relay(3, 0.0, 0.0, Some(x))],
+                40,
+            );
+            (e.extent.0[0].ahead_m, e.extent.0[0].hops)
+        };
+        assert_eq!(relaying_9(6), (2.0, 4));
+        assert_eq!(relaying_9(1), (2.5, 2));
     }
 }

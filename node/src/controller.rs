@@ -312,8 +312,11 @@ impl Controller {
         self.lately.clear();
         self.obstacles.clear();
         self.own_speeds.forget_before(now_s - self.config.neighbour_timeout_s);
-        let lately_s = gains.link_memory_s;
-        let lately = self.table.lately_lost(now_s, lately_s, pose.position_m);
+        // Peers lost lately matter only to the links kept on a radio of limited range.
+        let lately = self
+            .table
+            .lately_lost(now_s, gains.link_memory_s, pose.position_m)
+            .take(if gains.link_range_m.is_some() { usize::MAX } else { 0 });
         for (into_lately, (id, s, heard_at_s)) in self
             .table
             .neighbours(now_s, pose.position_m)

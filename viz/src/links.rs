@@ -6,6 +6,7 @@
 //! they were over half of the logger's time on the simulator's thread; a sorted `Vec`
 //! and one Arrow array of all the segments' points do the same work in place.
 
+use rerun::SerializedComponentBatch;
 use rerun::external::arrow::array::{Array, ArrayRef, FixedSizeListArray, Float32Array, ListArray};
 use rerun::external::arrow::buffer::OffsetBuffer;
 use rerun::external::arrow::datatypes::{DataType, Field};
@@ -85,9 +86,14 @@ impl Links {
         (only_self, only_other)
     }
 
-    /// The segments between the linked robots' `positions`, as the Arrow array of
-    /// `rerun::components::LineStrip2D` (a list of two-point strips).
-    pub fn segments(&self, positions: &[[f32; 2]]) -> ArrayRef {
+    /// The segments between the linked robots' `positions`, as the strips of a
+    /// `rerun::LineStrips2D` (a list of two-point strips).
+    pub fn strips(&self, positions: &[[f32; 2]]) -> SerializedComponentBatch {
+        SerializedComponentBatch::new(self.segments(positions), rerun::LineStrips2D::descriptor_strips())
+    }
+
+    /// The Arrow array of [`Self::strips`]: what rerun makes of `LineStrip2D`s.
+    fn segments(&self, positions: &[[f32; 2]]) -> ArrayRef {
         let points: Float32Array = self
             .0
             .iter()
@@ -133,7 +139,7 @@ mod tests {
         let mut l = Links::default();
         l.fill(&[vec![1, 2], vec![], vec![]], 3);
         let p = [[0.0, 1.0], [2.0, 3.0], [4.0, 5.0]];
-        let ours = l.segments(&p);
+        let ours = l.strips(&p).array;
         let theirs = LineStrip2D::to_arrow([LineStrip2D::from([p[0], p[1]]), LineStrip2D::from([p[0], p[2]])]).unwrap();
         assert_eq!(ours.data_type(), theirs.data_type());
         assert_eq!(ours.to_data(), theirs.to_data());

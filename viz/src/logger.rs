@@ -221,14 +221,11 @@ impl MeshLogger {
         std::mem::swap(&mut self.links, &mut self.links_before);
         self.links.fill(v.links, n);
         let link = rerun::Color::from_rgb(colors::LINK[0], colors::LINK[1], colors::LINK[2]);
-        let mut segments = rerun::LineStrips2D::new(Vec::<[[f32; 2]; 2]>::new())
-            .with_colors([link])
-            .with_radii([0.008f32]);
-        segments.strips = Some(rerun::SerializedComponentBatch::new(
-            self.links.segments(&positions),
-            rerun::LineStrips2D::descriptor_strips(),
-        ));
-        rec.log("world/links", &segments)?;
+        let segments = rerun::LineStrips2D {
+            strips: Some(self.links.strips(&positions)),
+            ..rerun::LineStrips2D::update_fields()
+        };
+        rec.log("world/links", &segments.with_colors([link]).with_radii([0.008f32]))?;
         if v.formation.objective == Objective::Formation && v.formation.offsets_m.len() == n && n > 0 {
             let mean_p = v.poses.iter().fold(nalgebra::Vector2::zeros(), |s, p| s + p.position_m) / n as f64;
             let mean_o = v.formation.offsets_m.iter().sum::<nalgebra::Vector2<f64>>() / n as f64;

@@ -139,18 +139,19 @@ pub fn update(
     }
     // What is kept of the last tick, along each direction: an extreme whose way here is
     // gone (its neighbour is no longer heard), aged a hop, its robot taken to have
-    // driven on with the fleet.
-    let kept: [Option<Extreme>; 4] = std::array::from_fn(|d| {
+    // driven on with the fleet; with the neighbour it came through.
+    let kept: [Option<(Extreme, u32)>; 4] = std::array::from_fn(|d| {
         let last = last?;
         let e = last.extent.0[d];
         let way_heard = neighbours.iter().any(|n| n.tag == last.via[d] || n.tag == e.origin);
         let hops = e.hops.saturating_add(1);
         let ahead_m = e.ahead_m + (last.from_m + fleet_moved_m - me_m).dot(&DIRECTIONS[d]);
-        (e.origin != tag && !way_heard && hops <= window_hops && ahead_m.is_finite()).then_some(Extreme {
+        let kept = Extreme {
             ahead_m,
             hops,
             origin: e.origin,
-        })
+        };
+        (e.origin != tag && !way_heard && hops <= window_hops && ahead_m.is_finite()).then_some((kept, last.via[d]))
     });
     for (k, n) in neighbours.iter().enumerate() {
         let Some(relayed) = n.extent.as_ref() else { continue };
@@ -161,7 +162,7 @@ pub fn update(
             if hops > window_hops || ahead_m <= out.extent.0[d].ahead_m || !ahead_m.is_finite() || e.origin == tag {
                 continue;
             }
-            let fresher_kept = kept[d].is_some_and(|x| x.origin == e.origin && x.hops < hops);
+            let fresher_kept = kept[d].is_some_and(|(x, _)| x.origin == e.origin && x.hops < hops);
             let fresher_elsewhere = neighbours.iter().enumerate().any(|(l, m)| {
                 m.tag == e.origin
                     || (l != k
@@ -180,7 +181,7 @@ pub fn update(
         }
     }
     for (d, kept) in kept.into_iter().enumerate() {
-        let Some(e) = kept else { continue };
+        let Some((e, via)) = kept else { continue };
         let fresher_relayed = neighbours.iter().any(|m| {
             m.extent
                 .as_ref()
@@ -188,7 +189,7 @@ pub fn update(
         });
         if e.ahead_m > out.extent.0[d].ahead_m && !fresher_relayed {
             out.extent.0[d] = e;
-            out.via[d] = last.map_or(tag, |l| l.via[d]);
+            out.via[d] = via;
         }
     }
     out

@@ -360,4 +360,55 @@ mod tests {
             assert!(u.x.is_finite() && u.y.is_finite(), "{u}");
         }
     }
+
+    #[test]
+    fn a_plan_at_a_needed_link_leaves_the_unicycle_a_heading_error() {
+        // The only neighbour 2.9 m behind along -x, at range - margin: the link may not
+        // open. The robot heads 10 deg outward of square to it; the formation wants it
+        // along the square.
+        let g = Gains {
+            link_range_m: Some(3.0),
+            ..Gains::default()
+        };
+        let link = [Neighbour::new(Pose::new(-2.9, 0.0, 0.0), Vector2::zeros())];
+        let me = Pose::new(0.0, 0.0, (80.0f64).to_radians());
+        let wish = Vector2::new(0.0, 0.5);
+        let mut s = AvoidanceState::default();
+        let d = decide(
+            &me,
+            &link,
+            &[],
+            0.3,
+            0.3,
+            wish,
+            Vector2::zeros(),
+            0.5,
+            &[],
+            &mut s,
+            &g,
+            0.0,
+            0.1,
+        );
+        let Decision::Avoid(u) = d else {
+            panic!("must avoid: {d:?}")
+        };
+        assert!(
+            u.x <= -connectivity::PLAN_MARGIN_MPS + 1e-9,
+            "plans to close the link: {u}"
+        );
+        // Tracking it 1 deg off, outward, the link limit still lets the robot move (a
+        // plan on the boundary itself stopped it there).
+        let heading = u.y.atan2(u.x) - (1.0f64).to_radians();
+        let v = connectivity::limit_speed(
+            &Pose::new(0.0, 0.0, heading),
+            u.norm(),
+            0.0,
+            Vector2::zeros(),
+            &link,
+            &[],
+            &g,
+            0.1,
+        );
+        assert!(v > 0.4, "{v}");
+    }
 }

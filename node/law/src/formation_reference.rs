@@ -137,4 +137,36 @@ mod tests {
         );
         assert_eq!(r.at(5.0), Vector2::new(1.0, 3.0));
     }
+
+    #[test]
+    fn along_the_drift_the_farthest_ahead_across_it_the_mean() {
+        let drift = Vector2::new(0.3, 0.0);
+        let own = Some(FormationReference {
+            point_m: Vector2::new(0.0, 0.0),
+            t_s: 1.0,
+            drift_mps: drift,
+        });
+        let neighbours = [Vector2::new(0.5, 1.0), Vector2::new(-0.2, -0.2)];
+        let r = update(own, Vector2::zeros(), neighbours.into_iter(), 0.5, 1.0, drift);
+        assert!((r.point_m.x - 0.5).abs() < 1e-12, "the farthest ahead: {}", r.point_m);
+        assert!(
+            (r.point_m.y - 0.2).abs() < 1e-12,
+            "the mean, mixed by half: {}",
+            r.point_m
+        );
+        // Holding (no drift), the mean along it too.
+        let still = own.map(|r| FormationReference {
+            drift_mps: Vector2::zeros(),
+            ..r
+        });
+        let r = update(
+            still,
+            Vector2::zeros(),
+            neighbours.into_iter(),
+            0.5,
+            1.0,
+            Vector2::zeros(),
+        );
+        assert!((r.point_m - Vector2::new(0.075, 0.2)).norm() < 1e-12, "{}", r.point_m);
+    }
 }

@@ -2,12 +2,16 @@
 //! Gains and drive are never touched (the law must work with its defaults).
 
 use super::class::ScenarioClass;
-use super::graphs::{bottleneck_m, deal, lattice, radio_components, random_connected, ring, ring_with_chords};
+use super::graphs::{
+    bottleneck_m, deal, lattice, radio_components, random_connected, relative_neighbourhood_longest_m, ring,
+    ring_with_chords,
+};
 use super::layout::Layout;
 use super::shapes::{
     MIN_SLOT_GAP_M, MIN_START_GAP_M, Shape, circle, circle_radius_m, extent_m, formation, grid, grid_columns, scattered,
 };
 use crate::scenario::Graph;
+use mesh_node::control::Gains;
 use mesh_node::control::angle::wrap;
 use nalgebra::{Rotation2, Vector2};
 use rand::Rng;
@@ -108,8 +112,13 @@ fn radio(rng: &mut ChaCha8Rng, n: usize, lossy: bool) -> Layout {
     let starts_m = scattered(rng, n, MIN_START_GAP_M);
     let (headings_rad, heading_words) = headings(rng, n);
     let (shape, offsets) = any_formation(rng, n, None);
-    // Enough range to connect the starts and the formation itself, with some to spare.
-    let mut range_m = bottleneck_m(&starts_m).max(bottleneck_m(&offsets)) * rng.random_range(1.05..1.4);
+    // Enough range to connect the starts and the formation itself, with some to spare,
+    // and at least enough for the law to form the formation: it keeps the links of the
+    // relative neighbourhood graph within `range − link_margin`, so a formation with a
+    // longer such link cannot be reached on this radio.
+    let formable_m = (relative_neighbourhood_longest_m(&offsets) + Gains::default().link_margin_m) * 1.05;
+    let mut range_m =
+        (bottleneck_m(&starts_m).max(bottleneck_m(&offsets)) * rng.random_range(1.05..1.4)).max(formable_m);
     while radio_components(range_m, &starts_m) > 1 {
         range_m *= 1.05;
     }

@@ -175,6 +175,26 @@ pub fn bottleneck_m(positions_m: &[Vector2<f64>]) -> f64 {
     longest_m
 }
 
+/// The longest link of the relative neighbourhood graph over `positions_m` (a pair no
+/// third point is closer to than they are to each other), m (0 for fewer than two):
+/// the links the law keeps on a radio (`mesh_law::connectivity`), so a formation whose
+/// graph has a link longer than `range − link_margin` cannot be formed on that radio.
+pub fn relative_neighbourhood_longest_m(positions_m: &[Vector2<f64>]) -> f64 {
+    let distance = |i: usize, j: usize| (positions_m[i] - positions_m[j]).norm();
+    let n = positions_m.len();
+    let mut longest_m: f64 = 0.0;
+    for i in 0..n {
+        for j in i + 1..n {
+            let d_m = distance(i, j);
+            let bypassed = || (0..n).any(|k| k != i && k != j && distance(i, k).max(distance(j, k)) < d_m);
+            if d_m > longest_m && !bypassed() {
+                longest_m = d_m;
+            }
+        }
+    }
+    longest_m
+}
+
 /// Adjacency lists of `edges` over `n` robots (for checks in tests).
 #[cfg(test)]
 pub(crate) fn adjacency(n: usize, edges: &Edges) -> Vec<Vec<usize>> {
@@ -224,5 +244,18 @@ mod tests {
         assert!((bottleneck_m(&p) - 2.5).abs() < 1e-12);
         assert_eq!(radio_components(2.6, &p), 1);
         assert_eq!(radio_components(2.4, &p), 2);
+    }
+
+    #[test]
+    fn the_relative_neighbourhood_graph_keeps_links_longer_than_the_bottleneck() {
+        // A unit square: its diagonals are bypassed by the corners.
+        let square = [(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)].map(|(x, y)| Vector2::new(x, y));
+        assert!((relative_neighbourhood_longest_m(&square) - 1.0).abs() < 1e-12);
+        // A pentagon whose side from (0, 0) to (2, 0) is its longest: no corner is closer
+        // to both of its ends than they are to each other, so it is a link, though the
+        // other four sides (all under 1.97 m) connect the five.
+        let ring = [(0.0, 0.0), (-0.5, 1.9), (1.0, 3.0), (2.5, 1.9), (2.0, 0.0)].map(|(x, y)| Vector2::new(x, y));
+        assert!((relative_neighbourhood_longest_m(&ring) - 2.0).abs() < 1e-12);
+        assert!(bottleneck_m(&ring) < 1.97);
     }
 }

@@ -35,7 +35,15 @@
 //!    [`STUCK_AFTER_S`] at under `κ` prefers its wish turned to the right by
 //!    [`RIGHT_TURN_RAD`] until it stops avoiding, the same rule for every robot, so that robots that face each
 //!    other all give way to their right, like traffic, and a jam turns into a
-//!    roundabout.
+//!    roundabout. While stuck it also keeps other robots only at the safety layer's
+//!    clearance `2 · body + margin` instead of `2 · (body + margin)`: two robots
+//!    `d` apart leave a gap a robot can pass only for `d ≥ 2 × 2 (body + margin)`
+//!    (0.88 m for a Create), and formations are drawn with slots down to 0.8 m apart, so
+//!    a robot whose slot lay behind a formed row of them was carried along beside it
+//!    for whole runs (a ring of 20, swaps of 50 and 100: the sweep of 630 went from
+//!    92.1 % to 94.9 %). A stuck robot makes little way against the robots around it,
+//!    so the tracking error the margin is for matters little, and the safety layer
+//!    still keeps the clearance.
 //!
 //! The [`super::safety`] layer still limits the linear speed afterwards.
 
@@ -66,7 +74,8 @@ pub struct AvoidanceState {
 /// The half-planes avoidance chooses within, for a robot at `me` moving at
 /// `velocity_mps`, and how many of them come first as hard ones: the links it must
 /// keep ([`super::connectivity`]) and the static obstacles within the sensing radius,
-/// then the other robots within it (ORCA, [`super::orca`]).
+/// then the other robots within it (ORCA, [`super::orca`]), kept `2 · (body + margin)`
+/// apart, or only the safety layer's `2 · body + margin` when the robot is `stuck`.
 #[allow(clippy::too_many_arguments)]
 pub fn lines(
     me: &Pose,
@@ -77,12 +86,19 @@ pub fn lines(
     lately: &[Neighbour],
     gains: &Gains,
     period_s: f64,
+    stuck: bool,
 ) -> (Vec<Line>, usize) {
     let spacing_m = gains.body_radius_m + gains.safety_margin_m;
+    let robot_radius_m = if stuck {
+        // The safety layer's clearance: stuck, the robot squeezes through.
+        2.0 * gains.body_radius_m + gains.safety_margin_m
+    } else {
+        2.0 * spacing_m
+    };
     let near = |o: &&Obstacle| (o.centre_m - me.position_m).norm() - o.radius_m <= gains.sensing_radius_m;
     let orca_line = |o: &Obstacle| {
         let (combined_radius_m, share) = match o.kind {
-            ObstacleKind::Robot => (2.0 * spacing_m, 0.5),
+            ObstacleKind::Robot => (robot_radius_m, 0.5),
             ObstacleKind::Static => (spacing_m + gains.safety_margin_m + o.radius_m, 1.0),
         };
         orca::line(
@@ -170,6 +186,7 @@ pub fn decide(
         return Decision::Keep;
     }
     let heading = me.heading_unit();
+    let stuck = state.slow_since_s.is_some_and(|since| t_s - since >= STUCK_AFTER_S);
     let (lines, hard) = lines(
         me,
         heading * speed_mps,
@@ -179,6 +196,7 @@ pub fn decide(
         lately,
         gains,
         period_s,
+        stuck,
     );
     let tolerance_mps = if state.avoiding {
         -gains.kappa_mps
@@ -190,7 +208,6 @@ pub fn decide(
         *state = AvoidanceState::default();
         return Decision::Keep;
     }
-    let stuck = state.slow_since_s.is_some_and(|since| t_s - since >= STUCK_AFTER_S);
     let wish = if stuck {
         let (s, c) = (-RIGHT_TURN_RAD).sin_cos();
         Vector2::new(c * wish_mps.x - s * wish_mps.y, s * wish_mps.x + c * wish_mps.y)
@@ -275,6 +292,32 @@ mod tests {
         };
         assert!(u.y.abs() > 0.01, "swerves: {u}");
         assert!(s.avoiding);
+    }
+
+    #[test]
+    fn a_stuck_robot_squeezes_through_a_gap_the_margin_closes() {
+        // Two robots at rest 0.82 m apart, the robot before the gap between them
+        // driving at it: 0.41 m from each at its narrowest, less than the avoidance's
+        // 0.44 m and more than the safety layer's 0.39 m.
+        let me = Pose::new(-0.3, 0.0, 0.0);
+        let pair = [0.41, -0.41].map(|y| Obstacle::robot(Vector2::new(0.0, y), Vector2::zeros()));
+        let through = Vector2::new(0.2, 0.0);
+        let keeps_to_all = |stuck: bool| {
+            let (lines, _) = lines(
+                &me,
+                through,
+                Vector2::zeros(),
+                &pair,
+                &[],
+                &[],
+                &Gains::default(),
+                0.1,
+                stuck,
+            );
+            lines.iter().all(|l| orca::allows(l, through, 0.0))
+        };
+        assert!(!keeps_to_all(false), "the avoidance's margin closes the gap");
+        assert!(keeps_to_all(true), "stuck, the robot may pass");
     }
 
     #[test]

@@ -69,6 +69,15 @@
 //! a lower origin; copies of one origin's start, later by their delay on the way, are
 //! still left alone. The fleet ends on one origin's start; that line now converges at
 //! 12.9 s and rests at 28.4 s.
+//!
+//! **Decision (the start waits for the news to cross the fleet):** the start is set
+//! `max(bump_delay_s, h T)` ahead, `h` the most hops any extreme of the robot's spread
+//! ([`super::spread`]) came over and `T` the period: as long as the news of the
+//! fleet's farthest robots took to arrive, which is about as long as this start takes
+//! to reach them. `bump_delay_s` (3 s) covers 30 hops of a fixed graph; on a switching
+//! graph a hop can wait seconds for its link, robots the start had not reached drove on
+//! at the peak while the rest slowed, and the fleet fell apart and went back to the
+//! peak every 20 to 30 s (`switching-50-003` of the sweep).
 
 //!
 //! **Decision (a spread-out fleet drifts slowly; beyond the paper):** at the peak the
@@ -147,13 +156,17 @@ pub struct Progress {
     pub lowest_origin_start: Option<BumpStart>,
     /// This robot's tag: the origin of a start it sets.
     pub tag: u32,
+    /// How long the news of the fleet's farthest robots took to reach this one, s
+    /// (their extremes' hops, a tick each).
+    pub news_age_s: f64,
 }
 
 impl FeedForward {
     /// `v_d` at `t_s`, m/s, updating the timer with the robot's progress (`None`: no
     /// neighbours, the timer is kept).
     pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, gains: &Gains) -> f64 {
-        let latest_start_s = t_s + gains.bump_delay_s;
+        let delay_s = progress.map_or(gains.bump_delay_s, |p| gains.bump_delay_s.max(p.news_age_s));
+        let latest_start_s = t_s + delay_s;
         match (progress, self.bump_started_s) {
             (Some(p), Some(_)) if p.spread_m >= gains.reform_tolerance_m => self.bump_started_s = None,
             (Some(p), Some(t0)) => {
@@ -224,6 +237,7 @@ mod tests {
             latest_neighbour_start: None,
             lowest_origin_start: None,
             tag: 5,
+            news_age_s: 0.0,
         })
     }
 
@@ -412,5 +426,18 @@ mod tests {
             ff.speed_mps(progress(0.0, true), start + 1.0, &g),
             g.k_0_mps * bump(1.0, &g)
         );
+    }
+
+    #[test]
+    fn the_start_waits_as_long_as_the_news_of_the_farthest_robots_took() {
+        let g = Gains::default();
+        let settled_with_news_of_age = |age_s: f64| {
+            let mut ff = FeedForward::default();
+            let p = progress(0.0, true).map(|p| Progress { news_age_s: age_s, ..p });
+            ff.speed_mps(p, 1.0, &g);
+            ff.bump_started_s().expect("settled: a start is set") - 1.0
+        };
+        assert_eq!(settled_with_news_of_age(0.5), g.bump_delay_s, "fresh news: the delay");
+        assert_eq!(settled_with_news_of_age(7.5), 7.5, "old news: as long as it took");
     }
 }

@@ -58,7 +58,8 @@ pub struct Gains {
     /// How long after a robot finds the fleet formed its bump starts, s: the robots
     /// find it on different ticks, and agree on the latest start (the max-consensus of
     /// [`super::feed_forward`]) before any of them slows down. Default 3 s, what a
-    /// state takes to cross 30 hops at 10 Hz.
+    /// state takes to cross 30 hops at 10 Hz; longer when the news of the fleet's
+    /// farthest robots took longer to arrive (a hop a tick, [`super::spread`]).
     pub bump_delay_s: f64,
     /// Over how many hops the fleet's spread is relayed ([`super::spread`]): it must
     /// exceed the fleet's diameter in hops, and a robot that is no longer the farthest

@@ -159,6 +159,7 @@ fn formation(
             .reduce(|a, b| if b.start_s > a.start_s { b } else { a }),
         lowest_origin_start: neighbour_starts(input.neighbours).reduce(|a, b| if b.origin < a.origin { b } else { a }),
         tag: input.tag,
+        news_age_s: f64::from(extent.hops()) * input.period_s,
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
     let target = if input.neighbours.is_empty() && !drifting {

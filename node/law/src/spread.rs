@@ -90,6 +90,12 @@ impl Extent {
         // Extents are far below where squaring overflows: no need for `hypot`'s care.
         Vector2::new(px.ahead_m + nx.ahead_m, py.ahead_m + ny.ahead_m).norm()
     }
+
+    /// The most hops any extreme came over: the ticks the news of the fleet's farthest
+    /// robots took to reach this one.
+    pub fn hops(&self) -> u32 {
+        self.0.iter().map(|e| e.hops).max().unwrap_or(0)
+    }
 }
 
 /// What a robot keeps of its extent from one tick to the next: the extent, the virtual

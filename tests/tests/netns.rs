@@ -247,8 +247,21 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
         drift_m < bound_m,
         "h3 moved {drift_m} m while cut off (at most {bound_m} m)"
     );
-    let reformed = wait_until(Duration::from_secs(40), || converged(&seen, &HOSTS, 3));
-    assert!(reformed.is_some(), "no re-formation: {:?}", metrics(&seen, &HOSTS, 3));
+    // The others drove on while h3 held: it now chases its slot at what its wheels
+    // have beyond the fleet's drift (the law's "Chasing"), and then regulates.
+    let gap_m = {
+        let s = snapshot(&seen);
+        let slot_m = pose(&s["h0"]).position_m + Vector2::new(OFFSETS[3].0 - OFFSETS[0].0, OFFSETS[3].1 - OFFSETS[0].1);
+        (pose(&s["h3"]).position_m - slot_m).norm()
+    };
+    let chase_s = gap_m / (speed_mps - gains.peak_feed_forward_mps());
+    let reformed = wait_until(Duration::from_secs_f64(25.0 + chase_s), || converged(&seen, &HOSTS, 3));
+    assert!(
+        reformed.is_some(),
+        "no re-formation within {:.0} s of chasing a gap of {gap_m:.2} m: {:?}",
+        25.0 + chase_s,
+        metrics(&seen, &HOSTS, 3)
+    );
     // Formed, the fleet comes to rest (the feed-forward bump runs out) and stays formed.
     let reformed_at = latest_at_s(&seen);
     let rested = wait_until(Duration::from_secs(45), || at_rest(&seen, &HOSTS, reformed_at));

@@ -39,7 +39,11 @@
 //! whose last three states were lost is no neighbour (past the neighbour timeout), but
 //! the link is still there, and a robot that forgot it drove off and split its fleet.
 //! Such a peer, lost lately, counts for the links to keep, at its last pose carried
-//! forward; it bypasses no link, since it may no longer be where it was.
+//! forward, and bypasses links as a neighbour does. A first version let it bypass
+//! none, since it may no longer be where it was: on a radio losing a quarter of the
+//! states, a robot whose link of 2.5 m (past `range − margin`) was bypassed by a
+//! robot 2.1 m away braked to a stop every time that robot's states were missed for a
+//! moment, and its fleet never came to rest (`radio-50-003` of the sweep).
 
 use super::gains::Gains;
 use super::orca::Line;
@@ -48,10 +52,11 @@ use super::types::{Neighbour, Pose};
 use nalgebra::Vector2;
 
 /// Whether the link to a robot at `pj` may open: it is not an edge of the relative
-/// neighbourhood graph, a neighbour being closer than it to both ends.
-fn bypassed(me_m: Vector2<f64>, pj: Vector2<f64>, neighbours: &[Neighbour]) -> bool {
+/// neighbourhood graph, a neighbour or a peer lost lately being closer than it to both
+/// ends.
+fn bypassed(me_m: Vector2<f64>, pj: Vector2<f64>, neighbours: &[Neighbour], lately: &[Neighbour]) -> bool {
     let d_ij = (pj - me_m).norm();
-    neighbours.iter().any(|n| {
+    neighbours.iter().chain(lately).any(|n| {
         let pk = n.pose.position_m;
         (pk - me_m).norm() < d_ij && (pk - pj).norm() < d_ij
     })
@@ -69,8 +74,8 @@ pub struct NeededLink {
 /// The links of a robot at `me_m` that it must keep, with how fast each may open in
 /// a fleet drifting at `drift_mps` (world frame); none without a link range. The links
 /// are to its `neighbours` and to the peers it has `lately` lost (heard within
-/// [`Gains::link_memory_s`], their states past the neighbour timeout); only neighbours
-/// bypass a link, since a peer not heard lately may no longer be where it was.
+/// [`Gains::link_memory_s`], their states past the neighbour timeout); both bypass a
+/// link.
 pub fn needed_links<'a>(
     me_m: Vector2<f64>,
     drift_mps: Vector2<f64>,
@@ -89,7 +94,7 @@ pub fn needed_links<'a>(
     limited.iter().chain(lately).filter_map(move |n| {
         let away = me_m - n.pose.position_m;
         let distance_m = away.norm();
-        if distance_m < 1e-9 || bypassed(me_m, n.pose.position_m, neighbours) {
+        if distance_m < 1e-9 || bypassed(me_m, n.pose.position_m, neighbours, lately) {
             return None;
         }
         let away = away / distance_m;
@@ -255,18 +260,24 @@ mod tests {
     }
 
     #[test]
-    fn a_link_to_a_peer_lost_lately_is_kept_and_such_a_peer_bypasses_nothing() {
+    fn a_link_to_a_peer_lost_lately_is_kept_and_such_a_peer_bypasses_like_a_neighbour() {
         // Its last states were lost on the radio: it is no neighbour, the link is there.
         let g = ranged();
         let me = Pose::new(0.0, 0.0, 0.0);
         let lost = [at(-(3.0 - g.link_margin_m), 0.0)];
         assert_eq!(limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[], &lost, &g, 0.1), 0.0);
-        let far = at(-2.9, 0.0);
+        // A link past `range − margin`, bypassed by a peer whose states were missed
+        // for a moment: the robot drives on.
+        let far = at(-2.95, 0.0);
         let between = at(-1.45, 0.5);
         assert_eq!(
             limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[between], &g, 0.1),
+            0.4
+        );
+        assert_eq!(
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[], &g, 0.1),
             0.0,
-            "a lost peer between may have moved: the link to the far one is kept"
+            "without it, the link is kept"
         );
     }
 

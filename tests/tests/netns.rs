@@ -238,10 +238,15 @@ fn neighbour_sets_follow_reachability_and_the_formation_reforms_after_a_partitio
     let rejoined = wait_until(Duration::from_secs(15), || counts(&seen, &HOSTS, 3, healed_at));
     assert!(rejoined.is_some(), "{:?}\n{}", neighbours(&seen), logs());
     // Alone, h3 had no fresh neighbour: it drove on with its references for at most
-    // `alone_drift_s`, no faster than its wheels, then braked and held still.
+    // `alone_drift_s`, no faster than its wheels, then braked and held still. Before
+    // that its neighbours counted until the neighbour timeout (mesh-node's default,
+    // three periods of 0.1 s), and its state at the cut was up to a period old.
     let (gains, drive) = (Gains::default(), DriveLimits::default());
     let speed_mps = drive.max_wheel_speed_mps;
-    let bound_m = gains.alone_drift_s * speed_mps + speed_mps * speed_mps / (2.0 * drive.max_accel_mps2) + 0.1;
+    let (period_s, timeout_s) = (0.1, 0.3);
+    let bound_m = (period_s + timeout_s + gains.alone_drift_s) * speed_mps
+        + speed_mps * speed_mps / (2.0 * drive.max_accel_mps2)
+        + 0.1;
     let drift_m = (h3_back.unwrap().position_m - h3_at_cut.position_m).norm();
     assert!(
         drift_m < bound_m,

@@ -1,6 +1,7 @@
 //! Graph sources: who is linked to whom at each tick.
 
 use crate::scenario::{Edges, Graph};
+use crate::workers::Workers;
 use mesh_node::spatial::Grid;
 use nalgebra::Vector2;
 
@@ -60,9 +61,10 @@ impl GraphSource {
         }
     }
 
-    /// The links at `t_s` for robots at `positions_m` (used by the radio source): for
-    /// each robot, its linked robots in index order.
-    pub fn links_at(&mut self, t_s: f64, positions_m: &[Vector2<f64>]) -> &[Vec<usize>] {
+    /// The links at `t_s` for robots at `positions_m` (used by the radio source, whose
+    /// robots look for their links on `workers`): for each robot, its linked robots in
+    /// index order.
+    pub fn links_at(&mut self, t_s: f64, positions_m: &[Vector2<f64>], workers: &Workers) -> &[Vec<usize>] {
         match &self.kind {
             Kind::Listed {
                 graphs,
@@ -79,16 +81,16 @@ impl GraphSource {
             Kind::Radio { range_m } => {
                 let range_m = *range_m;
                 self.grid.rebuild(positions_m, range_m);
-                for (i, p) in positions_m.iter().enumerate() {
-                    let list = &mut self.links[i];
+                let grid = &self.grid;
+                workers.for_each_one(&mut self.links, |i, list| {
                     list.clear();
-                    self.grid.for_each_within(positions_m, *p, range_m, |j, _| {
+                    grid.for_each_within(positions_m, positions_m[i], range_m, |j, _| {
                         if j != i {
                             list.push(j);
                         }
                     });
                     list.sort_unstable();
-                }
+                });
                 &self.links
             }
         }
@@ -107,9 +109,13 @@ mod tests {
         };
         let mut s = GraphSource::new(&g, 3);
         let p = [Vector2::zeros(); 3];
-        assert_eq!(s.links_at(0.0, &p)[0], vec![1]);
-        assert_eq!(s.links_at(0.3, &p)[1], vec![2], "t = 3 * 0.1 is the second graph");
-        assert_eq!(s.links_at(0.2, &p)[1], vec![0]);
+        assert_eq!(s.links_at(0.0, &p, &Workers::Here)[0], vec![1]);
+        assert_eq!(
+            s.links_at(0.3, &p, &Workers::Here)[1],
+            vec![2],
+            "t = 3 * 0.1 is the second graph"
+        );
+        assert_eq!(s.links_at(0.2, &p, &Workers::Here)[1], vec![0]);
     }
 
     #[test]
@@ -120,7 +126,7 @@ mod tests {
         };
         let mut s = GraphSource::new(&g, 3);
         let p = [Vector2::new(0.0, 0.0), Vector2::new(0.9, 0.0), Vector2::new(2.5, 0.0)];
-        let links = s.links_at(0.0, &p);
+        let links = s.links_at(0.0, &p, &Workers::Here);
         assert_eq!(links[0], vec![1]);
         assert_eq!(links[1], vec![0]);
         assert!(links[2].is_empty());

@@ -23,6 +23,7 @@ pub mod scenario;
 pub mod soak;
 pub mod sweep;
 pub mod trace;
+pub mod workers;
 
 pub use report::Report;
 pub use run::{Delivery, NoObserver, RunOptions, TickObserver, TickView, run, run_with};

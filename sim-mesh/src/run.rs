@@ -22,6 +22,7 @@ use crate::graph::GraphSource;
 use crate::metrics::RunMetrics;
 use crate::report::Report;
 use crate::scenario::{Graph, Scenario};
+use crate::workers::Workers;
 use mesh_node::base::integrate_unicycle as integrate;
 use mesh_node::control::{Command, Mode, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation, SharedFormation};
@@ -107,37 +108,6 @@ struct Outbox {
     sensed: Vec<Obstacle>,
 }
 
-/// Runs `work(i, a[i], b[i])` for every `i`, on up to `threads` threads each taking a
-/// contiguous share (on this thread alone when `threads` is 1 or a share would be
-/// small).
-fn for_each_robot<A: Send, B: Send>(
-    threads: usize,
-    a: &mut [A],
-    b: &mut [B],
-    work: impl Fn(usize, &mut A, &mut B) + Sync,
-) {
-    const SMALLEST_SHARE: usize = 32;
-    let n = a.len();
-    let threads = threads.min(n / SMALLEST_SHARE).max(1);
-    if threads == 1 {
-        for (i, (x, y)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
-            work(i, x, y);
-        }
-        return;
-    }
-    let share = n.div_ceil(threads);
-    std::thread::scope(|scope| {
-        for (c, (xs, ys)) in a.chunks_mut(share).zip(b.chunks_mut(share)).enumerate() {
-            let work = &work;
-            scope.spawn(move || {
-                for (k, (x, y)) in xs.iter_mut().zip(ys.iter_mut()).enumerate() {
-                    work(c * share + k, x, y);
-                }
-            });
-        }
-    });
-}
-
 /// Runs `scenario` to its end in lockstep, typed messages on one thread, and reports.
 pub fn run(scenario: &Scenario, observer: &mut dyn TickObserver) -> Result<Report, ObserverError> {
     run_with(scenario, observer, RunOptions::default())
@@ -161,6 +131,7 @@ pub fn run_with(
         Graph::Radio { loss_probability, .. } => loss_probability,
         _ => 0.0,
     };
+    let workers = Workers::new(threads, n).map_err(|e| Box::new(e) as ObserverError)?;
     let mut rng = ChaCha8Rng::seed_from_u64(scenario.seed);
     let position_noise = Normal::new(0.0, scenario.position_stddev_m).ok();
     let heading_noise = Normal::new(0.0, scenario.heading_stddev_rad).ok();
@@ -257,7 +228,7 @@ pub fn run_with(
             offsets_m: &current.offsets_m,
         };
         let measures = metrics.sample(t_s, &poses, &formation);
-        let links = graph.links_at(t_s, &positions);
+        let links = graph.links_at(t_s, &positions, &workers);
         if k < ticks {
             for (m, p) in measured.iter_mut().zip(&poses) {
                 *m = *p;
@@ -273,7 +244,7 @@ pub fn run_with(
             // Every core senses the others moving at the speeds of the last tick.
             bodies.clear();
             bodies.extend(poses.iter().zip(&commands).map(|(p, c)| Obstacle::robot_at(p, c.v_mps)));
-            for_each_robot(threads, &mut cores, &mut outboxes, |i, c, out| {
+            workers.for_each(&mut cores, &mut outboxes, |i, c, out| {
                 out.link_ids.clear();
                 out.link_ids.extend(heard_over[i].iter().map(|&j| ids[j]));
                 c.set_reachable_exactly(&out.link_ids);
@@ -315,7 +286,7 @@ pub fn run_with(
                 debug_assert_eq!(kept.len() - kept_from[i], near.len());
             }
             let outboxes_now = &outboxes;
-            for_each_robot(threads, &mut cores, &mut asked_again, |i, c, asked| {
+            workers.for_each(&mut cores, &mut asked_again, |i, c, asked| {
                 for (&j, _) in links[i].iter().zip(&kept[kept_from[i]..]).filter(|(_, k)| **k) {
                     let Some(m) = &outboxes_now[j].state else { continue };
                     match delivery {

@@ -3,6 +3,7 @@
 
 use crate::graph::GraphSource;
 use crate::scenario::{Edges, Graph};
+use crate::workers::Workers;
 use nalgebra::Vector2;
 use rand::Rng;
 use rand::seq::SliceRandom;
@@ -141,7 +142,7 @@ pub fn radio_components(range_m: f64, positions_m: &[Vector2<f64>]) -> usize {
         range_m,
         loss_probability: 0.0,
     };
-    components(GraphSource::new(&graph, positions_m.len()).links_at(0.0, positions_m))
+    components(GraphSource::new(&graph, positions_m.len()).links_at(0.0, positions_m, &Workers::Here))
 }
 
 /// The longest edge of a minimum spanning tree over `positions_m`: the smallest range

@@ -35,7 +35,13 @@
 //!    [`STUCK_AFTER_S`] at under `κ` prefers its wish turned to the right by
 //!    [`RIGHT_TURN_RAD`] until it stops avoiding, the same rule for every robot, so that robots that face each
 //!    other all give way to their right, like traffic, and a jam turns into a
-//!    roundabout. While stuck it also keeps other robots only at the safety layer's
+//!    roundabout. It turns only while something ahead of it, along its wish, does not
+//!    go its way (stands, comes towards it or crosses it at no more than `κ` along the
+//!    wish): behind robots that all drive its way, such as a formed fleet drifting
+//!    with the robot's slot inside it, there is no one to give way to, and the turn
+//!    took the robot round and round its slot at the wheels' full speed (a swap of
+//!    100 ended with robots over 70 s stuck 2 m from their slots; the sweep of 630
+//!    went from 95.9 % to 96.7 %). While stuck it also keeps other robots only at the safety layer's
 //!    clearance `2 · body + margin` instead of `2 · (body + margin)`: two robots
 //!    `d` apart leave a gap a robot can pass only for `d ≥ 2 × 2 (body + margin)`
 //!    (0.88 m for a Create), and formations are drawn with slots down to 0.8 m apart, so
@@ -151,6 +157,16 @@ pub fn track(me: &Pose, u_mps: Vector2<f64>) -> (f64, f64) {
     ((speed * error.cos()).max(0.0), TRACK_TURN_RATE_PER_S * error)
 }
 
+/// Whether an obstacle ahead of `me` along the unit `ahead` does not go its way: it
+/// stands, or moves along `ahead` at no more than `κ` (it comes towards the robot, or
+/// crosses its way). Only such a meeting is a deadlock that giving way to the right
+/// breaks.
+fn meets_head_on(me: &Pose, ahead: Vector2<f64>, obstacles: &[Obstacle], gains: &Gains) -> bool {
+    obstacles
+        .iter()
+        .any(|o| (o.centre_m - me.position_m).dot(&ahead) > 0.0 && o.velocity_mps.dot(&ahead) <= gains.kappa_mps)
+}
+
 /// What the robot should do about the obstacles around it on this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Decision {
@@ -208,7 +224,7 @@ pub fn decide(
         *state = AvoidanceState::default();
         return Decision::Keep;
     }
-    let wish = if stuck {
+    let wish = if stuck && meets_head_on(me, wish_mps.try_normalize(1e-9).unwrap_or(heading), obstacles, gains) {
         let (s, c) = (-RIGHT_TURN_RAD).sin_cos();
         Vector2::new(c * wish_mps.x - s * wish_mps.y, s * wish_mps.x + c * wish_mps.y)
     } else {
@@ -392,6 +408,45 @@ mod tests {
             assert!(u.y < 0.0, "to the right, tick {tick}: {u}");
             assert_eq!(s.slow_since_s, Some(0.0), "it stays stuck while it avoids");
         }
+    }
+
+    #[test]
+    fn a_stuck_robot_behind_robots_going_its_way_keeps_its_wish_straight() {
+        // A robot ahead on the robot's way: driving off along it (a formed fleet with
+        // the robot's slot beyond), there is no one to give way to; coming at it, the
+        // robot gives way to its right.
+        let me = Pose::new(0.0, 0.0, 0.0);
+        let g = Gains::default();
+        let ahead = |vx: f64| [Obstacle::robot(Vector2::new(0.8, 0.0), Vector2::new(vx, 0.0))];
+        let wish = Vector2::new(0.5, 0.0);
+        let sideways = |obstacles: &[Obstacle]| {
+            let mut s = AvoidanceState {
+                avoiding: true,
+                slow_since_s: Some(0.0),
+            };
+            let d = decide(
+                &me,
+                &[],
+                &[],
+                0.2,
+                0.5,
+                wish,
+                Vector2::zeros(),
+                0.5,
+                obstacles,
+                &mut s,
+                &g,
+                STUCK_AFTER_S,
+                0.1,
+            );
+            match d {
+                Decision::Avoid(u) => u.y,
+                Decision::Keep => 0.0,
+            }
+        };
+        let (going, coming) = (sideways(&ahead(0.3)), sideways(&ahead(-0.3)));
+        assert!(going.abs() < 1e-9, "straight between them");
+        assert!(coming < -0.2, "coming at it: to the right, {coming}");
     }
 
     #[test]

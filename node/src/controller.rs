@@ -363,7 +363,7 @@ impl Controller {
             self.table
                 .heard(now_s)
                 .filter(|(id, s)| *id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m)
-                .map(|(_, s)| Obstacle::robot_at(&s.pose, s.commanded_speed_mps)),
+                .map(|(_, s)| Obstacle::robot_at(&s.pose, s.commanded_speed_mps).said_avoiding(s.mode == Mode::Avoid)),
         );
         self.obstacles.extend_from_slice(&self.sensed_robots);
         self.obstacles.extend_from_slice(&self.static_obstacles);

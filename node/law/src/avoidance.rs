@@ -37,11 +37,11 @@
 //!    other all give way to their right, like traffic, and a jam turns into a
 //!    roundabout. It turns only while something ahead of it, along its wish, does not
 //!    go its way (stands, comes towards it or crosses it at no more than `κ` along the
-//!    wish): behind robots that all drive its way, such as a formed fleet drifting
-//!    with the robot's slot inside it, there is no one to give way to, and the turn
-//!    took the robot round and round its slot at the wheels' full speed (a swap of
-//!    100 ended with robots over 70 s stuck 2 m from their slots; the sweep of 630
-//!    went from 95.9 % to 96.7 %). While stuck it also keeps other robots only at the safety layer's
+//!    wish) or is avoiding too (its state says so): behind formed robots that all
+//!    drive its way, such as a fleet drifting with the robot's slot inside it, there
+//!    is no one to give way to, and the turn took the robot round and round its slot
+//!    at the wheels' full speed (a swap of 100 ended with robots over 70 s stuck 2 m
+//!    from their slots; the sweep of 630 went from 95.9 % to 97.0 %). While stuck it also keeps other robots only at the safety layer's
 //!    clearance `2 · body + margin` instead of `2 · (body + margin)`: two robots
 //!    `d` apart leave a gap a robot can pass only for `d ≥ 2 × 2 (body + margin)`
 //!    (0.88 m for a Create), and formations are drawn with slots down to 0.8 m apart, so
@@ -158,13 +158,13 @@ pub fn track(me: &Pose, u_mps: Vector2<f64>) -> (f64, f64) {
 }
 
 /// Whether an obstacle ahead of `me` along the unit `ahead` does not go its way: it
-/// stands, or moves along `ahead` at no more than `κ` (it comes towards the robot, or
-/// crosses its way). Only such a meeting is a deadlock that giving way to the right
-/// breaks.
+/// stands, moves along `ahead` at no more than `κ` (it comes towards the robot, or
+/// crosses its way), or said it was avoiding itself. Only such a meeting is a deadlock
+/// that giving way to the right breaks.
 fn meets_head_on(me: &Pose, ahead: Vector2<f64>, obstacles: &[Obstacle], gains: &Gains) -> bool {
-    obstacles
-        .iter()
-        .any(|o| (o.centre_m - me.position_m).dot(&ahead) > 0.0 && o.velocity_mps.dot(&ahead) <= gains.kappa_mps)
+    obstacles.iter().any(|o| {
+        (o.centre_m - me.position_m).dot(&ahead) > 0.0 && (o.avoiding || o.velocity_mps.dot(&ahead) <= gains.kappa_mps)
+    })
 }
 
 /// What the robot should do about the obstacles around it on this tick.
@@ -413,8 +413,9 @@ mod tests {
     #[test]
     fn a_stuck_robot_behind_robots_going_its_way_keeps_its_wish_straight() {
         // A robot ahead on the robot's way: driving off along it (a formed fleet with
-        // the robot's slot beyond), there is no one to give way to; coming at it, the
-        // robot gives way to its right.
+        // the robot's slot beyond), there is no one to give way to; coming at it, or
+        // avoiding too (two robots holding each other off), the robot gives way to its
+        // right.
         let me = Pose::new(0.0, 0.0, 0.0);
         let g = Gains::default();
         let ahead = |vx: f64| [Obstacle::robot(Vector2::new(0.8, 0.0), Vector2::new(vx, 0.0))];
@@ -445,8 +446,13 @@ mod tests {
             }
         };
         let (going, coming) = (sideways(&ahead(0.3)), sideways(&ahead(-0.3)));
+        let going_but_avoiding = sideways(&ahead(0.3).map(|o| o.said_avoiding(true)));
         assert!(going.abs() < 1e-9, "straight between them");
         assert!(coming < -0.2, "coming at it: to the right, {coming}");
+        assert!(
+            going_but_avoiding < -0.2,
+            "going its way but stuck itself: to the right, {going_but_avoiding}"
+        );
     }
 
     #[test]

@@ -207,6 +207,9 @@ pub struct Obstacle {
     pub velocity_mps: Vector2<f64>,
     /// Robot or static.
     pub kind: ObstacleKind,
+    /// Whether the robot said it was avoiding (its state's mode); false for a robot
+    /// only sensed, whose mode is not known, and for a static circle.
+    pub avoiding: bool,
 }
 
 impl Obstacle {
@@ -217,7 +220,13 @@ impl Obstacle {
             radius_m: 0.0,
             velocity_mps,
             kind: ObstacleKind::Robot,
+            avoiding: false,
         }
+    }
+
+    /// This obstacle, marked as a robot that said it was `avoiding`.
+    pub fn said_avoiding(self, avoiding: bool) -> Self {
+        Self { avoiding, ..self }
     }
 
     /// Another robot at `pose` driving at `speed_mps` along its heading.
@@ -232,6 +241,7 @@ impl Obstacle {
             radius_m,
             velocity_mps: Vector2::zeros(),
             kind: ObstacleKind::Static,
+            avoiding: false,
         }
     }
 }

@@ -91,7 +91,6 @@ pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Com
     );
     state.heading_reference = Some(reference);
     state.heading_claim = Some(claim);
-    let heading_rad = heading_reference::heading_rad(reference, me.heading_rad);
     match input.objective {
         Objective::Heading => {
             state.avoidance = avoidance::AvoidanceState::default();
@@ -99,32 +98,21 @@ pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Com
             if input.neighbours.is_empty() {
                 return Command::still(Mode::Hold);
             }
+            let heading_rad = heading_reference::heading_rad(reference, me.heading_rad);
             Command {
                 v_mps: 0.0,
                 w_radps: gains.k_theta * wrap(heading_rad - me.heading_rad),
                 mode: Mode::Heading,
             }
         }
-        Objective::Formation => formation(
-            input,
-            heading_rad,
-            heading_reference::heading_unit(reference, me.heading_rad),
-            state,
-            gains,
-        ),
+        Objective::Formation => formation(input, reference, state, gains),
     }
 }
 
-/// The formation objective, towards heading `heading_rad` (whose unit vector is
-/// `heading_unit`).
-fn formation(
-    input: &LawInput<'_>,
-    heading_rad: f64,
-    heading_unit: Vector2<f64>,
-    state: &mut LawState,
-    gains: &Gains,
-) -> Command {
+/// The formation objective, towards the heading of the heading reference `reference`.
+fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState, gains: &Gains) -> Command {
     let me = &input.pose;
+    let heading_unit = heading_reference::heading_unit(reference, me.heading_rad);
     let virtual_me = Pose {
         position_m: virtual_position(me.position_m, input.offset_m),
         ..*me
@@ -235,6 +223,8 @@ fn formation(
         if state.approaching {
             avoidance::track(me, wish_mps.cap_magnitude(max_speed_mps))
         } else {
+            // The heading's angle only here: near the slot (30) regulates to it.
+            let heading_rad = heading_reference::heading_rad(reference, me.heading_rad);
             regulate(&pose_error(&virtual_me, p, heading_rad), v_d, gains)
         }
     });

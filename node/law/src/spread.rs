@@ -122,10 +122,7 @@ pub fn update(
     window_hops: u32,
 ) -> Estimate {
     // How far each neighbour is ahead along each of DIRECTIONS.
-    let steps = |n: &Neighbour| {
-        let r = virtual_position(n.pose.position_m, n.offset_m) - me_m;
-        DIRECTIONS.map(|u| r.dot(&u))
-    };
+    let steps = |n: &Neighbour| along(virtual_position(n.pose.position_m, n.offset_m) - me_m);
     let mut out = Estimate {
         extent: Extent::alone(tag),
         from_m: me_m,
@@ -151,7 +148,7 @@ pub fn update(
         let e = last.extent.0[d];
         let way_heard = neighbours.iter().any(|n| n.tag == last.via[d] || n.tag == e.origin);
         let hops = e.hops.saturating_add(1);
-        let ahead_m = e.ahead_m + (last.from_m + fleet_moved_m - me_m).dot(&DIRECTIONS[d]);
+        let ahead_m = e.ahead_m + along(last.from_m + fleet_moved_m - me_m)[d];
         let kept = Extreme {
             ahead_m,
             hops,
@@ -199,6 +196,11 @@ pub fn update(
         }
     }
     out
+}
+
+/// `⟨r, u⟩` for each `u` of [`DIRECTIONS`], without the products by zero.
+fn along(r: Vector2<f64>) -> [f64; 4] {
+    [r.x, -r.x, r.y, -r.y]
 }
 
 #[cfg(test)]
@@ -300,6 +302,14 @@ mod tests {
         .extent;
         assert_eq!(e.0[0].ahead_m, 1.0);
         assert_eq!(e.0[0].hops, 3);
+    }
+
+    #[test]
+    fn along_is_the_dot_product_with_each_direction() {
+        let r = Vector2::new(0.3, -1.7);
+        for (d, u) in DIRECTIONS.iter().enumerate() {
+            assert_eq!(along(r)[d], r.dot(u));
+        }
     }
 
     #[test]

@@ -66,18 +66,29 @@
 //! line formed, fell apart by `ε_reform` and went back to the peak every 18 s for the
 //! whole run. So each start carries the tag of the robot that set it (its origin, the
 //! state's `bori` field), and within the tolerance a robot takes a neighbour's start of
-//! a lower origin; copies of one origin's start, later by their delay on the way, are
-//! still left alone. The fleet ends on one origin's start; that line now converges at
-//! 12.9 s and rests at 28.4 s.
+//! a lower origin, or of its own origin and earlier ([`BumpStart::precedes`]): copies
+//! of one origin's start arrive later by their delay on the way, never earlier, so the
+//! earliest of them is the origin's own, and a min-consensus on it cannot creep. (Of
+//! one origin only the lower origin used to count, and a fleet of 50 on a switching
+//! graph held one origin's start at two values 0.2 s apart: 7 cm apart at the peak, it
+//! fell apart by `ε_reform` as its bump fell.) The fleet ends on one start; that line
+//! converges at 12.9 s and rests at 28.4 s.
 //!
-//! **Decision (the start waits for the news to cross the fleet):** the start is set
-//! `max(bump_delay_s, h T)` ahead, `h` the most hops any extreme of the robot's spread
-//! ([`super::spread`]) came over and `T` the period: as long as the news of the
-//! fleet's farthest robots took to arrive, which is about as long as this start takes
-//! to reach them. `bump_delay_s` (3 s) covers 30 hops of a fixed graph; on a switching
-//! graph a hop can wait seconds for its link, robots the start had not reached drove on
-//! at the peak while the rest slowed, and the fleet fell apart and went back to the
-//! peak every 20 to 30 s (`switching-50-003` of the sweep).
+//! **Decision (the start waits for the news to go there and back):** the start is set
+//! `max(bump_delay_s, 2 h T)` ahead, `h` the most hops any extreme of the robot's spread
+//! ([`super::spread`]) came over and `T` the period. The news of the fleet's farthest
+//! robots took `h T` to arrive, this start takes about as long to reach them, and a
+//! start that one of them set meanwhile, before this one reached it, as long again to
+//! come back: only then can the later start win everywhere before the first one falls.
+//! `bump_delay_s` (3 s) covers 15 hops of a fixed graph; on a switching graph a hop can
+//! wait seconds for its link, robots the start had not reached drove on at the peak
+//! while the rest slowed, and the fleet fell apart and went back to the peak every 20
+//! to 30 s (`switching-50-003` of the sweep; with `h T` only, which was tried first,
+//! starts set at once across a fleet of 50 were still seconds apart when the first
+//! ones fell). A start taken from a neighbour is kept whole up to twice the spread's
+//! window ahead ([`Progress::window_age_s`]), not cut to the robot's own delay: robots
+//! nearer the fleet's extremes have fresher news and shorter delays, and each one cut
+//! the fleet's start to its own, a staircase of one origin's start.
 
 //!
 //! **Decision (a spread-out fleet drifts slowly; beyond the paper):** at the peak the
@@ -116,6 +127,14 @@ pub struct BumpStart {
     pub origin: u32,
 }
 
+impl BumpStart {
+    /// Whether this start goes before the start `start_s` of origin `origin` within the
+    /// tolerance: of a lower origin, or of the same origin and earlier.
+    pub fn precedes(&self, origin: u32, start_s: f64) -> bool {
+        self.origin < origin || (self.origin == origin && self.start_s < start_s)
+    }
+}
+
 /// The bump `σ` of (32) at `s = t − t_0` seconds after it started, for `k_0 = 1`.
 pub fn bump(s: f64, gains: &Gains) -> f64 {
     let n = gains.bump_duration_s;
@@ -152,20 +171,25 @@ pub struct Progress {
     /// the law's clock (a neighbour at the peak: `bump_delay_s` after its state was
     /// heard, set by itself).
     pub latest_neighbour_start: Option<BumpStart>,
-    /// The neighbours' bump start of the lowest origin.
+    /// The neighbours' bump start of the lowest origin, the earliest of that origin's
+    /// ([`BumpStart::precedes`]).
     pub lowest_origin_start: Option<BumpStart>,
     /// This robot's tag: the origin of a start it sets.
     pub tag: u32,
     /// How long the news of the fleet's farthest robots took to reach this one, s
     /// (their extremes' hops, a tick each).
     pub news_age_s: f64,
+    /// How old the oldest news the spread keeps can be, s
+    /// ([`Gains::formed_window_hops`] ticks): no start is taken from a neighbour
+    /// further ahead than twice that, or than `bump_delay_s`.
+    pub window_age_s: f64,
 }
 
 impl FeedForward {
     /// `v_d` at `t_s`, m/s, updating the timer with the robot's progress (`None`: no
     /// neighbours, the timer is kept).
     pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, gains: &Gains) -> f64 {
-        let delay_s = progress.map_or(gains.bump_delay_s, |p| gains.bump_delay_s.max(p.news_age_s));
+        let delay_s = progress.map_or(gains.bump_delay_s, |p| gains.bump_delay_s.max(2.0 * p.news_age_s));
         let latest_start_s = t_s + delay_s;
         match (progress, self.bump_started_s) {
             (Some(p), Some(_)) if p.spread_m >= gains.reform_tolerance_m => self.bump_started_s = None,
@@ -174,11 +198,12 @@ impl FeedForward {
                 let later = p
                     .latest_neighbour_start
                     .filter(|b| finite(b) && b.start_s > t0 + gains.bump_sync_s);
-                let lower = p
-                    .lowest_origin_start
-                    .filter(|b| finite(b) && b.origin < self.origin && (b.start_s - t0).abs() <= gains.bump_sync_s);
+                let lower = p.lowest_origin_start.filter(|b| {
+                    finite(b) && b.precedes(self.origin, t0) && (b.start_s - t0).abs() <= gains.bump_sync_s
+                });
                 if let Some(b) = later.or(lower) {
-                    self.bump_started_s = Some(b.start_s.min(latest_start_s));
+                    let farthest_start_s = t_s + gains.bump_delay_s.max(2.0 * p.window_age_s);
+                    self.bump_started_s = Some(b.start_s.min(farthest_start_s));
                     self.origin = b.origin;
                 }
             }
@@ -238,6 +263,7 @@ mod tests {
             lowest_origin_start: None,
             tag: 5,
             news_age_s: 0.0,
+            window_age_s: 10.0,
         })
     }
 
@@ -286,6 +312,13 @@ mod tests {
             ff.bump_started_s(),
             Some(close),
             "nor a lower origin outside the tolerance"
+        );
+        let earlier = close - 0.5 * g.bump_sync_s;
+        ff.speed_mps(started_by(earlier, 3), 1.5, &g);
+        assert_eq!(
+            (ff.bump_started_s(), ff.origin(0)),
+            (Some(earlier), 3),
+            "an earlier start of the same origin is taken: one origin, one start"
         );
     }
 
@@ -363,7 +396,7 @@ mod tests {
     }
 
     #[test]
-    fn a_later_neighbour_start_moves_the_bump_but_not_earlier_close_or_future_ones() {
+    fn a_later_neighbour_start_moves_the_bump_but_not_earlier_or_close_ones() {
         let g = immediate();
         let mut ff = FeedForward::default();
         ff.speed_mps(progress(0.0, true), 0.0, &g);
@@ -388,14 +421,18 @@ mod tests {
             peak,
             "one at the peak holds it there"
         );
-        assert_eq!(ff.bump_started_s(), Some(3.3), "a start is never in the future");
+        assert_eq!(
+            ff.bump_started_s(),
+            Some(9.0),
+            "a start ahead is taken, within twice the spread's window"
+        );
         ff.speed_mps(neighbour_started(f64::NAN), 5.0, &g);
         assert_eq!(
             ff.bump_started_s(),
-            Some(3.3),
+            Some(9.0),
             "a start that is not a number is ignored"
         );
-        assert_eq!(ff.bump_s(5.0, &g), 5.0 - 3.3);
+        assert_eq!(ff.bump_s(5.0, &g), 5.0 - 9.0);
         assert_eq!(FeedForward::default().bump_s(5.0, &g), 0.0, "at the peak, no delay");
     }
 
@@ -429,7 +466,7 @@ mod tests {
     }
 
     #[test]
-    fn the_start_waits_as_long_as_the_news_of_the_farthest_robots_took() {
+    fn the_start_waits_for_news_to_go_to_the_farthest_robots_and_back() {
         let g = Gains::default();
         let settled_with_news_of_age = |age_s: f64| {
             let mut ff = FeedForward::default();
@@ -438,6 +475,25 @@ mod tests {
             ff.bump_started_s().expect("settled: a start is set") - 1.0
         };
         assert_eq!(settled_with_news_of_age(0.5), g.bump_delay_s, "fresh news: the delay");
-        assert_eq!(settled_with_news_of_age(7.5), 7.5, "old news: as long as it took");
+        assert_eq!(
+            settled_with_news_of_age(7.5),
+            15.0,
+            "old news: twice as long as it took"
+        );
+    }
+
+    #[test]
+    fn a_start_farther_ahead_than_the_robots_own_is_taken_whole() {
+        // A robot whose own news is fresh (a 3 s delay) takes a later start 12 s ahead
+        // as it is: cut to its own delay, one origin's start would differ robot to robot.
+        let g = immediate();
+        let mut ff = FeedForward::default();
+        ff.speed_mps(progress(0.0, true), 1.0, &g);
+        let far = 13.0;
+        ff.speed_mps(started_by(far, 9), 1.1, &g);
+        assert_eq!((ff.bump_started_s(), ff.origin(0)), (Some(far), 9));
+        // Beyond twice the spread's window (10 s in `progress`) it is cut there.
+        ff.speed_mps(started_by(100.0, 9), 1.2, &g);
+        assert_eq!(ff.bump_started_s(), Some(1.2 + 20.0));
     }
 }

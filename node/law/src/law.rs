@@ -145,9 +145,11 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
             .fold(0.0, f64::max),
         latest_neighbour_start: neighbour_starts(input.neighbours)
             .reduce(|a, b| if b.start_s > a.start_s { b } else { a }),
-        lowest_origin_start: neighbour_starts(input.neighbours).reduce(|a, b| if b.origin < a.origin { b } else { a }),
+        lowest_origin_start: neighbour_starts(input.neighbours)
+            .reduce(|a, b| if b.precedes(a.origin, a.start_s) { b } else { a }),
         tag: input.tag,
         news_age_s: f64::from(extent.hops()) * input.period_s,
+        window_age_s: f64::from(gains.formed_window_hops) * input.period_s,
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
     let target = if input.neighbours.is_empty() && !drifting {

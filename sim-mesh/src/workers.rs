@@ -42,16 +42,13 @@ impl Workers {
                 }
             }
             Self::Pool(pool) => {
-                let share = a.len().div_ceil(pool.current_num_threads()).max(1);
+                let share = share(a.len(), pool);
                 pool.install(|| {
-                    a.par_chunks_mut(share)
-                        .zip(b.par_chunks_mut(share))
+                    a.par_iter_mut()
+                        .zip(b.par_iter_mut())
                         .enumerate()
-                        .for_each(|(c, (xs, ys))| {
-                            for (k, (x, y)) in xs.iter_mut().zip(ys.iter_mut()).enumerate() {
-                                work(c * share + k, x, y);
-                            }
-                        });
+                        .with_min_len(share)
+                        .for_each(|(i, (x, y))| work(i, x, y));
                 });
             }
         }
@@ -62,17 +59,22 @@ impl Workers {
         match self {
             Self::Here => a.iter_mut().enumerate().for_each(|(i, x)| work(i, x)),
             Self::Pool(pool) => {
-                let share = a.len().div_ceil(pool.current_num_threads()).max(1);
+                let share = share(a.len(), pool);
                 pool.install(|| {
-                    a.par_chunks_mut(share).enumerate().for_each(|(c, xs)| {
-                        for (k, x) in xs.iter_mut().enumerate() {
-                            work(c * share + k, x);
-                        }
-                    });
+                    a.par_iter_mut()
+                        .enumerate()
+                        .with_min_len(share)
+                        .for_each(|(i, x)| work(i, x));
                 });
             }
         }
     }
+}
+
+/// The robots of `n` a thread of `pool` takes: pieces no shorter than this are one per
+/// thread at most.
+fn share(n: usize, pool: &rayon::ThreadPool) -> usize {
+    n.div_ceil(pool.current_num_threads()).max(1)
 }
 
 #[cfg(test)]

@@ -135,6 +135,12 @@ impl BumpStart {
     }
 }
 
+/// How far ahead a start is set for news of the fleet `age_s` old, s: long enough for
+/// the news to go there and back, and at least `bump_delay_s`.
+fn ahead_s(age_s: f64, gains: &Gains) -> f64 {
+    gains.bump_delay_s.max(2.0 * age_s)
+}
+
 /// The bump `σ` of (32) at `s = t − t_0` seconds after it started, for `k_0 = 1`.
 pub fn bump(s: f64, gains: &Gains) -> f64 {
     let n = gains.bump_duration_s;
@@ -189,8 +195,6 @@ impl FeedForward {
     /// `v_d` at `t_s`, m/s, updating the timer with the robot's progress (`None`: no
     /// neighbours, the timer is kept).
     pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, gains: &Gains) -> f64 {
-        let delay_s = progress.map_or(gains.bump_delay_s, |p| gains.bump_delay_s.max(2.0 * p.news_age_s));
-        let latest_start_s = t_s + delay_s;
         match (progress, self.bump_started_s) {
             (Some(p), Some(_)) if p.spread_m >= gains.reform_tolerance_m => self.bump_started_s = None,
             (Some(p), Some(t0)) => {
@@ -202,13 +206,12 @@ impl FeedForward {
                     finite(b) && b.precedes(self.origin, t0) && (b.start_s - t0).abs() <= gains.bump_sync_s
                 });
                 if let Some(b) = later.or(lower) {
-                    let farthest_start_s = t_s + gains.bump_delay_s.max(2.0 * p.window_age_s);
-                    self.bump_started_s = Some(b.start_s.min(farthest_start_s));
+                    self.bump_started_s = Some(b.start_s.min(t_s + ahead_s(p.window_age_s, gains)));
                     self.origin = b.origin;
                 }
             }
             (Some(p), None) if p.speed_gap_mps < gains.kappa_mps && p.spread_m < gains.formed_tolerance_m => {
-                self.bump_started_s = Some(latest_start_s);
+                self.bump_started_s = Some(t_s + ahead_s(p.news_age_s, gains));
                 self.origin = p.tag;
             }
             _ => {}
@@ -484,8 +487,9 @@ mod tests {
 
     #[test]
     fn a_start_farther_ahead_than_the_robots_own_is_taken_whole() {
-        // A robot whose own news is fresh (a 3 s delay) takes a later start 12 s ahead
-        // as it is: cut to its own delay, one origin's start would differ robot to robot.
+        // A robot whose own news is fresh (no delay with `immediate`) takes a later start
+        // 12 s ahead as it is: cut to its own delay, one origin's start would differ
+        // robot to robot.
         let g = immediate();
         let mut ff = FeedForward::default();
         ff.speed_mps(progress(0.0, true), 1.0, &g);

@@ -12,6 +12,7 @@ use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
 use foldhash::HashMap as FastMap;
 use nalgebra::Vector2;
+use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -118,10 +119,22 @@ pub struct Controller {
     static_obstacles: Vec<Obstacle>,
     sensed_robots: Vec<Obstacle>,
     rejected_obstacles: u64,
+    neighbour_count: usize,
+}
+
+/// The law's inputs as a tick builds them. They live one set per thread, not per robot:
+/// a simulator running 100 000 controllers on two threads would otherwise keep 100 000
+/// sets of buffers (about 2 kB a robot) that only the tick running now reads.
+#[derive(Default)]
+struct LawBuffers {
     neighbours: Vec<Neighbour>,
     /// Peers lost lately ([`NeighbourTable::lately_lost`]), for the links to keep.
     lately: Vec<Neighbour>,
     obstacles: Vec<Obstacle>,
+}
+
+thread_local! {
+    static LAW_BUFFERS: RefCell<LawBuffers> = RefCell::default();
 }
 
 impl Controller {
@@ -140,9 +153,7 @@ impl Controller {
             static_obstacles: Vec::new(),
             sensed_robots: Vec::new(),
             rejected_obstacles: 0,
-            neighbours: Vec::new(),
-            lately: Vec::new(),
-            obstacles: Vec::new(),
+            neighbour_count: 0,
         }
     }
 
@@ -291,7 +302,7 @@ impl Controller {
 
     /// How many neighbours the last tick used.
     pub fn neighbour_count(&self) -> usize {
-        self.neighbours.len()
+        self.neighbour_count
     }
 
     /// One control tick at `now_s` with the robot's pose: returns the command to hold
@@ -306,11 +317,20 @@ impl Controller {
     /// ran. And a neighbour's speed is compared with this robot's own when the state was
     /// heard (`mesh_node::control::Neighbour::own_speed_when_heard_mps`).
     pub fn step(&mut self, now_s: f64, pose: Pose) -> Command {
+        LAW_BUFFERS.with_borrow_mut(|buffers| self.step_into(now_s, pose, buffers))
+    }
+
+    fn step_into(&mut self, now_s: f64, pose: Pose, buffers: &mut LawBuffers) -> Command {
         self.table.prune(now_s);
         let gains = &self.config.gains;
-        self.neighbours.clear();
-        self.lately.clear();
-        self.obstacles.clear();
+        let LawBuffers {
+            neighbours,
+            lately: lately_lost,
+            obstacles,
+        } = buffers;
+        neighbours.clear();
+        lately_lost.clear();
+        obstacles.clear();
         self.own_speeds.forget_before(now_s - self.config.neighbour_timeout_s);
         // Peers lost lately matter only to the links kept on a radio of limited range.
         let lately = self
@@ -353,20 +373,22 @@ impl Controller {
                     age_s: (now_s - heard_at_s).max(0.0),
                 };
                 match into_lately {
-                    false => self.neighbours.push(n),
-                    true => self.lately.push(n),
+                    false => neighbours.push(n),
+                    true => lately_lost.push(n),
                 }
             }
         }
         let sensing_m = gains.sensing_radius_m;
-        self.obstacles.extend(
+        obstacles.extend(
             self.table
                 .heard(now_s)
                 .filter(|(id, s)| *id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m)
                 .map(|(_, s)| Obstacle::robot_at(&s.pose, s.commanded_speed_mps).said_avoiding(s.mode == Mode::Avoid)),
         );
-        self.obstacles.extend_from_slice(&self.sensed_robots);
-        self.obstacles.extend_from_slice(&self.static_obstacles);
+        obstacles.extend_from_slice(&self.sensed_robots);
+        obstacles.extend_from_slice(&self.static_obstacles);
+        self.neighbour_count = neighbours.len();
+        let buffers = &*buffers;
 
         let own_offset = match self.formation.formation().objective {
             Objective::Heading => Some(Vector2::zeros()),
@@ -377,22 +399,22 @@ impl Controller {
                 self.law_state.restart();
                 Command::still(Mode::Stopped)
             }
-            (false, None) => self.smooth(pose, Command::still(Mode::Hold)),
+            (false, None) => self.smooth(pose, Command::still(Mode::Hold), buffers),
             (false, Some(offset_m)) => {
                 let input = LawInput {
                     pose,
                     offset_m,
                     tag: self.tag,
-                    neighbours: &self.neighbours,
-                    lately: &self.lately,
-                    obstacles: &self.obstacles,
+                    neighbours: &buffers.neighbours,
+                    lately: &buffers.lately,
+                    obstacles: &buffers.obstacles,
                     objective: self.formation.formation().objective,
                     speed_mps: self.last.v_mps,
                     t_s: now_s,
                     period_s: self.config.period_s,
                 };
                 let target = wheels::saturate(command(&input, &mut self.law_state, gains), &self.config.drive);
-                self.smooth(pose, target)
+                self.smooth(pose, target, buffers)
             }
         };
         self.last = cmd;
@@ -406,18 +428,18 @@ impl Controller {
     /// acceleration limits (`mesh_node::control::smoothing`), saturated, and braked at
     /// once where the safety layer (or a needed link, `mesh_node::control::connectivity`)
     /// allows less speed for it.
-    fn smooth(&self, pose: Pose, target: Command) -> Command {
+    fn smooth(&self, pose: Pose, target: Command, buffers: &LawBuffers) -> Command {
         let (drive, gains, period_s) = (&self.config.drive, &self.config.gains, self.config.period_s);
         let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
-        c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &self.obstacles, gains, period_s);
+        c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
         c.v_mps = connectivity::limit_speed(
             &pose,
             c.v_mps,
             c.w_radps,
             drift_mps,
-            &self.neighbours,
-            &self.lately,
+            &buffers.neighbours,
+            &buffers.lately,
             gains,
             period_s,
         );

@@ -12,8 +12,11 @@ use std::time::{Duration, Instant};
 /// make the time to come to rest a measure of the scheduler.
 static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Long enough for fig12 to converge (about 10 s) and come to rest (14-20 s here).
-const ZENOH_RUN_S: f64 = 35.0;
+/// Long enough for fig12 to converge (about 10 s) and come to rest. Its graphs switch,
+/// so a robot's spread keeps news up to the window (10 s) old, and the bump's start is
+/// set up to twice that ahead (docs/control-law.md, "There and back"): under load 16
+/// runs here came to rest 18.6 to 33.2 s in, most near 21 s.
+const ZENOH_RUN_S: f64 = 50.0;
 
 #[test]
 fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
@@ -39,7 +42,7 @@ fn fig12_on_zenoh_converges_comes_to_rest_and_outside_clients_can_join() {
     }
     assert_eq!(listed, 4, "an outside client lists every robot");
 
-    let json = finished_report(&mut sim, &report, Duration::from_secs(70));
+    let json = finished_report(&mut sim, &report, Duration::from_secs_f64(ZENOH_RUN_S + 35.0));
     assert!(json["converged_at_s"].is_number(), "{json}");
     assert_eq!(json["collisions"], 0);
     assert_eq!(json["robots"], 4);

@@ -120,6 +120,19 @@ pub struct Controller {
     sensed_robots: Vec<Obstacle>,
     rejected_obstacles: u64,
     neighbour_count: usize,
+    known: Vec<Known>,
+}
+
+/// What a tick looks up of a neighbour by its id: its formation offset (`None`: not in
+/// the formation) and its tag. Kept from one tick to the next in id order, the order
+/// the table gives neighbours in, so a tick finds them in one merge: the formation's
+/// offsets are a hash map over the whole fleet, and at 100 000 robots in lockstep
+/// its lookups, each a cache miss, were the largest single cost of a step (`perf`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Known {
+    id: RobotId,
+    offset_m: Option<Vector2<f64>>,
+    tag: u32,
 }
 
 /// The law's inputs as a tick builds them. They live one set per thread, not per robot:
@@ -131,6 +144,8 @@ struct LawBuffers {
     /// Peers lost lately ([`NeighbourTable::lately_lost`]), for the links to keep.
     lately: Vec<Neighbour>,
     obstacles: Vec<Obstacle>,
+    /// This tick's neighbours as [`Controller`] keeps them.
+    known: Vec<Known>,
 }
 
 thread_local! {
@@ -154,6 +169,7 @@ impl Controller {
             sensed_robots: Vec::new(),
             rejected_obstacles: 0,
             neighbour_count: 0,
+            known: Vec::new(),
         }
     }
 
@@ -177,6 +193,7 @@ impl Controller {
             return false;
         }
         self.formation = formation;
+        self.known.clear();
         self.law_state.restart();
         true
     }
@@ -327,10 +344,13 @@ impl Controller {
             neighbours,
             lately: lately_lost,
             obstacles,
+            known,
         } = buffers;
         neighbours.clear();
         lately_lost.clear();
         obstacles.clear();
+        known.clear();
+        let mut kept = self.known.iter().peekable();
         self.own_speeds.forget_before(now_s - self.config.neighbour_timeout_s);
         // Peers lost lately matter only to the links kept on a radio of limited range.
         let lately = self
@@ -343,12 +363,25 @@ impl Controller {
             .map(|n| (false, n))
             .chain(lately.map(|n| (true, n)))
         {
+            let looked_up = || Known {
+                id,
+                offset_m: self.formation.offset_m(&id),
+                tag: heading_reference::tag_of(id.as_str().as_bytes()),
+            };
+            let found = if into_lately {
+                looked_up()
+            } else {
+                while kept.next_if(|k| k.id < id).is_some() {}
+                let found = kept.next_if(|k| k.id == id).copied().unwrap_or_else(looked_up);
+                known.push(found);
+                found
+            };
             let offset_m = match self.formation.formation().objective {
                 Objective::Heading => Some(Vector2::zeros()),
-                Objective::Formation => self.formation.offset_m(&id),
+                Objective::Formation => found.offset_m,
             };
             if let Some(offset_m) = offset_m {
-                let tag = heading_reference::tag_of(id.as_str().as_bytes());
+                let tag = found.tag;
                 // Carried forward to now at the speeds it commanded (see `step`).
                 let mut pose_now = s.pose;
                 integrate_unicycle(
@@ -388,6 +421,9 @@ impl Controller {
         obstacles.extend_from_slice(&self.sensed_robots);
         obstacles.extend_from_slice(&self.static_obstacles);
         self.neighbour_count = neighbours.len();
+        if *known != self.known {
+            self.known.clone_from(known);
+        }
         let buffers = &*buffers;
 
         let own_offset = match self.formation.formation().objective {

@@ -3,52 +3,57 @@
 //! Each call hands every thread one contiguous share of the robots, and a robot's work
 //! reads only what the tick before it left, so the results are the same for any thread
 //! count. The threads are made once for the run and kept: spawning them on every call,
-//! twice a tick, cost more than they saved at 100 robots.
-
-use rayon::prelude::*;
+//! twice a tick, cost more than they saved at 100 robots. The calling thread works the
+//! first share itself: when it waited instead, the pool's threads, idle between calls,
+//! spun beside it on the two cores while it did the tick's serial part.
 
 /// A share smaller than this many robots is not worth a thread.
 const SMALLEST_SHARE: usize = 32;
 
-/// This thread alone, or a pool kept for the whole run.
+/// This thread alone, or this thread with a pool kept for the whole run.
 pub enum Workers {
     /// Everything runs on the calling thread.
     Here,
-    /// A pool of threads; the calling thread waits while they work.
+    /// The calling thread and a pool of threads beside it.
     Pool(rayon::ThreadPool),
 }
 
 impl Workers {
-    /// Up to `threads` threads for a fleet of `robots` (this thread alone when that
-    /// is 1, or when a share would be small).
+    /// Up to `threads` threads, this one included, for a fleet of `robots` (this
+    /// thread alone when that is 1, or when a share would be small).
     pub fn new(threads: usize, robots: usize) -> Result<Self, rayon::ThreadPoolBuildError> {
         let threads = threads.min(robots / SMALLEST_SHARE).max(1);
         if threads == 1 {
             return Ok(Self::Here);
         }
         rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .thread_name(|k| format!("lockstep-{k}"))
+            .num_threads(threads - 1)
+            .thread_name(|k| format!("lockstep-{}", k + 1))
             .build()
             .map(Self::Pool)
     }
 
     /// Runs `work(i, a[i], b[i])` for every `i`, each thread on its contiguous share.
     pub fn for_each<A: Send, B: Send>(&self, a: &mut [A], b: &mut [B], work: impl Fn(usize, &mut A, &mut B) + Sync) {
-        match self {
-            Self::Here => {
-                for (i, (x, y)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
-                    work(i, x, y);
-                }
+        let run = |from: usize, a: &mut [A], b: &mut [B]| {
+            for (i, (x, y)) in a.iter_mut().zip(b.iter_mut()).enumerate() {
+                work(from + i, x, y);
             }
+        };
+        match self {
+            Self::Here => run(0, a, b),
             Self::Pool(pool) => {
-                let share = share(a.len(), pool);
-                pool.install(|| {
-                    a.par_iter_mut()
-                        .zip(b.par_iter_mut())
-                        .enumerate()
-                        .with_min_len(share)
-                        .for_each(|(i, (x, y))| work(i, x, y));
+                let share = a.len().div_ceil(pool.current_num_threads() + 1).max(1);
+                pool.in_place_scope(|scope| {
+                    let mut shares = a.chunks_mut(share).zip(b.chunks_mut(share)).enumerate();
+                    let first = shares.next();
+                    for (k, (a, b)) in shares {
+                        let run = &run;
+                        scope.spawn(move |_| run(k * share, a, b));
+                    }
+                    if let Some((_, (a, b))) = first {
+                        run(0, a, b);
+                    }
                 });
             }
         }
@@ -56,25 +61,9 @@ impl Workers {
 
     /// Runs `work(i, a[i])` for every `i`, each thread on its contiguous share.
     pub fn for_each_one<A: Send>(&self, a: &mut [A], work: impl Fn(usize, &mut A) + Sync) {
-        match self {
-            Self::Here => a.iter_mut().enumerate().for_each(|(i, x)| work(i, x)),
-            Self::Pool(pool) => {
-                let share = share(a.len(), pool);
-                pool.install(|| {
-                    a.par_iter_mut()
-                        .enumerate()
-                        .with_min_len(share)
-                        .for_each(|(i, x)| work(i, x));
-                });
-            }
-        }
+        let mut nothing = vec![(); a.len()];
+        self.for_each(a, &mut nothing, |i, x, _| work(i, x));
     }
-}
-
-/// The robots of `n` a thread of `pool` takes: pieces no shorter than this are one per
-/// thread at most.
-fn share(n: usize, pool: &rayon::ThreadPool) -> usize {
-    n.div_ceil(pool.current_num_threads()).max(1)
 }
 
 #[cfg(test)]

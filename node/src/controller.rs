@@ -582,6 +582,56 @@ mod tests {
     }
 
     #[test]
+    fn neighbours_kept_from_the_last_tick_follow_peers_and_formations() {
+        let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
+        c.apply_formation(formation(1));
+        let peer = |x: f64| PeerState {
+            pose: Pose::new(x, 0.0, 0.0),
+            commanded_speed_mps: 0.0,
+            commanded_turn_radps: 0.0,
+            mode: Mode::Formation,
+            formation_rev: 1,
+            bump_s: None,
+            bump_origin: None,
+            heading_reference: None,
+            heading_lineage: None,
+            extent: None,
+            formation_reference_m: None,
+            formation_lineage: None,
+        };
+        let mut t_s = 0.0;
+        let mut tick_with = |c: &mut Controller, peers: &[&str]| {
+            for (k, p) in peers.iter().enumerate() {
+                c.table_mut().record(id(p), peer(2.0 + k as f64), t_s);
+            }
+            c.table_mut()
+                .set_reachable_exactly(&peers.iter().map(|p| id(p)).collect::<Vec<_>>());
+            c.step(t_s, Pose::new(0.0, 0.0, 0.0));
+            t_s += 0.1;
+            c.neighbour_count()
+        };
+        // Of the peers, only those in the formation are the law's neighbours: "c" is
+        // not in formation 1, and a peer that comes between two kept ones is found.
+        assert_eq!(tick_with(&mut c, &["b"]), 1);
+        assert_eq!(tick_with(&mut c, &["b", "c"]), 1);
+        let with_c = |rev| Formation {
+            offsets_m: [
+                (id("a"), Vector2::zeros()),
+                (id("b"), Vector2::new(1.0, 0.0)),
+                (id("c"), Vector2::new(0.0, 1.0)),
+            ]
+            .into_iter()
+            .collect(),
+            ..formation(rev)
+        };
+        assert!(c.apply_formation(with_c(2)));
+        assert_eq!(tick_with(&mut c, &["b", "c"]), 2, "a new formation's offsets");
+        assert_eq!(tick_with(&mut c, &["a0", "b", "bb", "c"]), 2);
+        assert!(c.apply_formation(formation(3)));
+        assert_eq!(tick_with(&mut c, &["b", "c"]), 1, "c left the formation");
+    }
+
+    #[test]
     fn non_finite_obstacles_and_offsets_are_refused() {
         let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
         let mut bad = formation(1);

@@ -555,20 +555,7 @@ mod tests {
     fn drives_with_a_neighbour_and_stops_on_command() {
         let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));
-        let peer = PeerState {
-            pose: Pose::new(4.0, 0.0, 0.0),
-            commanded_speed_mps: 0.0,
-            commanded_turn_radps: 0.0,
-            mode: Mode::Formation,
-            formation_rev: 1,
-            bump_s: None,
-            bump_origin: None,
-            heading_reference: None,
-            heading_lineage: None,
-            extent: None,
-            formation_reference_m: None,
-            formation_lineage: None,
-        };
+        let peer = PeerState::standing_at(4.0);
         c.table_mut().record(id("b"), peer, 0.0);
         c.table_mut().set_reachable(id("b"), true);
         let cmd = c.step(0.0, Pose::new(0.0, 0.0, 0.0));
@@ -585,24 +572,10 @@ mod tests {
     fn neighbours_kept_from_the_last_tick_follow_peers_and_formations() {
         let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));
-        let peer = |x: f64| PeerState {
-            pose: Pose::new(x, 0.0, 0.0),
-            commanded_speed_mps: 0.0,
-            commanded_turn_radps: 0.0,
-            mode: Mode::Formation,
-            formation_rev: 1,
-            bump_s: None,
-            bump_origin: None,
-            heading_reference: None,
-            heading_lineage: None,
-            extent: None,
-            formation_reference_m: None,
-            formation_lineage: None,
-        };
         let mut t_s = 0.0;
         let mut tick_with = |c: &mut Controller, peers: &[&str]| {
             for (k, p) in peers.iter().enumerate() {
-                c.table_mut().record(id(p), peer(2.0 + k as f64), t_s);
+                c.table_mut().record(id(p), PeerState::standing_at(2.0 + k as f64), t_s);
             }
             c.table_mut()
                 .set_reachable_exactly(&peers.iter().map(|p| id(p)).collect::<Vec<_>>());
@@ -656,18 +629,8 @@ mod tests {
         c.table_mut().set_reachable(id("b"), true);
         let me = Pose::new(0.0, 0.0, 0.0);
         let b = |bump_s| PeerState {
-            pose: Pose::new(1.0, 0.0, 0.0),
-            commanded_speed_mps: 0.0,
-            commanded_turn_radps: 0.0,
-            mode: Mode::Formation,
-            formation_rev: 1,
             bump_s,
-            bump_origin: None,
-            heading_reference: None,
-            heading_lineage: None,
-            extent: None,
-            formation_reference_m: None,
-            formation_lineage: None,
+            ..PeerState::standing_at(1.0)
         };
         assert_eq!(c.bump_s(0.0), None, "nothing commanded yet");
         let delay_s = c.config().gains.bump_delay_s;

@@ -252,16 +252,12 @@ impl NeighbourTable {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn id(s: &str) -> RobotId {
-        RobotId::new(s).unwrap()
-    }
-
-    fn state(x: f64) -> PeerState {
-        PeerState {
-            pose: Pose::new(x, 0.0, 0.0),
+impl PeerState {
+    /// A peer standing at `x_m` on the x axis, heading along it, in formation 1, that
+    /// says none of the optional fields.
+    pub(crate) fn standing_at(x_m: f64) -> Self {
+        Self {
+            pose: Pose::new(x_m, 0.0, 0.0),
             commanded_speed_mps: 0.0,
             commanded_turn_radps: 0.0,
             mode: Mode::Formation,
@@ -274,6 +270,19 @@ mod tests {
             formation_reference_m: None,
             formation_lineage: None,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn id(s: &str) -> RobotId {
+        RobotId::new(s).unwrap()
+    }
+
+    fn state(x: f64) -> PeerState {
+        PeerState::standing_at(x)
     }
 
     #[test]

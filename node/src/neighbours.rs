@@ -281,14 +281,10 @@ mod tests {
         RobotId::new(s).unwrap()
     }
 
-    fn state(x: f64) -> PeerState {
-        PeerState::standing_at(x)
-    }
-
     #[test]
     fn neighbour_needs_reachable_fresh_and_in_range() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("b"), state(1.0), 0.0);
+        t.record(id("b"), PeerState::standing_at(1.0), 0.0);
         assert_eq!(
             t.neighbours(0.0, Vector2::zeros()).count(),
             0,
@@ -298,10 +294,10 @@ mod tests {
         t.set_reachable(id("b"), true);
         assert_eq!(t.neighbours(0.1, Vector2::zeros()).count(), 1);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "stale");
-        t.record(id("b"), state(9.0), 0.5);
+        t.record(id("b"), PeerState::standing_at(9.0), 0.5);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "out of range");
         assert_eq!(t.standing(&id("b"), 0.5, Vector2::zeros()), Standing::OutOfRange);
-        t.record(id("b"), state(1.0), 0.6);
+        t.record(id("b"), PeerState::standing_at(1.0), 0.6);
         assert_eq!(t.standing(&id("b"), 0.6, Vector2::zeros()), Standing::Neighbour);
         assert_eq!(t.standing(&id("b"), 1.0, Vector2::zeros()), Standing::Stale);
         t.set_reachable(id("b"), false);
@@ -313,7 +309,7 @@ mod tests {
     #[test]
     fn a_reachable_peer_past_the_timeout_is_lately_lost_for_the_memory() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("b"), state(1.0), 0.0);
+        t.record(id("b"), PeerState::standing_at(1.0), 0.0);
         t.set_reachable(id("b"), true);
         let lost = |t: &NeighbourTable, now_s| t.lately_lost(now_s, 1.0, Vector2::zeros()).count();
         assert_eq!((t.neighbours(0.2, Vector2::zeros()).count(), lost(&t, 0.2)), (1, 0));
@@ -327,7 +323,7 @@ mod tests {
     fn iterates_in_id_order_whatever_the_arrival_order() {
         let mut t = NeighbourTable::new(1.0, None);
         for name in ["r3", "r1", "r2"] {
-            t.record(id(name), state(0.0), 0.0);
+            t.record(id(name), PeerState::standing_at(0.0), 0.0);
         }
         t.set_reachable_exactly(&[id("r2"), id("r1"), id("r3")]);
         let order: Vec<String> = t
@@ -342,11 +338,11 @@ mod tests {
     #[test]
     fn refuses_non_finite_states_and_prunes_the_stale() {
         let mut t = NeighbourTable::new(0.3, None);
-        let mut bad = state(0.0);
+        let mut bad = PeerState::standing_at(0.0);
         bad.pose.position_m.x = f64::NAN;
         assert!(!t.record(id("x"), bad, 0.0));
         assert!(t.is_empty());
-        t.record(id("y"), state(0.0), 0.0);
+        t.record(id("y"), PeerState::standing_at(0.0), 0.0);
         t.prune(1.0);
         assert!(t.is_empty());
     }

@@ -258,6 +258,13 @@ mod tests {
         }
     }
 
+    /// A timer that found its robot settled (formed, speeds agreeing) at `t_s`.
+    fn settled_at(t_s: f64, g: &Gains) -> FeedForward {
+        let mut ff = FeedForward::default();
+        ff.speed_mps(progress(0.0, true), t_s, g);
+        ff
+    }
+
     fn progress(spread_m: f64, speeds_agree: bool) -> Option<Progress> {
         Some(Progress {
             spread_m,
@@ -288,8 +295,7 @@ mod tests {
     #[test]
     fn a_start_within_the_tolerance_follows_the_lowest_origin() {
         let g = immediate();
-        let mut ff = FeedForward::default();
-        ff.speed_mps(progress(0.0, true), 1.0, &g);
+        let mut ff = settled_at(1.0, &g);
         assert_eq!((ff.bump_started_s(), ff.origin(0)), (Some(1.0), 5), "its own start");
         let close = 1.0 + 0.5 * g.bump_sync_s;
         ff.speed_mps(started_by(close, 9), 1.1, &g);
@@ -369,8 +375,7 @@ mod tests {
     #[test]
     fn a_started_bump_survives_lost_neighbours_and_small_errors_but_not_a_disturbance() {
         let g = immediate();
-        let mut ff = FeedForward::default();
-        ff.speed_mps(progress(0.0, true), 0.0, &g);
+        let mut ff = settled_at(0.0, &g);
         assert_eq!(ff.speed_mps(None, 2.5, &g), g.k_0_mps * bump(2.5, &g), "no neighbours");
         let within = 0.9 * g.reform_tolerance_m;
         assert!(within > g.formed_tolerance_m);
@@ -401,8 +406,7 @@ mod tests {
     #[test]
     fn a_later_neighbour_start_moves_the_bump_but_not_earlier_or_close_ones() {
         let g = immediate();
-        let mut ff = FeedForward::default();
-        ff.speed_mps(progress(0.0, true), 0.0, &g);
+        let mut ff = settled_at(0.0, &g);
         assert_eq!(ff.bump_s(2.0, &g), 2.0);
         let later = 1.5;
         assert_eq!(
@@ -491,8 +495,7 @@ mod tests {
         // 12 s ahead as it is: cut to its own delay, one origin's start would differ
         // robot to robot.
         let g = immediate();
-        let mut ff = FeedForward::default();
-        ff.speed_mps(progress(0.0, true), 1.0, &g);
+        let mut ff = settled_at(1.0, &g);
         let far = 13.0;
         ff.speed_mps(started_by(far, 9), 1.1, &g);
         assert_eq!((ff.bump_started_s(), ff.origin(0)), (Some(far), 9));

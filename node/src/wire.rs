@@ -563,13 +563,24 @@ fn heading_reference(fields: &Fields, name: &str) -> Result<Vector2<f64>, Reject
     }
 }
 
-/// `hlin`, `flin`: a lineage (`mesh_node::control::lineage`).
-fn lineage(fields: &Fields, name: &str) -> Result<Lineage, Reject> {
+/// `hlin`: a heading reference's lineage (`mesh_node::control::lineage`).
+fn heading_lineage(fields: &Fields, name: &str) -> Result<Lineage, Reject> {
     let raw = fields.u64(name)?;
-    Lineage::from_wire(raw).ok_or_else(|| {
+    Lineage::heading_from_wire(raw).ok_or_else(|| {
         reject(
             RejectReason::OutOfRange,
             format!("{name:?} is {raw}: not a 32-bit tag with the unsettled flag (2^32)"),
+        )
+    })
+}
+
+/// `flin`: a formation reference's lineage (`mesh_node::control::lineage`).
+fn formation_lineage(fields: &Fields, name: &str) -> Result<Lineage, Reject> {
+    let raw = fields.u64(name)?;
+    Lineage::formation_from_wire(raw).ok_or_else(|| {
+        reject(
+            RejectReason::OutOfRange,
+            format!("{name:?} is {raw}: not a 32-bit tag with the unsettled (2^32) and uncentred (2^33) flags"),
         )
     })
 }
@@ -698,10 +709,10 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         bump_s: f.optional("bump", Fields::number)?,
         bump_origin: f.optional("bori", |f, name| small_integer(f.get(name)?, name))?,
         heading_reference: f.optional("href", heading_reference)?,
-        heading_lineage: f.optional("hlin", lineage)?,
+        heading_lineage: f.optional("hlin", heading_lineage)?,
         extent: f.optional("ext", extent)?,
         formation_reference_m: f.optional("fref", point)?,
-        formation_lineage: f.optional("flin", lineage)?,
+        formation_lineage: f.optional("flin", formation_lineage)?,
         session: f.optional("sess", Fields::u64)?,
         halt: f.optional("halt", halt)?,
         dropped: f.optional("dropped", Fields::u64)?,
@@ -1024,12 +1035,12 @@ mod tests {
             bori(Value::Integer(1 << 32)).unwrap_err().reason,
             RejectReason::WrongType
         );
-        for name in ["hlin", "flin"] {
+        for (name, flags) in [("hlin", 1), ("flin", 2)] {
             let lin = |v: Value| decode_state(&state_value("", Some((name, v))), "r3");
             let l = lin(Value::Integer((1 << 32) | 5)).unwrap();
             assert_eq!(l.heading_lineage.or(l.formation_lineage), Some(Lineage::fresh(5)));
             assert_eq!(
-                lin(Value::Integer(1 << 33)).unwrap_err().reason,
+                lin(Value::Integer(1 << (32 + flags))).unwrap_err().reason,
                 RejectReason::OutOfRange
             );
             assert_eq!(lin(Value::Integer(-1)).unwrap_err().reason, RejectReason::WrongType);

@@ -175,7 +175,9 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
                     c + drift_mps * n.age_s
                 })
         };
-        let mut claim = state.formation_claim.unwrap_or_else(|| Claim::fresh(input.tag));
+        let mut claim = state
+            .formation_claim
+            .unwrap_or_else(|| Claim::fresh_formation(input.tag));
         let own = match claim.step(
             input.neighbours.iter().map(|n| n.formation_lineage),
             input.period_s,
@@ -200,6 +202,24 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
             input.t_s,
             drift_mps,
         );
+        // The origin of the lineage centres the reference on the fleet's box of virtual
+        // positions once it has held it settled for twice the age of its news of the
+        // fleet's farthest robots; the centred lineage then floods the fleet
+        // ([`super::lineage`]).
+        let centre_after_s = gains.reference_settle_s + 2.0 * f64::from(extent.hops()) * input.period_s;
+        let r = if claim.lineage.origin() == input.tag
+            && claim.lineage.is_settled()
+            && !claim.lineage.is_centred()
+            && claim.held_s >= centre_after_s
+        {
+            claim.centre();
+            formation_reference::FormationReference {
+                point_m: virtual_me.position_m + extent.centre_from_me_m(),
+                ..r
+            }
+        } else {
+            r
+        };
         state.formation_reference = Some(r);
         state.formation_claim = Some(claim);
         Some(r.point_m)
@@ -419,6 +439,46 @@ mod tests {
         assert!(!after(false, -0.8), "still regulating at 0.8 m");
         assert!(!after(true, -0.4), "regulating again within half of approach_m");
         assert!(after(false, -1.2), "approaching beyond approach_m");
+    }
+
+    #[test]
+    fn the_origin_centres_the_reference_on_the_fleet_once_it_has_heard_it() {
+        use crate::lineage::Lineage;
+        use crate::spread::{Extent, Extreme};
+        let g = Gains::default();
+        // The neighbour 1 m along +x relays a robot 8 m beyond it, 2 hops from it: the
+        // fleet's virtual positions span 0 to 9 m along x, and the news of the far end
+        // is 3 hops old here.
+        let itself = Extreme {
+            ahead_m: 0.0,
+            hops: 0,
+            origin: 1,
+        };
+        let beyond = Extreme {
+            ahead_m: 8.0,
+            hops: 2,
+            origin: 7,
+        };
+        let ns = [Neighbour {
+            extent: Some(Extent([beyond, itself, itself, itself])),
+            formation_lineage: Some(Lineage::fresh_formation(1)),
+            ..neighbour(1.0, 0.0, 0.0)
+        }];
+        let mut s = LawState::default();
+        let centred_at_s = (0..100).map(|k| f64::from(k) * 0.1).find(|&t_s| {
+            let i = LawInput {
+                t_s,
+                ..input(Pose::new(0.0, 0.0, 0.0), &ns, &[], Objective::Formation)
+            };
+            command(&i, &mut s, &g);
+            s.formation_claim.is_some_and(|c| c.lineage.is_centred())
+        });
+        // Settled after 2 s, then twice the news's 0.3 s; the tick's 0.1 s is the
+        // first held.
+        let centred_at_s = centred_at_s.expect("the lowest tag centres its reference");
+        assert!((centred_at_s - 2.5).abs() < 0.15, "{centred_at_s}");
+        let r = s.formation_reference.expect("a reference");
+        assert!((r.point_m - Vector2::new(4.5, 0.0)).norm() < 1e-9, "{}", r.point_m);
     }
 
     #[test]

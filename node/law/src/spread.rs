@@ -91,6 +91,13 @@ impl Extent {
         Vector2::new(px.ahead_m + nx.ahead_m, py.ahead_m + ny.ahead_m).norm()
     }
 
+    /// Where the centre of the box the extremes span lies from the robot's own virtual
+    /// position, m.
+    pub fn centre_from_me_m(&self) -> Vector2<f64> {
+        let [px, nx, py, ny] = self.0;
+        Vector2::new(px.ahead_m - nx.ahead_m, py.ahead_m - ny.ahead_m) * 0.5
+    }
+
     /// The most hops any extreme came over: the ticks the news of the fleet's farthest
     /// robots took to reach this one.
     pub fn hops(&self) -> u32 {

@@ -274,7 +274,7 @@ fn wire_seeds() -> Seeds {
         }))),
         formation_reference_m: Some(Vector2::new(-1e6, 1e6)),
         heading_lineage: Some(Lineage(lineage::UNSETTLED | u64::from(u32::MAX))),
-        formation_lineage: Some(Lineage(0)),
+        formation_lineage: Some(Lineage(lineage::UNCENTRED | lineage::UNSETTLED | u64::from(u32::MAX))),
         session: Some(u64::MAX),
         halt: Some(wire::Halt {
             epoch: u64::MAX,

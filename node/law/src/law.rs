@@ -206,11 +206,10 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         // positions once it has held it settled for twice the age of its news of the
         // fleet's farthest robots; the centred lineage then floods the fleet
         // ([`super::lineage`]).
-        let centre_after_s = gains.reference_settle_s + 2.0 * f64::from(extent.hops()) * input.period_s;
-        let r = if claim.lineage.origin() == input.tag
+        let r = if !claim.lineage.is_centred()
+            && claim.lineage.origin() == input.tag
             && claim.lineage.is_settled()
-            && !claim.lineage.is_centred()
-            && claim.held_s >= centre_after_s
+            && claim.held_s >= gains.reference_settle_s + 2.0 * f64::from(extent.hops()) * input.period_s
         {
             claim.centre();
             formation_reference::FormationReference {

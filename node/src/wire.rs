@@ -563,24 +563,14 @@ fn heading_reference(fields: &Fields, name: &str) -> Result<Vector2<f64>, Reject
     }
 }
 
-/// `hlin`: a heading reference's lineage (`mesh_node::control::lineage`).
-fn heading_lineage(fields: &Fields, name: &str) -> Result<Lineage, Reject> {
+/// `hlin`, `flin`: a lineage (`mesh_node::control::lineage`), read by `from_wire`, which
+/// allows `flags` above the 32-bit tag.
+fn lineage(fields: &Fields, name: &str, from_wire: fn(u64) -> Option<Lineage>, flags: &str) -> Result<Lineage, Reject> {
     let raw = fields.u64(name)?;
-    Lineage::heading_from_wire(raw).ok_or_else(|| {
+    from_wire(raw).ok_or_else(|| {
         reject(
             RejectReason::OutOfRange,
-            format!("{name:?} is {raw}: not a 32-bit tag with the unsettled flag (2^32)"),
-        )
-    })
-}
-
-/// `flin`: a formation reference's lineage (`mesh_node::control::lineage`).
-fn formation_lineage(fields: &Fields, name: &str) -> Result<Lineage, Reject> {
-    let raw = fields.u64(name)?;
-    Lineage::formation_from_wire(raw).ok_or_else(|| {
-        reject(
-            RejectReason::OutOfRange,
-            format!("{name:?} is {raw}: not a 32-bit tag with the unsettled (2^32) and uncentred (2^33) flags"),
+            format!("{name:?} is {raw}: not a 32-bit tag with {flags}"),
         )
     })
 }
@@ -709,10 +699,19 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         bump_s: f.optional("bump", Fields::number)?,
         bump_origin: f.optional("bori", |f, name| small_integer(f.get(name)?, name))?,
         heading_reference: f.optional("href", heading_reference)?,
-        heading_lineage: f.optional("hlin", heading_lineage)?,
+        heading_lineage: f.optional("hlin", |f, name| {
+            lineage(f, name, Lineage::heading_from_wire, "the unsettled flag (2^32)")
+        })?,
         extent: f.optional("ext", extent)?,
         formation_reference_m: f.optional("fref", point)?,
-        formation_lineage: f.optional("flin", formation_lineage)?,
+        formation_lineage: f.optional("flin", |f, name| {
+            lineage(
+                f,
+                name,
+                Lineage::formation_from_wire,
+                "the unsettled (2^32) and uncentred (2^33) flags",
+            )
+        })?,
         session: f.optional("sess", Fields::u64)?,
         halt: f.optional("halt", halt)?,
         dropped: f.optional("dropped", Fields::u64)?,

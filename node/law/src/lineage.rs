@@ -29,10 +29,11 @@
 //! - **A lineage outlives its origin:** every robot of it holds the reference, so a
 //!   robot that leaves takes nothing with it.
 //! - Only another origin, or the same origin centred, is taken over; of one origin,
-//!   the settled flag is copied and the references mix. (Copying the reference from the neighbour nearest the origin
-//!   on every tick, down a tree, was tried: on switching graphs, where the origin is
-//!   now and then alone and its reference waits, every return of it moved the whole
-//!   fleet's, and the sweep's switching class lost a third of its scenarios.)
+//!   the settled flag is copied and the references mix. (Copying the reference from
+//!   the neighbour nearest the origin on every tick, down a tree, was tried: on
+//!   switching graphs, where the origin is now and then alone and its reference waits,
+//!   every return of it moved the whole fleet's, and the sweep's switching class lost
+//!   a third of its scenarios.)
 //! - **Centred on the fleet** (formation references only): the lowest tag's reference
 //!   starts at that robot's own virtual position, which may lie at one end of the
 //!   fleet, and the robot whose slot is at the other end then has the fleet's whole
@@ -40,11 +41,11 @@
 //!   among obstacles were still driving to their slots at the wheels' top speed after
 //!   300 s). So the origin, once it has held its lineage settled for twice the age of
 //!   its news of the fleet's farthest robots ([`super::spread`], a hop a tick; news of
-//!   robots farther in hops than those may still be on its way), moves
-//!   its reference to the centre of the box those robots span and clears the
-//!   [`UNCENTRED`] flag; the centred lineage is lower than the one it came from and
-//!   is taken over like another origin's, so it floods the fleet as the first one did
-//!   and the fleet again holds one reference. It happens once: a new formation keeps
+//!   robots farther in hops than those may still be on its way), moves its reference
+//!   to the centre of the box those robots span and clears the [`UNCENTRED`] flag; the
+//!   centred lineage is lower than the one it came from and is taken over like another
+//!   origin's, so it floods the fleet as the first one did and the fleet again holds
+//!   one reference. It happens once: a new formation keeps
 //!   the centred reference, as it keeps any, and a fleet whose origin left before it
 //!   centred keeps the reference where it was.
 //! - A neighbour that does not say its lineage (a client of the wire contract without

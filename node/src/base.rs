@@ -25,8 +25,11 @@ pub fn integrate_unicycle(pose: &mut Pose, v_mps: f64, w_radps: f64, dt_s: f64) 
         pose.position_m.y += v_mps * dt_s * th.sin();
     } else {
         let r = v_mps / w_radps;
-        pose.position_m.x += r * ((th + dth).sin() - th.sin());
-        pose.position_m.y -= r * ((th + dth).cos() - th.cos());
+        // One `sin_cos` for each angle: the compiler pairs only the calls it sees side by
+        // side.
+        let ((sin_end, cos_end), (sin_start, cos_start)) = ((th + dth).sin_cos(), th.sin_cos());
+        pose.position_m.x += r * (sin_end - sin_start);
+        pose.position_m.y -= r * (cos_end - cos_start);
     }
     pose.heading_rad = wrap(th + dth);
 }

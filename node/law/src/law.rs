@@ -127,6 +127,8 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     );
     state.extent = Some(estimate);
     let extent = estimate.extent;
+    // How old the news of the fleet's farthest robots is: a hop a tick.
+    let news_age_s = f64::from(extent.hops()) * input.period_s;
     // Alone for a moment (a switching graph, a lost state): the consensus term is
     // zero and the robot drives on with the fleet's feed-forward; alone for longer, it
     // holds.
@@ -148,7 +150,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         lowest_origin_start: neighbour_starts(input.neighbours)
             .reduce(|a, b| if b.precedes(a.origin, a.start_s) { b } else { a }),
         tag: input.tag,
-        news_age_s: f64::from(extent.hops()) * input.period_s,
+        news_age_s,
         window_age_s: f64::from(gains.formed_window_hops) * input.period_s,
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
@@ -209,7 +211,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         let r = if !claim.lineage.is_centred()
             && claim.lineage.origin() == input.tag
             && claim.lineage.is_settled()
-            && claim.held_s >= gains.reference_settle_s + 2.0 * f64::from(extent.hops()) * input.period_s
+            && claim.held_s >= gains.reference_settle_s + 2.0 * news_age_s
         {
             claim.centre();
             formation_reference::FormationReference {

@@ -116,7 +116,8 @@ struct SweepArgs {
     /// `sim-mesh run DIR/<name>.toml`).
     #[arg(long, value_name = "DIR")]
     dump: Option<PathBuf>,
-    /// List every failed scenario (name, class, size, seed, why) after the table.
+    /// List every failed scenario (name, class, size, seed, why, and how it was drawn)
+    /// after the table.
     #[arg(long)]
     failures: bool,
 }

@@ -6,7 +6,7 @@
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use sim_mesh::Scenario;
-use sim_mesh::sweep::{ScenarioClass, SweepOptions, SweepReport, dump_all, scenario, sweep};
+use sim_mesh::sweep::{ScenarioClass, SweepOptions, SweepReport, dump_all, scenario, scenario_file, sweep};
 
 fn smallest(threads: usize) -> SweepOptions {
     SweepOptions {
@@ -36,8 +36,16 @@ fn the_smallest_sweep_is_deterministic_and_collision_free() {
         "one scenario of every class, in order"
     );
     assert_eq!(one.totals.scenarios, ScenarioClass::ALL.len());
-    for o in &one.scenarios {
+    for (o, draw) in one.scenarios.iter().zip(smallest(1).plan()) {
         assert_eq!(o.collisions, 0, "{} (seed {}): {:?}", o.name, o.seed, o.failure);
+        // Each outcome says how it was generated, as its dump's description does.
+        let description = scenario_file(&draw, 300.0).description;
+        assert!(
+            !o.layout.is_empty() && description.ends_with(&format!(": {}", o.layout)),
+            "{}: {:?} against {description:?}",
+            o.name,
+            o.layout
+        );
         assert!(
             o.connected_at_start || o.class == ScenarioClass::Switching,
             "{}",

@@ -173,10 +173,14 @@ impl SweepOptions {
     }
 }
 
-/// The scenario file of `draw` (what a dump writes), lasting `duration_s`.
-pub fn scenario_file(draw: &Draw, duration_s: f64) -> ScenarioFile {
+/// What the generator makes of `draw`'s seed.
+fn layout(draw: &Draw, duration_s: f64) -> layout::Layout {
     let mut rng = ChaCha8Rng::seed_from_u64(draw.seed);
-    let layout = generators::generate(draw.class, &mut rng, draw.robots, draw.index, duration_s);
+    generators::generate(draw.class, &mut rng, draw.robots, draw.index, duration_s)
+}
+
+/// The scenario file of `draw` with its `layout`, lasting `duration_s`.
+fn file_of(draw: &Draw, layout: layout::Layout, duration_s: f64) -> ScenarioFile {
     let description = format!(
         "sweep class {}, {} robots, scenario {}: {}",
         draw.class, draw.robots, draw.index, layout.detail
@@ -184,23 +188,34 @@ pub fn scenario_file(draw: &Draw, duration_s: f64) -> ScenarioFile {
     layout.into_file(draw.name(), description, duration_s, draw.seed)
 }
 
+/// The scenario file of `draw` (what a dump writes), lasting `duration_s`.
+pub fn scenario_file(draw: &Draw, duration_s: f64) -> ScenarioFile {
+    file_of(draw, layout(draw, duration_s), duration_s)
+}
+
+/// `file`, the scenario file of `draw`, validated as `sim-mesh run` would load its dump.
+fn validated(draw: &Draw, file: ScenarioFile) -> Result<Scenario, SweepError> {
+    let name = draw.name();
+    file.validate(&name)
+        .map_err(|source| SweepError::Invalid { name, source })
+}
+
 /// The validated scenario of `draw`, as `sim-mesh run` would load its dump.
 pub fn scenario(draw: &Draw, duration_s: f64) -> Result<Scenario, SweepError> {
-    let name = draw.name();
-    scenario_file(draw, duration_s)
-        .validate(&name)
-        .map_err(|source| SweepError::Invalid { name, source })
+    validated(draw, scenario_file(draw, duration_s))
 }
 
 /// Generates and runs one scenario.
 pub fn run_one(draw: &Draw, duration_s: f64) -> Result<Outcome, SweepError> {
-    let sc = scenario(draw, duration_s)?;
+    let layout = layout(draw, duration_s);
+    let detail = layout.detail.clone();
+    let sc = validated(draw, file_of(draw, layout, duration_s))?;
     let mut watch = watch::Watch::default();
     let report = run(&sc, &mut watch).map_err(|source| SweepError::Run {
         name: draw.name(),
         source,
     })?;
-    Ok(Outcome::new(draw, &report, watch.watched()))
+    Ok(Outcome::new(draw, detail, &report, watch.watched()))
 }
 
 /// Runs the sweep on `options.threads` threads, calling `done` after each scenario (in

@@ -19,6 +19,9 @@ pub struct Outcome {
     pub index: usize,
     /// Its seed (generator and run).
     pub seed: u64,
+    /// The generator's words for it: shape, headings, graph (the dump's description
+    /// after the class, size and index).
+    pub layout: String,
     /// Whether the fleet ended converged to the last formation (formation error below
     /// 0.05 m and heading spread below 2°).
     pub converged: bool,
@@ -52,8 +55,9 @@ pub struct Outcome {
 }
 
 impl Outcome {
-    /// The outcome of `draw`, from its run's report and what was watched.
-    pub fn new(draw: &Draw, report: &Report, watched: Watched) -> Self {
+    /// The outcome of `draw`, generated as `layout` says, from its run's report and what
+    /// was watched.
+    pub fn new(draw: &Draw, layout: String, report: &Report, watched: Watched) -> Self {
         let last = report.formations.last();
         let converged_at_s = last.and_then(|f| f.converged_at_s);
         let convergence_time_s = last.and_then(|f| f.converged_at_s.map(|t| t - f.from_s));
@@ -77,6 +81,7 @@ impl Outcome {
             robots: draw.robots,
             index: draw.index,
             seed: draw.seed,
+            layout,
             converged,
             converged_at_s,
             convergence_time_s,

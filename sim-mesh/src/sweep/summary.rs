@@ -129,12 +129,14 @@ impl fmt::Display for Failures<'_> {
         for o in self.0.iter().filter(|o| !o.success) {
             writeln!(
                 f,
-                "{:<28} {:<13} {:>4} robots  seed {:<20} {}",
+                "{:<28} {:<13} {:>4} robots  seed {:<20} {}\n{:<30}{}",
                 o.name,
                 o.class.as_str(),
                 o.robots,
                 o.seed,
-                o.failure.as_deref().unwrap_or_default()
+                o.failure.as_deref().unwrap_or_default(),
+                "",
+                o.layout
             )?;
         }
         Ok(())

@@ -57,12 +57,21 @@ impl Span {
         ((x - self.x0) * self.rows + (y - self.y0)) as usize
     }
 
-    /// The cells `from..=to` of an axis whose box starts at `first` and has `count`
-    /// cells, clamped to the box; `None` when they miss it.
-    fn clamp(&self, from: i64, to: i64, first: i64, count: i64) -> Option<(i64, i64)> {
-        let (lo, hi) = (from.max(first), to.min(first + (count - 1)));
-        (lo <= hi).then_some((lo, hi))
+    /// The columns `from..=to`, clamped to the box; `None` when they miss it.
+    fn columns_within(&self, from: i64, to: i64) -> Option<(i64, i64)> {
+        clamp(from, to, self.x0, self.columns)
     }
+
+    /// The rows `from..=to`, clamped to the box; `None` when they miss it.
+    fn rows_within(&self, from: i64, to: i64) -> Option<(i64, i64)> {
+        clamp(from, to, self.y0, self.rows)
+    }
+}
+
+/// `from..=to` clamped to the `count` cells from `first` on; `None` when they miss them.
+fn clamp(from: i64, to: i64, first: i64, count: i64) -> Option<(i64, i64)> {
+    let (lo, hi) = (from.max(first), to.min(first + (count - 1)));
+    (lo <= hi).then_some((lo, hi))
 }
 
 /// One occupied cell of a hashed grid: its robots are `order[start..start + len]`.
@@ -185,10 +194,7 @@ impl Grid {
     fn column(&self, x: i64, from: i64, to: i64, mut f: impl FnMut(&[u32])) {
         match self.span {
             Some(span) => {
-                let (Some(_), Some((lo, hi))) = (
-                    span.clamp(x, x, span.x0, span.columns),
-                    span.clamp(from, to, span.y0, span.rows),
-                ) else {
+                let (Some(_), Some((lo, hi))) = (span.columns_within(x, x), span.rows_within(from, to)) else {
                     return;
                 };
                 let (a, b) = (span.index((x, lo)), span.index((x, hi)));
@@ -249,7 +255,7 @@ impl Grid {
         let (cx, cy) = cell_of(centre, self.cell_size_m);
         let ((x_lo, x_hi), (y_lo, y_hi)) = (Self::around(cx, rings), Self::around(cy, rings));
         let (x_lo, x_hi) = match self.span {
-            Some(span) => match span.clamp(x_lo, x_hi, span.x0, span.columns) {
+            Some(span) => match span.columns_within(x_lo, x_hi) {
                 Some(xs) => xs,
                 None => return,
             },

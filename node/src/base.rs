@@ -5,6 +5,7 @@
 use crate::clock::Clock;
 use crate::control::Pose;
 use crate::control::angle::wrap;
+use nalgebra::Vector2;
 use std::sync::{Arc, Mutex};
 
 /// A drivable robot base.
@@ -18,16 +19,22 @@ pub trait Base: Send {
 /// Advances `pose` by `dt_s` under a constant `(v, w)`, integrating the unicycle (23)
 /// exactly (an arc, or a straight line when `w` is zero).
 pub fn integrate_unicycle(pose: &mut Pose, v_mps: f64, w_radps: f64, dt_s: f64) {
+    let heading_unit = pose.heading_unit();
+    integrate_unicycle_from(pose, heading_unit, v_mps, w_radps, dt_s);
+}
+
+/// [`integrate_unicycle`] for a pose whose heading's unit vector `(cos θ, sin θ)` is
+/// known already (the neighbour table keeps it for every state it holds).
+pub fn integrate_unicycle_from(pose: &mut Pose, heading_unit: Vector2<f64>, v_mps: f64, w_radps: f64, dt_s: f64) {
     let th = pose.heading_rad;
     let dth = w_radps * dt_s;
+    let (cos_start, sin_start) = (heading_unit.x, heading_unit.y);
     if dth.abs() < 1e-9 {
-        pose.position_m.x += v_mps * dt_s * th.cos();
-        pose.position_m.y += v_mps * dt_s * th.sin();
+        pose.position_m.x += v_mps * dt_s * cos_start;
+        pose.position_m.y += v_mps * dt_s * sin_start;
     } else {
         let r = v_mps / w_radps;
-        // One `sin_cos` for each angle: the compiler pairs only the calls it sees side by
-        // side.
-        let ((sin_end, cos_end), (sin_start, cos_start)) = ((th + dth).sin_cos(), th.sin_cos());
+        let (sin_end, cos_end) = (th + dth).sin_cos();
         pose.position_m.x += r * (sin_end - sin_start);
         pose.position_m.y -= r * (cos_end - cos_start);
     }

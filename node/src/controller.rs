@@ -2,7 +2,7 @@
 //! neighbour table and the formation, build the law's inputs, run the law, saturate
 //! for the drive, remember the command.
 
-use crate::base::integrate_unicycle;
+use crate::base::integrate_unicycle_from;
 use crate::control::lineage::Lineage;
 use crate::control::{
     Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
@@ -357,12 +357,13 @@ impl Controller {
             .table
             .lately_lost(now_s, gains.link_memory_s, pose.position_m)
             .take(if gains.link_range_m.is_some() { usize::MAX } else { 0 });
-        for (into_lately, (id, s, heard_at_s)) in self
+        for (into_lately, heard) in self
             .table
             .neighbours(now_s, pose.position_m)
             .map(|n| (false, n))
             .chain(lately.map(|n| (true, n)))
         {
+            let (id, s, heard_at_s) = (heard.id, heard.state, heard.heard_at_s);
             let looked_up = || Known {
                 id,
                 offset_m: self.formation.offset_m(&id),
@@ -384,8 +385,9 @@ impl Controller {
                 let tag = found.tag;
                 // Carried forward to now at the speeds it commanded (see `step`).
                 let mut pose_now = s.pose;
-                integrate_unicycle(
+                integrate_unicycle_from(
                     &mut pose_now,
+                    heard.heading_unit,
                     s.commanded_speed_mps,
                     s.commanded_turn_radps,
                     (now_s - heard_at_s).max(0.0),
@@ -398,7 +400,7 @@ impl Controller {
                     bump_started_s: s.bump_s.map(|b| heard_at_s - b),
                     bump_origin: s.bump_origin.unwrap_or(tag),
                     tag,
-                    heading_reference: s.heading_reference.unwrap_or_else(|| s.pose.heading_unit()),
+                    heading_reference: s.heading_reference.unwrap_or(heard.heading_unit),
                     heading_lineage: s.heading_lineage,
                     extent: s.extent,
                     formation_reference_m: s.formation_reference_m,
@@ -415,8 +417,12 @@ impl Controller {
         obstacles.extend(
             self.table
                 .heard(now_s)
-                .filter(|(id, s)| *id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m)
-                .map(|(_, s)| Obstacle::robot_at(&s.pose, s.commanded_speed_mps).said_avoiding(s.mode == Mode::Avoid)),
+                .filter(|h| h.id != self.id && (h.state.pose.position_m - pose.position_m).norm() <= sensing_m)
+                .map(|h| {
+                    let s = h.state;
+                    Obstacle::robot(s.pose.position_m, h.heading_unit * s.commanded_speed_mps)
+                        .said_avoiding(s.mode == Mode::Avoid)
+                }),
         );
         obstacles.extend_from_slice(&self.sensed_robots);
         obstacles.extend_from_slice(&self.static_obstacles);

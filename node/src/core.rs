@@ -646,7 +646,7 @@ impl NodeCore {
             command: (cmd.v_mps, cmd.w_radps),
             mode: Some(cmd.mode),
             neighbours: self.neighbours.clone(),
-            heard: table.heard(at_s).map(|(id, _)| id).collect(),
+            heard: table.heard(at_s).map(|h| h.id).collect(),
             formation_rev: self.controller.formation().rev,
             halt: self.halt,
             rejected: self.inbox.rejected_by_reason(),
@@ -662,12 +662,8 @@ impl NodeCore {
     /// merge; nothing is allocated unless something changed).
     fn track_neighbours(&mut self, now_s: f64, pose: Pose) {
         self.scratch.clear();
-        self.scratch.extend(
-            self.controller
-                .table()
-                .neighbours(now_s, pose.position_m)
-                .map(|(id, _, _)| id),
-        );
+        self.scratch
+            .extend(self.controller.table().neighbours(now_s, pose.position_m).map(|h| h.id));
         if self.scratch == self.neighbours {
             return;
         }

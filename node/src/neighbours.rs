@@ -70,8 +70,36 @@ impl Standing {
 struct Entry {
     id: RobotId,
     state: Option<PeerState>,
+    /// `(cos θ, sin θ)` of the state's heading, worked out once as it is recorded for
+    /// the tick's two readers: its pose carried forward and its body as an obstacle.
+    heading_unit: Vector2<f64>,
     heard_at_s: f64,
     reachable: bool,
+}
+
+/// A peer's last state as the table gives it out.
+#[derive(Debug, Clone, Copy)]
+pub struct Heard<'a> {
+    /// The peer.
+    pub id: RobotId,
+    /// Its last state.
+    pub state: &'a PeerState,
+    /// `(cos θ, sin θ)` of that state's heading.
+    pub heading_unit: Vector2<f64>,
+    /// When it was heard, s.
+    pub heard_at_s: f64,
+}
+
+impl Entry {
+    /// Its last state, if it has one.
+    fn heard(&self) -> Option<Heard<'_>> {
+        Some(Heard {
+            id: self.id,
+            state: self.state.as_ref()?,
+            heading_unit: self.heading_unit,
+            heard_at_s: self.heard_at_s,
+        })
+    }
 }
 
 /// The peers one robot knows of.
@@ -102,6 +130,7 @@ impl NeighbourTable {
                     Entry {
                         id,
                         state: None,
+                        heading_unit: Vector2::new(1.0, 0.0),
                         heard_at_s: f64::NEG_INFINITY,
                         reachable: false,
                     },
@@ -121,6 +150,7 @@ impl NeighbourTable {
             && heard_at_s.is_finite();
         if finite {
             let e = self.slot(id);
+            e.heading_unit = state.pose.heading_unit();
             e.state = Some(state);
             e.heard_at_s = heard_at_s;
         }
@@ -152,42 +182,37 @@ impl NeighbourTable {
     }
 
     /// The reachable peers within range of `own_position_m` whose last state is of an
-    /// age `aged` accepts at `now_s`, in id order, each with the time it was heard, s.
+    /// age `aged` accepts at `now_s`, in id order.
     fn reachable_aged(
         &self,
         now_s: f64,
         own_position_m: Vector2<f64>,
         aged: impl Fn(f64) -> bool,
-    ) -> impl Iterator<Item = (RobotId, &PeerState, f64)> {
+    ) -> impl Iterator<Item = Heard<'_>> {
         self.entries.iter().filter_map(move |e| {
-            let state = e.state.as_ref()?;
+            let heard = e.heard()?;
             let in_range = self
                 .max_range_m
-                .is_none_or(|range| (state.pose.position_m - own_position_m).norm() <= range);
-            (e.reachable && in_range && aged(now_s - e.heard_at_s)).then_some((e.id, state, e.heard_at_s))
+                .is_none_or(|range| (heard.state.pose.position_m - own_position_m).norm() <= range);
+            (e.reachable && in_range && aged(now_s - e.heard_at_s)).then_some(heard)
         })
     }
 
-    /// The neighbours at `now_s` for a robot at `own_position_m`, in id order, each with
-    /// the time its state was heard, s.
-    pub fn neighbours(
-        &self,
-        now_s: f64,
-        own_position_m: Vector2<f64>,
-    ) -> impl Iterator<Item = (RobotId, &PeerState, f64)> {
+    /// The neighbours at `now_s` for a robot at `own_position_m`, in id order.
+    pub fn neighbours(&self, now_s: f64, own_position_m: Vector2<f64>) -> impl Iterator<Item = Heard<'_>> {
         let timeout_s = self.timeout_s;
         self.reachable_aged(now_s, own_position_m, move |age_s| age_s <= timeout_s)
     }
 
     /// The peers at `now_s` that would be neighbours but for the age of their last
     /// state, older than the timeout and at most `memory_s` old: on a lossy radio,
-    /// links that are still there. In id order, each with the time its state was heard.
+    /// links that are still there. In id order.
     pub fn lately_lost(
         &self,
         now_s: f64,
         memory_s: f64,
         own_position_m: Vector2<f64>,
-    ) -> impl Iterator<Item = (RobotId, &PeerState, f64)> {
+    ) -> impl Iterator<Item = Heard<'_>> {
         let timeout_s = self.timeout_s;
         self.reachable_aged(now_s, own_position_m, move |age_s| {
             age_s > timeout_s && age_s <= memory_s
@@ -226,11 +251,11 @@ impl NeighbourTable {
     }
 
     /// Every peer with a fresh state at `now_s`, in id order.
-    pub fn heard(&self, now_s: f64) -> impl Iterator<Item = (RobotId, &PeerState)> {
+    pub fn heard(&self, now_s: f64) -> impl Iterator<Item = Heard<'_>> {
         self.entries
             .iter()
             .filter(move |e| self.fresh(e, now_s))
-            .filter_map(|e| Some((e.id, e.state.as_ref()?)))
+            .filter_map(Entry::heard)
     }
 
     /// Forgets peers that are neither reachable nor fresh.
@@ -326,13 +351,27 @@ mod tests {
             t.record(id(name), PeerState::standing_at(0.0), 0.0);
         }
         t.set_reachable_exactly(&[id("r2"), id("r1"), id("r3")]);
-        let order: Vec<String> = t
-            .neighbours(0.0, Vector2::zeros())
-            .map(|(i, _, _)| i.to_string())
-            .collect();
+        let order: Vec<String> = t.neighbours(0.0, Vector2::zeros()).map(|h| h.id.to_string()).collect();
         assert_eq!(order, ["r1", "r2", "r3"]);
         t.set_reachable_exactly(&[id("r2")]);
         assert_eq!(t.neighbours(0.0, Vector2::zeros()).count(), 1);
+    }
+
+    #[test]
+    fn every_state_is_given_out_with_its_heading_unit() {
+        let mut t = NeighbourTable::new(1.0, None);
+        let mut turned = PeerState::standing_at(0.0);
+        turned.pose.heading_rad = 0.7;
+        t.record(id("b"), turned, 0.0);
+        t.set_reachable(id("b"), true);
+        let unit = Vector2::new(0.7f64.cos(), 0.7f64.sin());
+        assert_eq!(t.heard(0.0).map(|h| h.heading_unit).collect::<Vec<_>>(), [unit]);
+        assert_eq!(
+            t.neighbours(0.0, Vector2::zeros())
+                .map(|h| h.heading_unit)
+                .collect::<Vec<_>>(),
+            [unit]
+        );
     }
 
     #[test]

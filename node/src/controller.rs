@@ -357,13 +357,29 @@ impl Controller {
             .table
             .lately_lost(now_s, gains.link_memory_s, pose.position_m)
             .take(if gains.link_range_m.is_some() { usize::MAX } else { 0 });
-        for (into_lately, heard) in self
+        let sensing_m = gains.sensing_radius_m;
+        // One pass over the heard peers: each is a body to avoid when in sensing range
+        // and, when a neighbour, one to carry forward, both from one `sin_cos` of its
+        // heading. Peers lost lately come after (`None`), as neighbours only.
+        for (standing, heard) in self
             .table
-            .neighbours(now_s, pose.position_m)
-            .map(|n| (false, n))
-            .chain(lately.map(|n| (true, n)))
+            .heard_and_whether_neighbour(now_s, pose.position_m)
+            .map(|(h, neighbour)| (Some(neighbour), h))
+            .chain(lately.map(|h| (None, h)))
         {
             let (id, s, heard_at_s) = (heard.id, heard.state, heard.heard_at_s);
+            let heading_unit = s.pose.heading_unit();
+            if standing.is_some() && id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m {
+                obstacles.push(
+                    Obstacle::robot(s.pose.position_m, heading_unit * s.commanded_speed_mps)
+                        .said_avoiding(s.mode == Mode::Avoid),
+                );
+            }
+            let into_lately = match standing {
+                Some(true) => false,
+                Some(false) => continue,
+                None => true,
+            };
             let looked_up = || Known {
                 id,
                 offset_m: self.formation.offset_m(&id),
@@ -387,7 +403,7 @@ impl Controller {
                 let mut pose_now = s.pose;
                 integrate_unicycle_from(
                     &mut pose_now,
-                    heard.heading_unit,
+                    heading_unit,
                     s.commanded_speed_mps,
                     s.commanded_turn_radps,
                     (now_s - heard_at_s).max(0.0),
@@ -400,7 +416,7 @@ impl Controller {
                     bump_started_s: s.bump_s.map(|b| heard_at_s - b),
                     bump_origin: s.bump_origin.unwrap_or(tag),
                     tag,
-                    heading_reference: s.heading_reference.unwrap_or(heard.heading_unit),
+                    heading_reference: s.heading_reference.unwrap_or(heading_unit),
                     heading_lineage: s.heading_lineage,
                     extent: s.extent,
                     formation_reference_m: s.formation_reference_m,
@@ -413,17 +429,6 @@ impl Controller {
                 }
             }
         }
-        let sensing_m = gains.sensing_radius_m;
-        obstacles.extend(
-            self.table
-                .heard(now_s)
-                .filter(|h| h.id != self.id && (h.state.pose.position_m - pose.position_m).norm() <= sensing_m)
-                .map(|h| {
-                    let s = h.state;
-                    Obstacle::robot(s.pose.position_m, h.heading_unit * s.commanded_speed_mps)
-                        .said_avoiding(s.mode == Mode::Avoid)
-                }),
-        );
         obstacles.extend_from_slice(&self.sensed_robots);
         obstacles.extend_from_slice(&self.static_obstacles);
         self.neighbour_count = neighbours.len();

@@ -70,9 +70,6 @@ impl Standing {
 struct Entry {
     id: RobotId,
     state: Option<PeerState>,
-    /// `(cos θ, sin θ)` of the state's heading, worked out once as it is recorded for
-    /// the tick's two readers: its pose carried forward and its body as an obstacle.
-    heading_unit: Vector2<f64>,
     heard_at_s: f64,
     reachable: bool,
 }
@@ -84,8 +81,6 @@ pub struct Heard<'a> {
     pub id: RobotId,
     /// Its last state.
     pub state: &'a PeerState,
-    /// `(cos θ, sin θ)` of that state's heading.
-    pub heading_unit: Vector2<f64>,
     /// When it was heard, s.
     pub heard_at_s: f64,
 }
@@ -96,7 +91,6 @@ impl Entry {
         Some(Heard {
             id: self.id,
             state: self.state.as_ref()?,
-            heading_unit: self.heading_unit,
             heard_at_s: self.heard_at_s,
         })
     }
@@ -130,7 +124,6 @@ impl NeighbourTable {
                     Entry {
                         id,
                         state: None,
-                        heading_unit: Vector2::new(1.0, 0.0),
                         heard_at_s: f64::NEG_INFINITY,
                         reachable: false,
                     },
@@ -150,7 +143,6 @@ impl NeighbourTable {
             && heard_at_s.is_finite();
         if finite {
             let e = self.slot(id);
-            e.heading_unit = state.pose.heading_unit();
             e.state = Some(state);
             e.heard_at_s = heard_at_s;
         }
@@ -191,11 +183,17 @@ impl NeighbourTable {
     ) -> impl Iterator<Item = Heard<'_>> {
         self.entries.iter().filter_map(move |e| {
             let heard = e.heard()?;
-            let in_range = self
-                .max_range_m
-                .is_none_or(|range| (heard.state.pose.position_m - own_position_m).norm() <= range);
-            (e.reachable && in_range && aged(now_s - e.heard_at_s)).then_some(heard)
+            (self.linked(e, &heard, own_position_m) && aged(now_s - e.heard_at_s)).then_some(heard)
         })
+    }
+
+    /// Whether `e`, whose last state is `heard`, is reachable and within range of a
+    /// robot at `own_position_m`: a neighbour, if its state is fresh.
+    fn linked(&self, e: &Entry, heard: &Heard<'_>, own_position_m: Vector2<f64>) -> bool {
+        e.reachable
+            && self
+                .max_range_m
+                .is_none_or(|range| (heard.state.pose.position_m - own_position_m).norm() <= range)
     }
 
     /// The neighbours at `now_s` for a robot at `own_position_m`, in id order.
@@ -256,6 +254,24 @@ impl NeighbourTable {
             .iter()
             .filter(move |e| self.fresh(e, now_s))
             .filter_map(Entry::heard)
+    }
+
+    /// Every peer with a fresh state at `now_s`, in id order, each with whether it is a
+    /// neighbour of a robot at `own_position_m` (the peers of [`Self::neighbours`]): one
+    /// pass for a tick that needs both.
+    pub fn heard_and_whether_neighbour(
+        &self,
+        now_s: f64,
+        own_position_m: Vector2<f64>,
+    ) -> impl Iterator<Item = (Heard<'_>, bool)> {
+        self.entries
+            .iter()
+            .filter(move |e| self.fresh(e, now_s))
+            .filter_map(move |e| {
+                let heard = e.heard()?;
+                let neighbour = self.linked(e, &heard, own_position_m);
+                Some((heard, neighbour))
+            })
     }
 
     /// Forgets peers that are neither reachable nor fresh.
@@ -358,20 +374,23 @@ mod tests {
     }
 
     #[test]
-    fn every_state_is_given_out_with_its_heading_unit() {
-        let mut t = NeighbourTable::new(1.0, None);
-        let mut turned = PeerState::standing_at(0.0);
-        turned.pose.heading_rad = 0.7;
-        t.record(id("b"), turned, 0.0);
-        t.set_reachable(id("b"), true);
-        let unit = Vector2::new(0.7f64.cos(), 0.7f64.sin());
-        assert_eq!(t.heard(0.0).map(|h| h.heading_unit).collect::<Vec<_>>(), [unit]);
-        assert_eq!(
-            t.neighbours(0.0, Vector2::zeros())
-                .map(|h| h.heading_unit)
-                .collect::<Vec<_>>(),
-            [unit]
-        );
+    fn one_pass_gives_the_heard_and_which_of_them_are_neighbours() {
+        let mut t = NeighbourTable::new(0.3, Some(5.0));
+        t.record(id("near"), PeerState::standing_at(1.0), 0.0);
+        t.record(id("far"), PeerState::standing_at(9.0), 0.0);
+        t.record(id("gone"), PeerState::standing_at(1.0), 0.0);
+        t.record(id("stale"), PeerState::standing_at(1.0), -1.0);
+        t.set_reachable_exactly(&[id("near"), id("far"), id("stale")]);
+        let both: Vec<(String, bool)> = t
+            .heard_and_whether_neighbour(0.1, Vector2::zeros())
+            .map(|(h, n)| (h.id.to_string(), n))
+            .collect();
+        let expected = [("far", false), ("gone", false), ("near", true)].map(|(i, n)| (i.to_owned(), n));
+        assert_eq!(both, expected);
+        let heard: Vec<RobotId> = t.heard(0.1).map(|h| h.id).collect();
+        let neighbours: Vec<RobotId> = t.neighbours(0.1, Vector2::zeros()).map(|h| h.id).collect();
+        assert_eq!(heard, both.iter().map(|(i, _)| id(i)).collect::<Vec<_>>());
+        assert_eq!(neighbours, [id("near")]);
     }
 
     #[test]

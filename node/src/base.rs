@@ -24,7 +24,8 @@ pub fn integrate_unicycle(pose: &mut Pose, v_mps: f64, w_radps: f64, dt_s: f64) 
 }
 
 /// [`integrate_unicycle`] for a pose whose heading's unit vector `(cos θ, sin θ)` is
-/// known already (the neighbour table keeps it for every state it holds).
+/// known already (a tick works it out once for each peer it hears, for the peer's body
+/// as an obstacle too).
 pub fn integrate_unicycle_from(pose: &mut Pose, heading_unit: Vector2<f64>, v_mps: f64, w_radps: f64, dt_s: f64) {
     let th = pose.heading_rad;
     let dth = w_radps * dt_s;

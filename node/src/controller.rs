@@ -104,6 +104,15 @@ impl ControllerConfig {
     }
 }
 
+/// How a tick has a peer: heard now and a neighbour, heard now only (a body to avoid),
+/// or a neighbour lost lately (a link to keep).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Seen {
+    Neighbour,
+    Heard,
+    LatelyLost,
+}
+
 /// One robot's controller.
 #[derive(Debug, Clone)]
 pub struct Controller {
@@ -360,25 +369,25 @@ impl Controller {
         let sensing_m = gains.sensing_radius_m;
         // One pass over the heard peers: each is a body to avoid when in sensing range
         // and, when a neighbour, one to carry forward, both from one `sin_cos` of its
-        // heading. Peers lost lately come after (`None`), as neighbours only.
-        for (standing, heard) in self
+        // heading. Peers lost lately come after, as neighbours only.
+        for (seen, heard) in self
             .table
             .heard_and_whether_neighbour(now_s, pose.position_m)
-            .map(|(h, neighbour)| (Some(neighbour), h))
-            .chain(lately.map(|h| (None, h)))
+            .map(|(h, neighbour)| (if neighbour { Seen::Neighbour } else { Seen::Heard }, h))
+            .chain(lately.map(|h| (Seen::LatelyLost, h)))
         {
             let (id, s, heard_at_s) = (heard.id, heard.state, heard.heard_at_s);
             let heading_unit = s.pose.heading_unit();
-            if standing.is_some() && id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m {
+            if seen != Seen::LatelyLost && id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m {
                 obstacles.push(
                     Obstacle::robot(s.pose.position_m, heading_unit * s.commanded_speed_mps)
                         .said_avoiding(s.mode == Mode::Avoid),
                 );
             }
-            let into_lately = match standing {
-                Some(true) => false,
-                Some(false) => continue,
-                None => true,
+            let into_lately = match seen {
+                Seen::Neighbour => false,
+                Seen::Heard => continue,
+                Seen::LatelyLost => true,
             };
             let looked_up = || Known {
                 id,

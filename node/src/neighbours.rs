@@ -248,12 +248,17 @@ impl NeighbourTable {
             .count()
     }
 
-    /// Every peer with a fresh state at `now_s`, in id order.
-    pub fn heard(&self, now_s: f64) -> impl Iterator<Item = Heard<'_>> {
+    /// The entries with a fresh state at `now_s`, in id order, with what was heard.
+    fn fresh_entries(&self, now_s: f64) -> impl Iterator<Item = (&Entry, Heard<'_>)> {
         self.entries
             .iter()
             .filter(move |e| self.fresh(e, now_s))
-            .filter_map(Entry::heard)
+            .filter_map(|e| Some((e, e.heard()?)))
+    }
+
+    /// Every peer with a fresh state at `now_s`, in id order.
+    pub fn heard(&self, now_s: f64) -> impl Iterator<Item = Heard<'_>> {
+        self.fresh_entries(now_s).map(|(_, heard)| heard)
     }
 
     /// Every peer with a fresh state at `now_s`, in id order, each with whether it is a
@@ -264,14 +269,10 @@ impl NeighbourTable {
         now_s: f64,
         own_position_m: Vector2<f64>,
     ) -> impl Iterator<Item = (Heard<'_>, bool)> {
-        self.entries
-            .iter()
-            .filter(move |e| self.fresh(e, now_s))
-            .filter_map(move |e| {
-                let heard = e.heard()?;
-                let neighbour = self.linked(e, &heard, own_position_m);
-                Some((heard, neighbour))
-            })
+        self.fresh_entries(now_s).map(move |(e, heard)| {
+            let neighbour = self.linked(e, &heard, own_position_m);
+            (heard, neighbour)
+        })
     }
 
     /// Forgets peers that are neither reachable nor fresh.

@@ -8,15 +8,22 @@
 //! 2. the fleet metrics are sampled on the true poses;
 //! 3. each core gets the graph's links as reachability, and its range sensor sees every
 //!    robot within the sensing radius `R` (true positions), as obstacles only;
-//! 4. every core ticks with its measured pose (plus seeded noise) on the states it was
-//!    delivered at the end of the previous tick (all from the same snapshot, so the
-//!    robots' order does not matter), and publishes its state;
-//! 5. each state is delivered, stamped `t`, to the cores linked to its sender (each
-//!    lost with the radio's loss probability), as a typed message or, with
-//!    [`Delivery::Encoded`], encoded and decoded by the real codec; a core that asks
-//!    for a formation (it heard of a newer one) gets the newest its links hold;
+//! 4. every core takes the states of the previous tick (below), then ticks with its
+//!    measured pose (plus seeded noise) and publishes its state (all from the same
+//!    snapshot, so the robots' order does not matter);
+//! 5. which states get through to the cores linked to their senders is drawn (each
+//!    lost with the radio's loss probability);
 //! 6. the commands are held for `T` while the unicycles are integrated in steps of
 //!    `dt`, checking separation and collisions at every step.
+//!
+//! The states of tick `t` are delivered, stamped `t`, at the start of step 4 of the
+//! next tick, as typed messages or, with [`Delivery::Encoded`], encoded and decoded by
+//! the real codec: each core takes its own and ticks at once, so that its data is read
+//! from memory once a tick, not twice. A core that asks for a formation (it heard of
+//! a newer one) gets the newest its links hold before it ticks; where formations are
+//! handed out (step 1) and on the last tick, the states are delivered before step 1.
+//! Every core sees the same calls in the same order as if the states were delivered
+//! at the end of their own tick.
 
 use crate::graph::GraphSource;
 use crate::metrics::RunMetrics;
@@ -37,6 +44,7 @@ use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
+use std::cell::RefCell;
 
 /// An observer's failure (e.g. the trace file could not be written); it ends the run.
 pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
@@ -96,16 +104,135 @@ impl Default for RunOptions {
     }
 }
 
-/// What one robot's core put out on a tick, and its scratch space (kept between ticks,
-/// so a tick allocates nothing).
+/// What one robot's core put out on a tick. Two sets are kept, this tick's and the last
+/// one's, whose states are delivered at the start of this tick.
 #[derive(Clone)]
 struct Outbox {
     command: Command,
     state: Option<StateMsg>,
     encoded: Vec<u8>,
+    /// The core asked for a formation on its tick.
     asking: bool,
+    /// The states delivered to it made the core ask for a formation.
+    asked: bool,
+    /// Its tick waits until its question is answered.
+    waiting: bool,
+}
+
+/// A core's scratch space for one tick, one per thread (only the tick running reads
+/// it), reused from tick to tick so that a tick allocates nothing.
+#[derive(Default)]
+struct TickScratch {
     link_ids: Vec<RobotId>,
     sensed: Vec<Obstacle>,
+}
+
+thread_local! {
+    static SCRATCH: RefCell<TickScratch> = RefCell::default();
+}
+
+/// What every core's tick reads besides its own core.
+struct TickInputs<'a> {
+    t_s: f64,
+    ids: &'a [RobotId],
+    heard_over: &'a [Vec<usize>],
+    grid: &'a Grid,
+    positions: &'a [Vector2<f64>],
+    bodies: &'a [Obstacle],
+    measured: &'a [Pose],
+    sensing_radius_m: f64,
+    delivery: Delivery,
+}
+
+impl TickInputs<'_> {
+    /// Core `i`'s tick: its links heard over as reachability, the robots its range
+    /// sensor sees, its measured pose; its command and state into `out`.
+    fn tick(&self, i: usize, c: &mut NodeCore, out: &mut Outbox) {
+        SCRATCH.with_borrow_mut(|scratch| {
+            scratch.link_ids.clear();
+            scratch.link_ids.extend(self.heard_over[i].iter().map(|&j| self.ids[j]));
+            c.set_reachable_exactly(&scratch.link_ids);
+            let sensed = &mut scratch.sensed;
+            self.grid
+                .for_each_within(self.positions, self.positions[i], self.sensing_radius_m, |j, _| {
+                    if j != i {
+                        sensed.push(self.bodies[j]);
+                    }
+                });
+            c.set_sensed_robots(sensed.drain(..));
+        });
+        out.command = c.tick(self.t_s, Some(self.measured[i]));
+        out.state = None;
+        out.asking = false;
+        out.waiting = false;
+        while let Some(o) = c.poll_output() {
+            match o {
+                Output::State(m) => {
+                    if self.delivery == Delivery::Encoded {
+                        out.encoded = mesh_node::wire::encode_state(&m);
+                    }
+                    out.state = Some(*m);
+                }
+                Output::QueryFormation => out.asking = true,
+                // No operator stops in a scenario, no one reads digests.
+                _ => {}
+            }
+        }
+    }
+}
+
+/// The states of the tick at `t_s`, on their way: which of them the radio let through
+/// to whom (`kept`, from `kept_from[i]` on for robot `i`'s links in `heard_over`).
+struct InFlight<'a> {
+    t_s: f64,
+    sent: &'a [Outbox],
+    heard_over: &'a [Vec<usize>],
+    kept: &'a [bool],
+    kept_from: &'a [usize],
+    ids: &'a [RobotId],
+    delivery: Delivery,
+}
+
+impl InFlight<'_> {
+    /// Hands core `i` the states its links carried; whether it then asks for a
+    /// formation.
+    fn deliver(&self, i: usize, c: &mut NodeCore) -> bool {
+        let links = &self.heard_over[i];
+        for (&j, _) in links.iter().zip(&self.kept[self.kept_from[i]..]).filter(|(_, k)| **k) {
+            let Some(m) = &self.sent[j].state else { continue };
+            match self.delivery {
+                Delivery::Typed => c.handle_state(self.t_s, m),
+                Delivery::Encoded => c.handle(
+                    self.t_s,
+                    Incoming::State {
+                        key_id: self.ids[j].to_string(),
+                        bytes: self.sent[j].encoded.clone(),
+                    },
+                ),
+            }
+        }
+        let mut asked = false;
+        while let Some(o) = c.poll_output() {
+            asked |= o == Output::QueryFormation;
+        }
+        asked
+    }
+
+    /// Answers, in robot order, every core that asked for a formation (`asked`) with
+    /// the newest its links hold.
+    fn answer(&self, cores: &mut [NodeCore], asked: impl Fn(usize) -> bool) {
+        for i in (0..cores.len()).filter(|&i| self.sent[i].asking || asked(i)) {
+            let newest = self.heard_over[i]
+                .iter()
+                .map(|&j| cores[j].controller().shared_formation())
+                .max_by_key(|f| f.formation().rev)
+                .cloned();
+            if let Some(f) = newest {
+                cores[i].apply_formation(self.t_s, f, None);
+                while cores[i].poll_output().is_some() {}
+            }
+        }
+    }
 }
 
 /// Runs `scenario` to its end in lockstep, typed messages on one thread, and reports.
@@ -172,18 +299,18 @@ pub fn run_with(
     let mut commands = vec![Command::still(Mode::Hold); n];
     let mut graph = GraphSource::new(&scenario.graph, n);
     let mut grid = Grid::default();
-    let mut outboxes = vec![
-        Outbox {
-            command: Command::still(Mode::Hold),
-            state: None,
-            encoded: Vec::new(),
-            asking: false,
-            link_ids: Vec::new(),
-            sensed: Vec::new(),
-        };
-        n
-    ];
-    let mut asked_again = vec![false; n];
+    let outbox = Outbox {
+        command: Command::still(Mode::Hold),
+        state: None,
+        encoded: Vec::new(),
+        asking: false,
+        asked: false,
+        waiting: false,
+    };
+    // This tick's outboxes and the last tick's, whose states are on their way.
+    let (mut outboxes, mut sent) = (vec![outbox.clone(); n], vec![outbox; n]);
+    // The tick whose states in `sent` are still to be delivered.
+    let mut in_flight_t_s: Option<f64> = None;
     // The links the last states came over: a robot's neighbours on a tick are those it
     // heard over them, as in the discrete-time model, where tick t + 1 uses the states of
     // tick t over the graph of tick t. (Gating them by the next tick's graph as well kept
@@ -201,7 +328,29 @@ pub fn run_with(
 
     for k in 0..=ticks {
         let t_s = k as f64 * period_s;
-        while next_formation < scenario.formations.len() && scenario.formations[next_formation].at_s <= t_s + 1e-9 {
+        let formation_due =
+            |next: usize| next < scenario.formations.len() && scenario.formations[next].at_s <= t_s + 1e-9;
+        // The last tick's states are delivered together with this tick's work (each core
+        // takes its states and ticks at once, while its data is in the cache), unless a
+        // formation is handed out first or this tick runs no core.
+        let in_flight = in_flight_t_s.take().map(|t_s| InFlight {
+            t_s,
+            sent: &sent,
+            heard_over: &heard_over,
+            kept: &kept,
+            kept_from: &kept_from,
+            ids: &ids,
+            delivery,
+        });
+        let in_flight = match in_flight {
+            Some(f) if formation_due(next_formation) || k == ticks => {
+                workers.for_each(&mut cores, &mut outboxes, |i, c, out| out.asked = f.deliver(i, c));
+                f.answer(&mut cores, |i| outboxes[i].asked);
+                None
+            }
+            f => f,
+        };
+        while formation_due(next_formation) {
             let change = &scenario.formations[next_formation];
             let rev = next_formation as u64 + 1;
             let formation = Formation {
@@ -244,33 +393,37 @@ pub fn run_with(
             // Every core senses the others moving at the speeds of the last tick.
             bodies.clear();
             bodies.extend(poses.iter().zip(&commands).map(|(p, c)| Obstacle::robot_at(p, c.v_mps)));
-            workers.for_each(&mut cores, &mut outboxes, |i, c, out| {
-                out.link_ids.clear();
-                out.link_ids.extend(heard_over[i].iter().map(|&j| ids[j]));
-                c.set_reachable_exactly(&out.link_ids);
-                let sensed = &mut out.sensed;
-                grid.for_each_within(&positions, positions[i], gains.sensing_radius_m, |j, _| {
-                    if j != i {
-                        sensed.push(bodies[j]);
-                    }
-                });
-                c.set_sensed_robots(sensed.drain(..));
-                out.command = c.tick(t_s, Some(measured[i]));
-                out.asking = false;
-                while let Some(o) = c.poll_output() {
-                    match o {
-                        Output::State(m) => {
-                            if delivery == Delivery::Encoded {
-                                out.encoded = mesh_node::wire::encode_state(&m);
-                            }
-                            out.state = Some(*m);
+            let inputs = TickInputs {
+                t_s,
+                ids: &ids,
+                heard_over: &heard_over,
+                grid: &grid,
+                positions: &positions,
+                bodies: &bodies,
+                measured: &measured,
+                sensing_radius_m: gains.sensing_radius_m,
+                delivery,
+            };
+            match &in_flight {
+                None => workers.for_each(&mut cores, &mut outboxes, |i, c, out| inputs.tick(i, c, out)),
+                Some(f) => {
+                    // A core that asks for a formation ticks once it is answered.
+                    workers.for_each(&mut cores, &mut outboxes, |i, c, out| {
+                        out.asked = f.deliver(i, c);
+                        if out.asked || f.sent[i].asking {
+                            out.waiting = true;
+                        } else {
+                            inputs.tick(i, c, out);
                         }
-                        Output::QueryFormation => out.asking = true,
-                        // No operator stops in a scenario, no one reads digests.
-                        _ => {}
+                    });
+                    f.answer(&mut cores, |i| outboxes[i].asked);
+                    for (i, (c, out)) in cores.iter_mut().zip(&mut outboxes).enumerate() {
+                        if out.waiting {
+                            inputs.tick(i, c, out);
+                        }
                     }
                 }
-            });
+            }
             for (c, out) in commands.iter_mut().zip(&outboxes) {
                 *c = out.command;
             }
@@ -285,41 +438,11 @@ pub fn run_with(
                 }
                 debug_assert_eq!(kept.len() - kept_from[i], near.len());
             }
-            let outboxes_now = &outboxes;
-            workers.for_each(&mut cores, &mut asked_again, |i, c, asked| {
-                for (&j, _) in links[i].iter().zip(&kept[kept_from[i]..]).filter(|(_, k)| **k) {
-                    let Some(m) = &outboxes_now[j].state else { continue };
-                    match delivery {
-                        Delivery::Typed => c.handle_state(t_s, m),
-                        Delivery::Encoded => c.handle(
-                            t_s,
-                            Incoming::State {
-                                key_id: ids[j].to_string(),
-                                bytes: outboxes_now[j].encoded.clone(),
-                            },
-                        ),
-                    }
-                }
-                *asked = false;
-                while let Some(o) = c.poll_output() {
-                    *asked |= o == Output::QueryFormation;
-                }
-            });
             for (heard, now) in heard_over.iter_mut().zip(links) {
                 heard.clone_from(now);
             }
-            // Formation queries, answered by the links with the newest they hold.
-            for i in (0..n).filter(|&i| outboxes[i].asking || asked_again[i]) {
-                let newest = links[i]
-                    .iter()
-                    .map(|&j| cores[j].controller().shared_formation())
-                    .max_by_key(|f| f.formation().rev)
-                    .cloned();
-                if let Some(f) = newest {
-                    cores[i].apply_formation(t_s, f, None);
-                    while cores[i].poll_output().is_some() {}
-                }
-            }
+            std::mem::swap(&mut outboxes, &mut sent);
+            in_flight_t_s = Some(t_s);
             metrics.modes(&commands);
         }
         let view = TickView {

@@ -94,4 +94,9 @@ fn a_formation_handed_to_one_robot_reaches_the_far_end_of_a_chain() {
         "the second formation, relayed robot to robot, must be held by all twelve: error {error_m} m"
     );
     assert_eq!(r.collisions, 0);
+    // Robots here ask for the second formation on ticks where none is handed out, and
+    // tick once answered: the same report on any thread, with typed or encoded states.
+    let one = serde_json::to_string(&r).unwrap();
+    assert_eq!(one, report(&sc, Delivery::Typed, 2), "2 threads");
+    assert_eq!(one, report(&sc, Delivery::Encoded, 2), "encoded, 2 threads");
 }

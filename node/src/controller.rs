@@ -377,8 +377,14 @@ impl Controller {
             .chain(lately.map(|h| (Seen::LatelyLost, h)))
         {
             let (id, s, heard_at_s) = (heard.id, heard.state, heard.heard_at_s);
+            let sensed =
+                seen != Seen::LatelyLost && id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m;
+            if seen == Seen::Heard && !sensed {
+                // Neither a body in range nor a neighbour: its heading is not needed.
+                continue;
+            }
             let heading_unit = s.pose.heading_unit();
-            if seen != Seen::LatelyLost && id != self.id && (s.pose.position_m - pose.position_m).norm() <= sensing_m {
+            if sensed {
                 obstacles.push(
                     Obstacle::robot(s.pose.position_m, heading_unit * s.commanded_speed_mps)
                         .said_avoiding(s.mode == Mode::Avoid),

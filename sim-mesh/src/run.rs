@@ -115,8 +115,6 @@ struct Outbox {
     asking: bool,
     /// The states delivered to it made the core ask for a formation.
     asked: bool,
-    /// Its tick waits until its question is answered.
-    waiting: bool,
 }
 
 /// A core's scratch space for one tick, one per thread (only the tick running reads
@@ -164,7 +162,6 @@ impl TickInputs<'_> {
         out.command = c.tick(self.t_s, Some(self.measured[i]));
         out.state = None;
         out.asking = false;
-        out.waiting = false;
         while let Some(o) = c.poll_output() {
             match o {
                 Output::State(m) => {
@@ -218,10 +215,16 @@ impl InFlight<'_> {
         asked
     }
 
-    /// Answers, in robot order, every core that asked for a formation (`asked`) with
-    /// the newest its links hold.
+    /// Whether core `i` asks for a formation: on its last tick, or on the states just
+    /// delivered to it (`asked`).
+    fn asks(&self, i: usize, asked: bool) -> bool {
+        self.sent[i].asking || asked
+    }
+
+    /// Answers, in robot order, every core that asks for a formation (`asked`: on the
+    /// states just delivered) with the newest its links hold.
     fn answer(&self, cores: &mut [NodeCore], asked: impl Fn(usize) -> bool) {
-        for i in (0..cores.len()).filter(|&i| self.sent[i].asking || asked(i)) {
+        for i in (0..cores.len()).filter(|&i| self.asks(i, asked(i))) {
             let newest = self.heard_over[i]
                 .iter()
                 .map(|&j| cores[j].controller().shared_formation())
@@ -305,7 +308,6 @@ pub fn run_with(
         encoded: Vec::new(),
         asking: false,
         asked: false,
-        waiting: false,
     };
     // This tick's outboxes and the last tick's, whose states are on their way.
     let (mut outboxes, mut sent) = (vec![outbox.clone(); n], vec![outbox; n]);
@@ -410,15 +412,13 @@ pub fn run_with(
                     // A core that asks for a formation ticks once it is answered.
                     workers.for_each(&mut cores, &mut outboxes, |i, c, out| {
                         out.asked = f.deliver(i, c);
-                        if out.asked || f.sent[i].asking {
-                            out.waiting = true;
-                        } else {
+                        if !f.asks(i, out.asked) {
                             inputs.tick(i, c, out);
                         }
                     });
                     f.answer(&mut cores, |i| outboxes[i].asked);
                     for (i, (c, out)) in cores.iter_mut().zip(&mut outboxes).enumerate() {
-                        if out.waiting {
+                        if f.asks(i, out.asked) {
                             inputs.tick(i, c, out);
                         }
                     }

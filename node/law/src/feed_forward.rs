@@ -19,8 +19,9 @@
 //!   robot's start to its start; a spread of at least `ε_reform`
 //!   ([`Gains::reform_tolerance_m`], above `ε_tol`) sends the robot back to the peak,
 //!   and a later settling starts a new bump.
-//! - No neighbours: the timer is left as it is (see [`super::law`] for what the robot
-//!   does alone).
+//! - No neighbours: the timer is left as it is, and before the bump the robot drives on
+//!   at the drift of its last tick with neighbours (the peak if it never had one); see
+//!   [`super::law`] for what the robot does alone.
 //!
 //! Why the tolerance: with `v_d = 0` the law cannot remove lateral error (no smooth
 //! time-invariant feedback stabilises a unicycle to a point), so `v_d` must not die
@@ -115,6 +116,8 @@ pub struct FeedForward {
     bump_started_s: Option<f64>,
     /// The tag of the robot that set the start held (meaningful with a start).
     origin: u32,
+    /// The drift of the last tick with neighbours, m/s: what a robot alone drives on at.
+    drift_mps: Option<f64>,
 }
 
 /// A neighbour's bump start as this robot reads it, and the tag of the robot that set
@@ -218,7 +221,10 @@ impl FeedForward {
         }
         match self.bump_started_s {
             Some(t0) if t_s >= t0 => gains.k_0_mps * bump(t_s - t0, gains),
-            _ => progress.map_or(gains.peak_feed_forward_mps(), |p| drift_mps(p.spread_m, gains)),
+            _ => match progress {
+                Some(p) => *self.drift_mps.insert(drift_mps(p.spread_m, gains)),
+                None => self.drift_mps.unwrap_or_else(|| gains.peak_feed_forward_mps()),
+            },
         }
     }
 
@@ -340,7 +346,15 @@ mod tests {
         assert_eq!(drift_mps(1e6, &g), peak * g.min_drift_fraction);
         let mut ff = FeedForward::default();
         assert!((ff.speed_mps(progress(6.0, false), 0.0, &g) - peak / 2.0).abs() < 1e-15);
-        assert_eq!(ff.speed_mps(None, 0.1, &g), peak, "no neighbours: no spread to go by");
+        assert!(
+            (ff.speed_mps(None, 0.1, &g) - peak / 2.0).abs() < 1e-15,
+            "no neighbours: the drift of the last tick with them"
+        );
+        assert_eq!(
+            FeedForward::default().speed_mps(None, 0.0, &g),
+            peak,
+            "never a neighbour: the peak"
+        );
     }
 
     #[test]

@@ -25,19 +25,25 @@
 //! carried forward over its state's age at this robot's own drift (they agree once the
 //! fleet does). A neighbour that does not share one counts with its virtual position.
 //!
-//! **Decision (along the drift, the farthest ahead):** once one lineage's reference has
-//! flooded the fleet, what is left apart comes from the drift: each robot moves its
+//! **Decision (along the drift, the farthest behind):** once one lineage's reference
+//! has flooded the fleet, what is left apart comes from the drift: each robot moves its
 //! reference on at its own `v_d`, which follows its own estimate of the fleet's spread
 //! ([`super::feed_forward::drift_mps`]), and those estimates change hop by hop, a tick
 //! a hop apart. The references part along the drift, and mixing closes that at the rate
 //! of its slowest mode, on a ring of 100 robots about `2π²μ/n²` a tick, a time constant
 //! of 100 s: half the rings of 100 in the sweep ended 0.16 to 0.45 m from formed, one
 //! side of the ring ahead of the other. So along the robot's own drift the reference
-//! takes the farthest ahead of its own and its neighbours' (a max-consensus, which
-//! agrees in as many ticks as the fleet has hops on any graph, and holds on switching
-//! ones), and only across the drift the mean. While the robot does not drift (holding,
-//! or its bump run out) it mixes along the drift too. The fleet then drives at its
-//! fastest robot's drift where it did at their mean.
+//! takes an extreme of its own and its neighbours' (a min-consensus, which agrees in as
+//! many ticks as the fleet has hops on any graph, and holds on switching ones), and
+//! only across the drift the mean. The extreme is the farthest behind, so the fleet
+//! drives at its slowest robot's drift: the robot that knows of the widest spread, the
+//! one far from its slot among them. The fastest is the one that knows least, with a
+//! thin view of the fleet or none (a spread of 3 m in its estimate where the fleet's is
+//! 10 m, or neighbours lost); with the farthest ahead, as first built, its drift was
+//! handed to the whole fleet, which drove away from its stragglers (a switching fleet
+//! of 100 drove at 0.35 to 0.4 m/s where its spread asked for 0.07 m/s, its farthest
+//! robot closing at 0.17 m/s). While the robot does not drift (its bump run out) it
+//! mixes along the drift too.
 
 use nalgebra::Vector2;
 
@@ -62,7 +68,7 @@ impl FormationReference {
 
 /// One consensus step at `t_s`: `own` (or, for a first step, `start_m`) carried to
 /// now and mixed by `mix` with the mean of `neighbours`' references across its drift,
-/// and the farthest ahead of them and itself along it (all mixed while it does not
+/// and the farthest behind of them and itself along it (all mixed while it does not
 /// drift); `drift_mps` is the fleet's drift from now on.
 pub fn update(
     own: Option<FormationReference>,
@@ -73,20 +79,20 @@ pub fn update(
     drift_mps: Vector2<f64>,
 ) -> FormationReference {
     let mine = own.map_or(start_m, |r| r.at(t_s));
-    // Across the drift, the mean; along it, the farthest ahead (not while it holds).
+    // Across the drift, the mean; along it, the farthest behind (not without a drift).
     let along = own
         .map(|r| r.drift_mps)
         .filter(|d| d.norm_squared() > 1e-18)
         .map(|d| d.normalize());
     let ahead = |c: &Vector2<f64>| along.map_or(0.0, |u| c.dot(&u));
-    let (sum, n, farthest) = neighbours.fold((Vector2::zeros(), 0usize, ahead(&mine)), |(s, n, f), c| {
-        (s + c, n + 1, f.max(ahead(&c)))
+    let (sum, n, hindmost) = neighbours.fold((Vector2::zeros(), 0usize, ahead(&mine)), |(s, n, f), c| {
+        (s + c, n + 1, f.min(ahead(&c)))
     });
     let point_m = if n == 0 {
         mine
     } else {
         let mixed = mine + (sum / n as f64 - mine) * mix;
-        along.map_or(mixed, |u| mixed + u * (farthest - mixed.dot(&u)))
+        along.map_or(mixed, |u| mixed + u * (hindmost - mixed.dot(&u)))
     };
     FormationReference {
         point_m,
@@ -139,7 +145,7 @@ mod tests {
     }
 
     #[test]
-    fn along_the_drift_the_farthest_ahead_across_it_the_mean() {
+    fn along_the_drift_the_farthest_behind_across_it_the_mean() {
         let drift = Vector2::new(0.3, 0.0);
         let own = Some(FormationReference {
             point_m: Vector2::new(0.0, 0.0),
@@ -148,13 +154,13 @@ mod tests {
         });
         let neighbours = [Vector2::new(0.5, 1.0), Vector2::new(-0.2, -0.2)];
         let r = update(own, Vector2::zeros(), neighbours.into_iter(), 0.5, 1.0, drift);
-        assert!((r.point_m.x - 0.5).abs() < 1e-12, "the farthest ahead: {}", r.point_m);
+        assert!((r.point_m.x + 0.2).abs() < 1e-12, "the farthest behind: {}", r.point_m);
         assert!(
             (r.point_m.y - 0.2).abs() < 1e-12,
             "the mean, mixed by half: {}",
             r.point_m
         );
-        // Holding (no drift), the mean along it too.
+        // Without a drift, the mean along it too.
         let still = own.map(|r| FormationReference {
             drift_mps: Vector2::zeros(),
             ..r

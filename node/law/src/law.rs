@@ -155,7 +155,8 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
     let target = if input.neighbours.is_empty() && !drifting {
-        // Holding: the reference waits where it is.
+        // Holding: the robot waits, and its reference drives on at its last drift, where
+        // the fleet it lost is taken to be (so that, back, it is not the one behind).
         if let Some(r) = state.formation_reference.as_mut() {
             *r = formation_reference::update(
                 Some(*r),
@@ -163,7 +164,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
                 std::iter::empty(),
                 0.0,
                 input.t_s,
-                Vector2::zeros(),
+                heading_unit * v_d,
             );
         }
         None

@@ -55,7 +55,7 @@ impl LawState {
     }
 
     /// The fleet's drift as this robot's formation reference moves, m/s (world frame):
-    /// zero without one, and while it holds.
+    /// zero without one (a robot that holds keeps its last drift).
     pub fn drift_mps(&self) -> Vector2<f64> {
         self.formation_reference.map_or(Vector2::zeros(), |r| r.drift_mps)
     }

@@ -351,6 +351,31 @@ mod tests {
     }
 
     #[test]
+    fn holding_its_reference_drives_on_at_its_last_drift() {
+        let g = Gains::default();
+        let mut state = LawState::default();
+        let ns = [neighbour(3.0, 0.0, 0.0)];
+        command(
+            &input(Pose::new(0.0, 0.0, 0.0), &ns, &[], Objective::Formation),
+            &mut state,
+            &g,
+        );
+        let with = state.formation_reference.expect("a reference with a neighbour");
+        assert!(with.drift_mps.norm() > 0.0);
+        // Alone past `alone_drift_s`: the robot holds, its reference goes on where the
+        // fleet it lost is taken to be.
+        let t_s = g.alone_drift_s + 1.0;
+        let alone = LawInput {
+            t_s,
+            ..input(Pose::new(0.0, 0.0, 0.0), &[], &[], Objective::Formation)
+        };
+        command(&alone, &mut state, &g);
+        let held = state.formation_reference.unwrap();
+        assert!((held.drift_mps - with.drift_mps).norm() < 1e-12, "{held:?} vs {with:?}");
+        assert!((held.at(t_s) - with.at(t_s)).norm() < 1e-9, "{held:?} vs {with:?}");
+    }
+
+    #[test]
     fn heading_only_turns_the_short_way_across_pi() {
         let g = Gains::default();
         let mut ff = LawState::default();

@@ -117,7 +117,7 @@ pub struct FeedForward {
     /// The tag of the robot that set the start held (meaningful with a start).
     origin: u32,
     /// The drift of the last tick with neighbours, m/s: what a robot alone drives on at.
-    drift_mps: Option<f64>,
+    last_drift_mps: Option<f64>,
 }
 
 /// A neighbour's bump start as this robot reads it, and the tag of the robot that set
@@ -222,8 +222,8 @@ impl FeedForward {
         match self.bump_started_s {
             Some(t0) if t_s >= t0 => gains.k_0_mps * bump(t_s - t0, gains),
             _ => match progress {
-                Some(p) => *self.drift_mps.insert(drift_mps(p.spread_m, gains)),
-                None => self.drift_mps.unwrap_or_else(|| gains.peak_feed_forward_mps()),
+                Some(p) => *self.last_drift_mps.insert(drift_mps(p.spread_m, gains)),
+                None => self.last_drift_mps.unwrap_or_else(|| gains.peak_feed_forward_mps()),
             },
         }
     }

@@ -64,6 +64,16 @@ impl FormationReference {
     pub fn at(&self, t_s: f64) -> Vector2<f64> {
         self.point_m + self.drift_mps * (t_s - self.t_s).max(0.0)
     }
+
+    /// The reference carried forward to `t_s`, driving on from there at `drift_mps`: a
+    /// step with no neighbours to mix with.
+    pub fn carried(&self, t_s: f64, drift_mps: Vector2<f64>) -> Self {
+        Self {
+            point_m: self.at(t_s),
+            t_s,
+            drift_mps,
+        }
+    }
 }
 
 /// One consensus step at `t_s`: `own` (or, for a first step, `start_m`) carried to

@@ -154,22 +154,15 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         window_age_s: f64::from(gains.formed_window_hops) * input.period_s,
     });
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
+    let drift_mps = heading_unit * v_d;
     let target = if input.neighbours.is_empty() && !drifting {
         // Holding: the robot waits, and its reference drives on at its last drift, where
         // the fleet it lost is taken to be (so that, back, it is not the one behind).
         if let Some(r) = state.formation_reference.as_mut() {
-            *r = formation_reference::update(
-                Some(*r),
-                r.point_m,
-                std::iter::empty(),
-                0.0,
-                input.t_s,
-                heading_unit * v_d,
-            );
+            *r = r.carried(input.t_s, drift_mps);
         }
         None
     } else {
-        let drift_mps = heading_unit * v_d;
         // A neighbour's reference carried over its state's age at this robot's drift;
         // one without a reference counts with its virtual position.
         let carried = |n: &Neighbour| {
@@ -228,8 +221,9 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     };
     let attractive_m = target.map_or(Vector2::zeros(), |p| p - virtual_me.position_m);
 
-    let wish_mps = target.map_or(Vector2::zeros(), |_| heading_unit * v_d + attractive_m * gains.k_x);
-    let drift_mps = state.drift_mps();
+    let wish_mps = target.map_or(Vector2::zeros(), |_| drift_mps + attractive_m * gains.k_x);
+    // The drift of the reference as it stands (zero if the robot never had one).
+    let reference_drift_mps = state.drift_mps();
     let max_speed_mps = gains
         .peak_feed_forward_mps()
         .max(wish_mps.norm().min(2.0 * gains.peak_feed_forward_mps()));
@@ -259,7 +253,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         input.speed_mps,
         formation_command.map_or(0.0, |(v, _)| v),
         wish_mps,
-        drift_mps,
+        reference_drift_mps,
         max_speed_mps,
         input.obstacles,
         &mut state.avoidance,
@@ -272,7 +266,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         (Decision::Keep, Some(command)) => (command, Mode::Formation),
         (Decision::Keep, None) => return Command::still(Mode::Hold),
     };
-    let v_mps = speed_limit(me, v, w_radps, drift_mps, input, gains);
+    let v_mps = speed_limit(me, v, w_radps, reference_drift_mps, input, gains);
     Command { v_mps, w_radps, mode }
 }
 

@@ -103,7 +103,14 @@ pub struct Grid {
 fn cell_of(p: Vector2<f64>, cell_size_m: f64) -> Cell {
     // `as` saturates, so far-out or non-finite positions land in an edge cell; their
     // distances still decide membership.
-    ((p.x / cell_size_m).floor() as i64, (p.y / cell_size_m).floor() as i64)
+    (floor_i64(p.x / cell_size_m), floor_i64(p.y / cell_size_m))
+}
+
+/// `x.floor() as i64`, the same for every `x`, without the call to `floor` that the
+/// baseline x86-64 (no SSE4.1 rounding) makes: truncate, then step down below zero.
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x { t.saturating_sub(1) } else { t }
 }
 
 fn hash(cell: Cell) -> usize {
@@ -323,6 +330,41 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_i64_is_floor_as_i64() {
+        let specials = [
+            0.0,
+            -0.0,
+            -0.5,
+            0.5,
+            -1.0,
+            1.0,
+            4503599627370495.5,
+            -4503599627370495.5,
+            9.3e18,
+            -9.3e18,
+        ];
+        let more = [
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MIN_POSITIVE,
+            -f64::MIN_POSITIVE,
+        ];
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let randoms = std::iter::repeat_with(move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            f64::from_bits(x)
+        });
+        for v in specials.into_iter().chain(more).chain(randoms.take(100_000)) {
+            for v in [v, v / 1e300, v * 1e-10] {
+                assert_eq!(floor_i64(v), v.floor() as i64, "{v}");
+            }
+        }
+    }
 
     #[test]
     fn finds_exactly_the_points_within_the_radius() {

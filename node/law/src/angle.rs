@@ -4,7 +4,15 @@ use std::f64::consts::{PI, TAU};
 
 /// Maps an angle in radians into (-pi, pi].
 pub fn wrap(angle_rad: f64) -> f64 {
-    let a = angle_rad.rem_euclid(TAU); // [0, 2 pi)
+    // `angle_rad.rem_euclid(TAU)`, into [0, 2 pi), bit for bit, without calling `fmod`
+    // for the angles the law meets (within a turn of zero), where `fmod` returns its
+    // argument.
+    let r = if angle_rad.abs() < TAU {
+        angle_rad
+    } else {
+        angle_rad % TAU
+    };
+    let a = if r < 0.0 { r + TAU } else { r };
     if a > PI { a - TAU } else { a }
 }
 
@@ -40,6 +48,39 @@ mod tests {
         assert!((wrap(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
         assert!((wrap(-7.0 * PI) - PI).abs() < 1e-9);
         assert_eq!(wrap(0.25), 0.25);
+    }
+
+    #[test]
+    fn wrap_is_rem_euclid_bit_for_bit() {
+        let reference = |a: f64| {
+            let a = a.rem_euclid(TAU);
+            if a > PI { a - TAU } else { a }
+        };
+        let specials = [
+            0.0,
+            -0.0,
+            TAU,
+            -TAU,
+            PI,
+            -PI,
+            1e-300,
+            -1e-300,
+            -1e-17,
+            1e300,
+            f64::NAN,
+            f64::INFINITY,
+        ];
+        let mut x = 0x2545_f491_4f6c_dd1d_u64;
+        let randoms = std::iter::repeat_with(move || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            // Uniform in about (-40, 40), the law's angles and sums of a few.
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 80.0 - 40.0
+        });
+        for a in specials.into_iter().chain(randoms.take(100_000)) {
+            assert_eq!(wrap(a).to_bits(), reference(a).to_bits(), "{a}");
+        }
     }
 
     #[test]

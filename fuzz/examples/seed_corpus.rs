@@ -23,11 +23,13 @@ use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
 use mesh_node::control::lineage::{self, Lineage};
 use mesh_node::control::spread::{Extent, Extreme};
+use mesh_node::control::way_round::{LINKS_MAX, PROBES_MAX, Probe, WayRoundNews};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::wire::{self, PoseInMsg, StateMsg, StopMsg};
 use nalgebra::Vector2;
 use std::f64::consts::PI;
+use std::sync::Arc;
 use std::path::{Path, PathBuf};
 
 type Seeds = Vec<(String, Vec<u8>)>;
@@ -114,6 +116,15 @@ fn state(mode: Mode) -> StateMsg {
         formation_reference_m: Some(Vector2::new(0.4, -1.6)),
         heading_lineage: Some(Lineage::fresh(31337)),
         formation_lineage: Some(Lineage(31337)),
+        way_round: Some(Arc::new(WayRoundNews::new(
+            &[Probe {
+                origin: 31337,
+                target: 90210,
+                below_m: 1.579,
+                age_s: 0.3,
+            }],
+            &[90210],
+        ))),
         session: Some(3),
         halt: Some(wire::Halt {
             epoch: 2,
@@ -245,6 +256,7 @@ fn wire_seeds() -> Seeds {
         formation_reference_m: None,
         heading_lineage: None,
         formation_lineage: None,
+        way_round: None,
         session: None,
         halt: None,
         dropped: None,
@@ -275,6 +287,15 @@ fn wire_seeds() -> Seeds {
         formation_reference_m: Some(Vector2::new(-1e6, 1e6)),
         heading_lineage: Some(Lineage(lineage::UNSETTLED | u64::from(u32::MAX))),
         formation_lineage: Some(Lineage(lineage::UNCENTRED | lineage::UNSETTLED | u64::from(u32::MAX))),
+        way_round: Some(Arc::new(WayRoundNews::new(
+            &[Probe {
+                origin: u32::MAX,
+                target: u32::MAX,
+                below_m: 2.0 * wire::MAX_COORDINATE_M,
+                age_s: f64::MAX,
+            }; PROBES_MAX],
+            &[u32::MAX; LINKS_MAX],
+        ))),
         session: Some(u64::MAX),
         halt: Some(wire::Halt {
             epoch: u64::MAX,

@@ -77,6 +77,12 @@ fn check_state(data: &[u8], key_id: &str) {
             .is_none_or(|c| c.x.abs() <= MAX_COORDINATE_M && c.y.abs() <= MAX_COORDINATE_M),
         "{m:?}"
     );
+    assert!(
+        m.way_round.as_deref().is_none_or(|w| w.probes().iter().all(|p| {
+            (0.0..=2.0 * MAX_COORDINATE_M).contains(&p.below_m) && p.age_s.is_finite() && p.age_s >= 0.0
+        })),
+        "{m:?}"
+    );
     check_pose(&m.pose);
     let again = decode_state(&encode_state(&m), key_id).expect("a re-encoded state decodes");
     assert_eq!(again, m);

@@ -17,6 +17,7 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
             let a = k as f64 * 0.7;
             Neighbour {
                 pose: Pose::new(3.0 * a.cos(), 3.0 * a.sin(), a),
+                stopped_position_m: Vector2::new(3.0 * a.cos(), 3.0 * a.sin()),
                 offset_m: Vector2::new((k % 3) as f64, (k / 3) as f64),
                 commanded_speed_mps: 0.2,
                 own_speed_when_heard_mps: 0.2,
@@ -32,6 +33,7 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
                 }))),
                 formation_reference_m: Some(Vector2::new(0.1 * k as f64, 0.0)),
                 formation_lineage: Some(Lineage::fresh(7)),
+                way_round: None,
                 age_s: 0.05,
             }
         })

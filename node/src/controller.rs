@@ -4,6 +4,7 @@
 
 use crate::base::integrate_unicycle_from;
 use crate::control::lineage::Lineage;
+use crate::control::way_round::WayRoundNews;
 use crate::control::{
     Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
     connectivity, heading_reference, safety, smoothing, wheels,
@@ -326,6 +327,15 @@ impl Controller {
             .map(|c| c.lineage)
     }
 
+    /// What the robot tells its neighbours of the links a way round frees
+    /// (`mesh_node::control::way_round`), while it regulates to the formation and takes
+    /// part.
+    pub fn way_round_news(&self) -> Option<Arc<WayRoundNews>> {
+        self.regulating()
+            .then(|| self.law_state.way_round.news().copied().map(Arc::new))
+            .flatten()
+    }
+
     /// How many neighbours the last tick used.
     pub fn neighbour_count(&self) -> usize {
         self.neighbour_count
@@ -415,16 +425,28 @@ impl Controller {
             if let Some(offset_m) = offset_m {
                 let tag = found.tag;
                 // Carried forward to now at the speeds it commanded (see `step`).
-                let mut pose_now = s.pose;
-                integrate_unicycle_from(
-                    &mut pose_now,
-                    heading_unit,
-                    s.commanded_speed_mps,
-                    s.commanded_turn_radps,
-                    (now_s - heard_at_s).max(0.0),
-                );
+                let age_s = (now_s - heard_at_s).max(0.0);
+                let carried = |dt_s: f64| {
+                    let mut pose = s.pose;
+                    integrate_unicycle_from(
+                        &mut pose,
+                        heading_unit,
+                        s.commanded_speed_mps,
+                        s.commanded_turn_radps,
+                        dt_s,
+                    );
+                    pose
+                };
+                let pose_now = carried(age_s);
+                let period_s = self.config.period_s;
+                let stopped_position_m = if age_s > period_s && s.mode == Mode::Avoid {
+                    carried(period_s).position_m
+                } else {
+                    pose_now.position_m
+                };
                 let n = Neighbour {
                     pose: pose_now,
+                    stopped_position_m,
                     offset_m,
                     commanded_speed_mps: s.commanded_speed_mps,
                     own_speed_when_heard_mps: self.own_speeds.at(heard_at_s).unwrap_or(self.last.v_mps),
@@ -436,7 +458,8 @@ impl Controller {
                     extent: s.extent,
                     formation_reference_m: s.formation_reference_m,
                     formation_lineage: s.formation_lineage,
-                    age_s: (now_s - heard_at_s).max(0.0),
+                    way_round: s.way_round.clone(),
+                    age_s,
                 };
                 match into_lately {
                     false => neighbours.push(n),
@@ -502,6 +525,7 @@ impl Controller {
             drift_mps,
             &buffers.neighbours,
             &buffers.lately,
+            self.law_state.way_round.released(),
             gains,
             period_s,
         );

@@ -441,6 +441,7 @@ impl NodeCore {
             extent: m.extent,
             formation_reference_m: m.formation_reference_m,
             formation_lineage: m.formation_lineage,
+            way_round: m.way_round.clone(),
         };
         self.controller.table_mut().record(m.id, state, now_s);
         if self.options.digest {
@@ -601,6 +602,7 @@ impl NodeCore {
             extent: self.controller.extent(),
             formation_reference_m: self.controller.formation_reference_m(now_s),
             formation_lineage: self.controller.formation_lineage(),
+            way_round: self.controller.way_round_news(),
             session: Some(self.session),
             halt: Some(self.halt),
             dropped: Some(self.dropped_states),

@@ -8,12 +8,14 @@
 //! floating-point sums) does not depend on the order messages arrived in.
 
 use crate::control::lineage::Lineage;
+use crate::control::way_round::WayRoundNews;
 use crate::control::{Extent, Mode, Pose};
 use crate::id::RobotId;
 use nalgebra::Vector2;
+use std::sync::Arc;
 
 /// What a robot last heard from a peer (the wire's state message, validated).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PeerState {
     /// The peer's pose, world frame.
     pub pose: Pose,
@@ -39,6 +41,9 @@ pub struct PeerState {
     pub formation_reference_m: Option<Vector2<f64>>,
     /// The lineage of its formation reference, if it said.
     pub formation_lineage: Option<Lineage>,
+    /// What it said of the links a way round frees (`mesh_node::control::way_round`),
+    /// if it said.
+    pub way_round: Option<Arc<WayRoundNews>>,
 }
 
 /// Where a peer stands with this robot now.
@@ -66,7 +71,7 @@ impl Standing {
     }
 }
 
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 struct Entry {
     id: RobotId,
     state: Option<PeerState>,
@@ -224,7 +229,7 @@ impl NeighbourTable {
             return Standing::TokenGone;
         };
         let e = &self.entries[at];
-        match e.state {
+        match &e.state {
             _ if !e.reachable => Standing::TokenGone,
             None => Standing::Stale,
             Some(_) if !self.fresh(e, now_s) => Standing::Stale,
@@ -311,6 +316,7 @@ impl PeerState {
             extent: None,
             formation_reference_m: None,
             formation_lineage: None,
+            way_round: None,
         }
     }
 }

@@ -10,6 +10,7 @@
 
 use crate::control::lineage::Lineage;
 use crate::control::spread::{Extent, Extreme};
+use crate::control::way_round::{LINKS_MAX, PROBES_MAX, Probe, WayRoundNews};
 use crate::control::{Mode, Objective, Pose};
 use crate::controller::Formation;
 use crate::id::RobotId;
@@ -19,6 +20,7 @@ use cbor4ii::core::utils::SliceReader;
 use nalgebra::Vector2;
 use serde::Serialize;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// The schema version this node writes and accepts.
 pub const SCHEMA_VERSION: u64 = 1;
@@ -113,7 +115,7 @@ pub(crate) fn reject(reason: RejectReason, detail: impl Into<String>) -> Reject 
 }
 
 /// A robot's state, as published on `mesh/<fleet>/state/<id>`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct StateMsg {
     /// Sender id (must match the key).
     pub id: RobotId,
@@ -158,6 +160,10 @@ pub struct StateMsg {
     pub formation_reference_m: Option<Vector2<f64>>,
     /// The lineage of the formation reference (optional on the wire; sent with it).
     pub formation_lineage: Option<Lineage>,
+    /// The probes the robot sends and relays and the links it holds locked (optional
+    /// on the wire; sent while it regulates to the formation on a radio of limited
+    /// range; `mesh_node::control::way_round`).
+    pub way_round: Option<Arc<WayRoundNews>>,
     /// The sender's session epoch: a robot restarted takes a higher one, so its new
     /// states are not replays of the old session's (optional on the wire; absent
     /// counts as 0).
@@ -191,6 +197,7 @@ impl StateMsg {
             extent: None,
             formation_reference_m: None,
             formation_lineage: None,
+            way_round: None,
             session: None,
             halt: None,
             dropped: None,
@@ -297,12 +304,17 @@ struct StateWire<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     flin: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    way: Option<WayWire>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     sess: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     halt: Option<(u64, bool)>,
     #[serde(skip_serializing_if = "Option::is_none")]
     dropped: Option<u64>,
 }
+
+/// `way`: the probes `[origin, target, below_m, age_s]` and the locked links' tags.
+type WayWire = (Vec<(u32, u32, f64, f64)>, Vec<u32>);
 
 #[derive(Serialize)]
 struct FormationWire<'a> {
@@ -364,6 +376,15 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         ext: m.extent.map(|e| e.0.map(|x| (x.ahead_m, x.hops, x.origin))),
         fref: m.formation_reference_m.map(|c| [c.x, c.y]),
         flin: m.formation_lineage.map(|l| l.0),
+        way: m.way_round.as_deref().map(|w| {
+            (
+                w.probes()
+                    .iter()
+                    .map(|p| (p.origin, p.target, p.below_m, p.age_s))
+                    .collect(),
+                w.locked().to_vec(),
+            )
+        }),
         sess: m.session,
         halt: m.halt.map(|h| (h.epoch, h.stopped)),
         dropped: m.dropped,
@@ -625,6 +646,57 @@ fn extent(fields: &Fields, name: &str) -> Result<Extent, Reject> {
     Ok(out)
 }
 
+/// `way`: `[probes, locked]`, at most [`PROBES_MAX`] probes `[origin, target, below_m,
+/// age_s]` (distances within the coordinates, ages not negative) and at most
+/// [`LINKS_MAX`] tags.
+fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
+    let wrong = |what: &str| reject(RejectReason::WrongType, format!("{name:?}: {what}"));
+    let (probes, locked) = match fields.get(name)? {
+        Value::Array(pair) if pair.len() == 2 => match (&pair[0], &pair[1]) {
+            (Value::Array(p), Value::Array(l)) => (p, l),
+            _ => return Err(wrong("not [probes, locked]")),
+        },
+        _ => return Err(wrong("not an array of 2")),
+    };
+    if probes.len() > PROBES_MAX || locked.len() > LINKS_MAX {
+        return Err(reject(
+            RejectReason::OutOfRange,
+            format!(
+                "{name:?}: {} probes and {} locked links, above {PROBES_MAX} and {LINKS_MAX}",
+                probes.len(),
+                locked.len()
+            ),
+        ));
+    }
+    let mut read = Vec::with_capacity(probes.len());
+    for item in probes {
+        let Value::Array(q) = item else {
+            return Err(wrong("a probe is not [origin, target, below_m, age_s]"));
+        };
+        let [origin, target, below, age] = q.as_slice() else {
+            return Err(wrong("a probe is not [origin, target, below_m, age_s]"));
+        };
+        let (below_m, age_s) = (number(below, name)?, number(age, name)?);
+        if !(0.0..=2.0 * MAX_COORDINATE_M).contains(&below_m) || age_s < 0.0 {
+            return Err(reject(
+                RejectReason::OutOfRange,
+                format!("{name:?}: a probe below {below_m} m, {age_s} s old"),
+            ));
+        }
+        read.push(Probe {
+            origin: small_integer(origin, name)?,
+            target: small_integer(target, name)?,
+            below_m,
+            age_s,
+        });
+    }
+    let tags = locked
+        .iter()
+        .map(|t| small_integer(t, name))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(WayRoundNews::new(&read, &tags))
+}
+
 /// `halt`: `[epoch, stopped]`.
 fn halt(fields: &Fields, name: &str) -> Result<Halt, Reject> {
     match fields.get(name)? {
@@ -712,6 +784,7 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
                 "the unsettled (2^32) and uncentred (2^33) flags",
             )
         })?,
+        way_round: f.optional("way", way_round)?.map(Arc::new),
         session: f.optional("sess", Fields::u64)?,
         halt: f.optional("halt", halt)?,
         dropped: f.optional("dropped", Fields::u64)?,
@@ -929,6 +1002,23 @@ mod tests {
             ])),
             formation_reference_m: Some(Vector2::new(-3.5, 12.0)),
             formation_lineage: Some(Lineage(42)),
+            way_round: Some(Arc::new(WayRoundNews::new(
+                &[
+                    Probe {
+                        origin: 7,
+                        target: u32::MAX,
+                        below_m: 2.479,
+                        age_s: 0.0,
+                    },
+                    Probe {
+                        origin: 8,
+                        target: 9,
+                        below_m: 0.5,
+                        age_s: 2.9000000000000004,
+                    },
+                ],
+                &[9, 31337],
+            ))),
             session: Some(1_765_000_000_123_456),
             halt: Some(Halt {
                 epoch: 42,
@@ -1063,6 +1153,49 @@ mod tests {
         );
         assert_eq!(
             ext(Value::Array(vec![Value::Float(0.1)])).unwrap_err().reason,
+            RejectReason::WrongType
+        );
+    }
+
+    #[test]
+    fn the_way_round_news_is_optional_bounded_and_checked() {
+        assert_eq!(decode_state(&state_value("", None), "r3").unwrap().way_round, None);
+        let probe = |below: f64, age: f64| {
+            Value::Array(vec![
+                Value::Integer(1),
+                Value::Integer(2),
+                Value::Float(below),
+                Value::Float(age),
+            ])
+        };
+        let way = |probes: Vec<Value>, locked: Vec<Value>| {
+            let v = Value::Array(vec![Value::Array(probes), Value::Array(locked)]);
+            decode_state(&state_value("", Some(("way", v))), "r3")
+        };
+        let read = way(vec![probe(1.5, 0.25)], vec![Value::Integer(9)])
+            .unwrap()
+            .way_round
+            .unwrap();
+        let want = Probe {
+            origin: 1,
+            target: 2,
+            below_m: 1.5,
+            age_s: 0.25,
+        };
+        assert_eq!((read.probes(), read.locked()), (&[want][..], &[9][..]));
+        let reason = |m: Result<StateMsg, Reject>| m.unwrap_err().reason;
+        let many = vec![probe(1.0, 0.0); PROBES_MAX + 1];
+        assert_eq!(reason(way(many, vec![])), RejectReason::OutOfRange);
+        let tags = vec![Value::Integer(3); LINKS_MAX + 1];
+        assert_eq!(reason(way(vec![], tags)), RejectReason::OutOfRange);
+        assert_eq!(reason(way(vec![probe(1.0, -0.1)], vec![])), RejectReason::OutOfRange);
+        assert_eq!(reason(way(vec![probe(-1.0, 0.0)], vec![])), RejectReason::OutOfRange);
+        assert_eq!(reason(way(vec![probe(f64::NAN, 0.0)], vec![])), RejectReason::NonFinite);
+        assert_eq!(reason(way(vec![Value::Integer(1)], vec![])), RejectReason::WrongType);
+        assert_eq!(reason(way(vec![], vec![Value::Integer(-1)])), RejectReason::WrongType);
+        let v = Value::Array(vec![Value::Array(vec![])]);
+        assert_eq!(
+            reason(decode_state(&state_value("", Some(("way", v))), "r3")),
             RejectReason::WrongType
         );
     }

@@ -28,6 +28,7 @@ fn neighbour() -> impl Strategy<Value = Neighbour> {
         .prop_map(
             |(pose, (ox, oy), (v, own), bump_started_s, (tag, (zx, zy)))| Neighbour {
                 pose,
+                stopped_position_m: pose.position_m,
                 offset_m: Vector2::new(ox, oy),
                 commanded_speed_mps: v,
                 own_speed_when_heard_mps: own,
@@ -39,6 +40,7 @@ fn neighbour() -> impl Strategy<Value = Neighbour> {
                 extent: Some(Extent::alone(tag)),
                 formation_reference_m: Some(Vector2::new(zy, zx)),
                 formation_lineage: None,
+                way_round: None,
                 age_s: 0.1,
             },
         )

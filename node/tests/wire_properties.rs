@@ -13,6 +13,7 @@ use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
 use mesh_node::control::lineage::Lineage;
 use mesh_node::control::spread::{Extent, Extreme};
+use mesh_node::control::way_round::{LINKS_MAX, PROBES_MAX, Probe, WayRoundNews};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::inbox::Inbox;
@@ -23,6 +24,7 @@ use mesh_node::wire::{
 };
 use proptest::prelude::*;
 use std::f64::consts::PI;
+use std::sync::Arc;
 
 fn mode() -> impl Strategy<Value = Mode> {
     prop_oneof![
@@ -293,6 +295,10 @@ proptest! {
                 extent: Some(Extent::alone(7)),
                 formation_reference_m: Some(nalgebra::Vector2::new(1.0, -2.0)),
                 formation_lineage: Some(Lineage(9)),
+                way_round: Some(Arc::new(WayRoundNews::new(
+                    &[Probe { origin: 3, target: 4, below_m: 2.4, age_s: 0.3 }],
+                    &[4],
+                ))),
                 session: Some(77),
                 halt: Some(Halt { epoch: 5, stopped: true }),
                 dropped: Some(2),
@@ -357,6 +363,10 @@ proptest! {
             extent: Some(Extent::alone(3)),
             formation_reference_m: None,
             formation_lineage: None,
+            way_round: Some(Arc::new(WayRoundNews::new(
+                &[Probe { origin: 1, target: 2, below_m: 1.5, age_s: 0.0 }],
+                &[2, 3],
+            ))),
             session: Some(seq / 2),
             halt: None,
             dropped: None,
@@ -388,13 +398,21 @@ proptest! {
         href in proptest::option::of((-1.4..1.4f64, -1.4..1.4f64)),
         ext in proptest::option::of(prop::array::uniform4((0.0..1e6f64, any::<u32>(), any::<u32>()))),
         lin in proptest::option::of(0..(1u64 << 33)),
+        way in proptest::option::of((
+            prop::collection::vec((any::<u32>(), any::<u32>(), 0.0..2e6f64, 0.0..1e9f64), 0..=PROBES_MAX),
+            prop::collection::vec(any::<u32>(), 0..=LINKS_MAX),
+        )),
     ) {
         let heading_reference = href.map(|(x, y)| nalgebra::Vector2::new(x, y));
         let extent = ext.map(|e| Extent(e.map(|(ahead_m, hops, origin)| Extreme { ahead_m, hops, origin })));
         let formation_reference_m = heading_reference.map(|z| z * 1000.0);
         let heading_lineage = lin.map(Lineage);
         let formation_lineage = lin.map(|l| Lineage(l ^ 1));
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, bump_origin: bump_s.map(|_| seq as u32), heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
+        let way_round = way.map(|(probes, locked)| {
+            let probes: Vec<_> = probes.into_iter().map(|(origin, target, below_m, age_s)| Probe { origin, target, below_m, age_s }).collect();
+            Arc::new(WayRoundNews::new(&probes, &locked))
+        });
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, bump_origin: bump_s.map(|_| seq as u32), heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, way_round, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

@@ -90,6 +90,7 @@ pub fn lines(
     obstacles: &[Obstacle],
     neighbours: &[Neighbour],
     lately: &[Neighbour],
+    released: &[u32],
     gains: &Gains,
     period_s: f64,
     stuck: bool,
@@ -126,6 +127,7 @@ pub fn lines(
         drift_mps,
         neighbours,
         lately,
+        released,
         gains,
         period_s,
     ));
@@ -185,6 +187,7 @@ pub fn decide(
     me: &Pose,
     neighbours: &[Neighbour],
     lately: &[Neighbour],
+    released: &[u32],
     speed_mps: f64,
     command_speed_mps: f64,
     wish_mps: Vector2<f64>,
@@ -210,6 +213,7 @@ pub fn decide(
         obstacles,
         neighbours,
         lately,
+        released,
         gains,
         period_s,
         stuck,
@@ -265,6 +269,7 @@ mod tests {
     ) -> Decision {
         decide(
             me,
+            &[],
             &[],
             &[],
             command,
@@ -326,6 +331,7 @@ mod tests {
                 &pair,
                 &[],
                 &[],
+                &[],
                 &Gains::default(),
                 0.1,
                 stuck,
@@ -357,7 +363,22 @@ mod tests {
         let g = Gains::default();
         let slow_since = |wish: Vector2<f64>| {
             let mut s = AvoidanceState::default();
-            let d = decide(&me, &[], &[], 0.1, 0.3, wish, drift, 0.5, &around, &mut s, &g, 0.0, 0.1);
+            let d = decide(
+                &me,
+                &[],
+                &[],
+                &[],
+                0.1,
+                0.3,
+                wish,
+                drift,
+                0.5,
+                &around,
+                &mut s,
+                &g,
+                0.0,
+                0.1,
+            );
             let Decision::Avoid(u) = d else {
                 panic!("must avoid: {d:?}")
             };
@@ -390,6 +411,7 @@ mod tests {
             let t_s = STUCK_AFTER_S + 0.1 * tick as f64;
             let Decision::Avoid(u) = decide(
                 &me,
+                &[],
                 &[],
                 &[],
                 0.0,
@@ -427,6 +449,7 @@ mod tests {
             };
             let d = decide(
                 &me,
+                &[],
                 &[],
                 &[],
                 0.2,
@@ -482,6 +505,7 @@ mod tests {
             &me,
             &link,
             &[],
+            &[],
             0.3,
             0.3,
             wish,
@@ -509,6 +533,7 @@ mod tests {
             0.0,
             Vector2::zeros(),
             &link,
+            &[],
             &[],
             &g,
             0.1,

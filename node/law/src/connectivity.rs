@@ -35,6 +35,17 @@
 //! still linked on the next, and a fleet connected at the start stays connected (Ji &
 //! Egerstedt 2007 keep every link; this keeps the fewest that still guarantee it).
 //!
+//! A link that is the longest of a cycle of taut links may open too: the ring joins its
+//! ends some other way, which a robot learns by probes sent round it
+//! ([`super::way_round`]); such a link is *released* and left out here.
+//!
+//! A needed link's length is taken from the farther of where the neighbour would be
+//! now, carried forward at its last commanded speeds, and where it would be had it
+//! stopped when its next state was due ([`Neighbour::stopped_position_m`], for a
+//! neighbour that said it was avoiding): a state lost may have said it braked, and a
+//! robot that kept a link to where its neighbour would have driven drove off from one
+//! that had stopped, and split its fleet.
+//!
 //! A link outlives its neighbour by [`Gains::link_memory_s`]: on a lossy radio a peer
 //! whose last three states were lost is no neighbour (past the neighbour timeout), but
 //! the link is still there, and a robot that forgot it drove off and split its fleet.
@@ -54,7 +65,7 @@ use nalgebra::Vector2;
 /// Whether the link to a robot at `pj` may open: it is not an edge of the relative
 /// neighbourhood graph, a neighbour or a peer lost lately being closer than it to both
 /// ends.
-fn bypassed(me_m: Vector2<f64>, pj: Vector2<f64>, neighbours: &[Neighbour], lately: &[Neighbour]) -> bool {
+pub(crate) fn bypassed(me_m: Vector2<f64>, pj: Vector2<f64>, neighbours: &[Neighbour], lately: &[Neighbour]) -> bool {
     let d_ij = (pj - me_m).norm();
     neighbours.iter().chain(lately).any(|n| {
         let pk = n.pose.position_m;
@@ -81,6 +92,7 @@ pub fn needed_links<'a>(
     drift_mps: Vector2<f64>,
     neighbours: &'a [Neighbour],
     lately: &'a [Neighbour],
+    released: &'a [u32],
     gains: &'a Gains,
     period_s: f64,
 ) -> impl Iterator<Item = NeededLink> + 'a {
@@ -92,9 +104,16 @@ pub fn needed_links<'a>(
         (&[], &[])
     };
     limited.iter().chain(lately).filter_map(move |n| {
-        let away = me_m - n.pose.position_m;
+        // From the farther of where the neighbour would be now and where it would be
+        // had it braked on a state not heard.
+        let (away_now, away_stopped) = (me_m - n.pose.position_m, me_m - n.stopped_position_m);
+        let away = if away_stopped.norm() > away_now.norm() {
+            away_stopped
+        } else {
+            away_now
+        };
         let distance_m = away.norm();
-        if distance_m < 1e-9 || bypassed(me_m, n.pose.position_m, neighbours, lately) {
+        if distance_m < 1e-9 || released.contains(&n.tag) || bypassed(me_m, n.pose.position_m, neighbours, lately) {
             return None;
         }
         let away = away / distance_m;
@@ -123,10 +142,11 @@ pub fn lines<'a>(
     drift_mps: Vector2<f64>,
     neighbours: &'a [Neighbour],
     lately: &'a [Neighbour],
+    released: &'a [u32],
     gains: &'a Gains,
     period_s: f64,
 ) -> impl Iterator<Item = Line> + 'a {
-    needed_links(me_m, drift_mps, neighbours, lately, gains, period_s).map(|l| Line {
+    needed_links(me_m, drift_mps, neighbours, lately, released, gains, period_s).map(|l| Line {
         point: l.away * (l.opening_max_mps - PLAN_MARGIN_MPS),
         direction: Vector2::new(-l.away.y, l.away.x),
     })
@@ -143,6 +163,7 @@ pub fn limit_speed(
     drift_mps: Vector2<f64>,
     neighbours: &[Neighbour],
     lately: &[Neighbour],
+    released: &[u32],
     gains: &Gains,
     period_s: f64,
 ) -> f64 {
@@ -155,7 +176,7 @@ pub fn limit_speed(
     let travel = me.heading_unit() * v_mps.signum();
     let turn_rad = w_radps * period_s;
     let mut speed = v_mps.abs();
-    for link in needed_links(me.position_m, drift_mps, neighbours, lately, gains, period_s) {
+    for link in needed_links(me.position_m, drift_mps, neighbours, lately, released, gains, period_s) {
         let worst_angle = worst_angle_rad(travel, link.away, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 {
             continue;
@@ -191,9 +212,40 @@ mod tests {
                 Vector2::zeros(),
                 &[at(-2.95, 0.0)],
                 &[],
+                &[],
                 &Gains::default(),
                 0.1
             ),
+            0.4
+        );
+    }
+
+    #[test]
+    fn a_link_is_kept_from_where_a_neighbour_would_be_had_it_braked_unheard() {
+        let g = ranged();
+        let away = Pose::new(0.0, 0.0, 0.0);
+        // Carried forward on its last heard command, it is 1 m away; had it braked on
+        // a state that was lost, it would be at the margin.
+        let mut coming = at(-1.0, 0.0);
+        coming.stopped_position_m = Vector2::new(-(3.0 - g.link_margin_m), 0.0);
+        let released: &[u32] = &[];
+        assert_eq!(
+            limit_speed(
+                &away,
+                0.4,
+                0.0,
+                Vector2::zeros(),
+                &[coming.clone()],
+                &[],
+                released,
+                &g,
+                0.1
+            ),
+            0.0
+        );
+        // Released, the link is not kept at all.
+        assert_eq!(
+            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[coming], &[], &[0], &g, 0.1),
             0.4
         );
     }
@@ -204,25 +256,25 @@ mod tests {
         let behind = [at(-(3.0 - g.link_margin_m), 0.0)];
         let away = Pose::new(0.0, 0.0, 0.0);
         assert_eq!(
-            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &behind, &[], &g, 0.1),
+            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &behind, &[], &[], &g, 0.1),
             0.0
         );
         assert_eq!(
-            limit_speed(&away, -0.4, 0.0, Vector2::zeros(), &behind, &[], &g, 0.1),
+            limit_speed(&away, -0.4, 0.0, Vector2::zeros(), &behind, &[], &[], &g, 0.1),
             -0.4,
             "closing is free"
         );
         let near = [at(-1.0, 0.0)];
         assert_eq!(
-            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &near, &[], &g, 0.1),
+            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &near, &[], &[], &g, 0.1),
             0.4,
             "slack enough"
         );
-        let v = limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[at(-2.85, 0.0)], &[], &g, 0.1);
+        let v = limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[at(-2.85, 0.0)], &[], &[], &g, 0.1);
         assert!(v > 0.0 && v < 0.4, "{v}");
         let square = Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
         assert_eq!(
-            limit_speed(&square, 0.4, 0.0, Vector2::zeros(), &behind, &[], &g, 0.1),
+            limit_speed(&square, 0.4, 0.0, Vector2::zeros(), &behind, &[], &[], &g, 0.1),
             0.4,
             "square to it"
         );
@@ -234,7 +286,7 @@ mod tests {
         let (a, b) = (Vector2::new(0.0, 0.0), Vector2::new(-2.85, 0.0));
         let opening = |me: Vector2<f64>, other: Vector2<f64>, drift: Vector2<f64>| {
             let link = [Neighbour::new(Pose::new(other.x, other.y, 0.0), Vector2::zeros())];
-            let links: Vec<_> = needed_links(me, drift, &link, &[], &g, 0.1).collect();
+            let links: Vec<_> = needed_links(me, drift, &link, &[], &[], &g, 0.1).collect();
             links[0].opening_max_mps
         };
         let share = opening(a, b, Vector2::zeros());
@@ -253,10 +305,13 @@ mod tests {
         let drift = Vector2::new(0.37, 0.0);
         let ahead = Pose::new(a.x, a.y, 0.0);
         let behind = [Neighbour::new(Pose::new(b.x, b.y, 0.0), Vector2::zeros())];
-        assert_eq!(limit_speed(&ahead, 0.6, 0.0, drift, &behind, &[], &g, 0.1), 2.0 * share);
+        assert_eq!(
+            limit_speed(&ahead, 0.6, 0.0, drift, &behind, &[], &[], &g, 0.1),
+            2.0 * share
+        );
         let back = Pose::new(b.x, b.y, std::f64::consts::PI);
         let front = [Neighbour::new(ahead, Vector2::zeros())];
-        assert_eq!(limit_speed(&back, 0.3, 0.0, drift, &front, &[], &g, 0.1), 0.0);
+        assert_eq!(limit_speed(&back, 0.3, 0.0, drift, &front, &[], &[], &g, 0.1), 0.0);
     }
 
     #[test]
@@ -265,17 +320,30 @@ mod tests {
         let g = ranged();
         let me = Pose::new(0.0, 0.0, 0.0);
         let lost = [at(-(3.0 - g.link_margin_m), 0.0)];
-        assert_eq!(limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[], &lost, &g, 0.1), 0.0);
+        assert_eq!(
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[], &lost, &[], &g, 0.1),
+            0.0
+        );
         // A link past `range − margin`, bypassed by a peer whose states were missed
         // for a moment: the robot drives on.
         let far = at(-2.95, 0.0);
         let between = at(-1.45, 0.5);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[between], &g, 0.1),
+            limit_speed(
+                &me,
+                0.4,
+                0.0,
+                Vector2::zeros(),
+                std::slice::from_ref(&far),
+                &[between],
+                &[],
+                &g,
+                0.1
+            ),
             0.4
         );
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[], &g, 0.1),
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[], &[], &g, 0.1),
             0.0,
             "without it, the link is kept"
         );
@@ -288,12 +356,22 @@ mod tests {
         let far = at(-2.9, 0.0);
         let between = at(-1.45, 0.5);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, between], &[], &g, 0.1),
+            limit_speed(
+                &me,
+                0.4,
+                0.0,
+                Vector2::zeros(),
+                &[far.clone(), between],
+                &[],
+                &[],
+                &g,
+                0.1
+            ),
             0.4
         );
         let aside = at(-1.45, 2.6);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, aside], &[], &g, 0.1),
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, aside], &[], &[], &g, 0.1),
             0.0,
             "farther from the far end than the link is long"
         );

@@ -126,6 +126,14 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         gains.formed_window_hops,
     );
     state.extent = Some(estimate);
+    state.way_round.update(
+        input.tag,
+        me.position_m,
+        input.neighbours,
+        input.lately,
+        gains,
+        input.t_s,
+    );
     let extent = estimate.extent;
     // How old the news of the fleet's farthest robots is: a hop a tick.
     let news_age_s = f64::from(extent.hops()) * input.period_s;
@@ -250,6 +258,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         me,
         input.neighbours,
         input.lately,
+        state.way_round.released(),
         input.speed_mps,
         formation_command.map_or(0.0, |(v, _)| v),
         wish_mps,
@@ -266,7 +275,15 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         (Decision::Keep, Some(command)) => (command, Mode::Formation),
         (Decision::Keep, None) => return Command::still(Mode::Hold),
     };
-    let v_mps = speed_limit(me, v, w_radps, reference_drift_mps, input, gains);
+    let v_mps = speed_limit(
+        me,
+        v,
+        w_radps,
+        reference_drift_mps,
+        input,
+        state.way_round.released(),
+        gains,
+    );
     Command { v_mps, w_radps, mode }
 }
 
@@ -289,6 +306,7 @@ fn speed_limit(
     w_radps: f64,
     drift_mps: Vector2<f64>,
     input: &LawInput<'_>,
+    released: &[u32],
     gains: &Gains,
 ) -> f64 {
     let safe_mps = limit_speed(me, v_mps, w_radps, input.obstacles, gains, input.period_s);
@@ -299,6 +317,7 @@ fn speed_limit(
         drift_mps,
         input.neighbours,
         input.lately,
+        released,
         gains,
         input.period_s,
     )

@@ -39,6 +39,7 @@ pub mod smoothing;
 pub mod spread;
 pub mod state;
 pub mod types;
+pub mod way_round;
 pub mod wheels;
 
 pub use feed_forward::FeedForward;

@@ -5,6 +5,7 @@ use super::feed_forward::FeedForward;
 use super::formation_reference::FormationReference;
 use super::lineage::Claim;
 use super::spread::Estimate;
+use super::way_round::WayRound;
 use nalgebra::Vector2;
 
 /// One robot's law state; start from `default()`.
@@ -29,6 +30,9 @@ pub struct LawState {
     pub formation_reference: Option<FormationReference>,
     /// The lineage of the formation reference ([`super::lineage`]), if one has started.
     pub formation_claim: Option<Claim>,
+    /// The links it may let open, being the longest of a cycle, and what it tells its
+    /// neighbours of theirs ([`super::way_round`]).
+    pub way_round: WayRound,
     /// Whether the robot drives straight at its slot, being far from it
     /// ([`Gains::approach_m`](super::gains::Gains::approach_m)).
     pub approaching: bool,

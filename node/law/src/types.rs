@@ -2,8 +2,10 @@
 
 use super::lineage::Lineage;
 use super::spread::Extent;
+use super::way_round::WayRoundNews;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
+use std::sync::Arc;
 
 /// A planar pose in the common world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -122,10 +124,17 @@ impl Command {
 }
 
 /// What the law needs of one graph neighbour.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Neighbour {
     /// The neighbour's pose, world frame.
     pub pose: Pose,
+    /// Where it would stand now had it stopped when its next state was due, world
+    /// frame: its pose carried forward over one control period at most, for a
+    /// neighbour whose state said it was avoiding, which brakes and turns at once (a
+    /// state not heard may have said it stopped, so it stands between this and
+    /// `pose`); `pose`'s position otherwise, and while its state is no older than a
+    /// period.
+    pub stopped_position_m: Vector2<f64>,
     /// The neighbour's formation offset `o_j`, metres, world frame.
     pub offset_m: Vector2<f64>,
     /// The neighbour's last commanded linear speed, m/s.
@@ -156,6 +165,9 @@ pub struct Neighbour {
     pub formation_reference_m: Option<Vector2<f64>>,
     /// The lineage of its formation reference ([`super::lineage`]), if it said.
     pub formation_lineage: Option<Lineage>,
+    /// What the neighbour said of the links a way round frees ([`super::way_round`]),
+    /// if it said; shared by every robot that heard the same state.
+    pub way_round: Option<Arc<WayRoundNews>>,
     /// How old the neighbour's state is, s (its pose is already carried forward to now).
     pub age_s: f64,
 }
@@ -167,6 +179,7 @@ impl Neighbour {
     pub fn new(pose: Pose, offset_m: Vector2<f64>) -> Self {
         Self {
             pose,
+            stopped_position_m: pose.position_m,
             offset_m,
             commanded_speed_mps: 0.0,
             own_speed_when_heard_mps: 0.0,
@@ -178,6 +191,7 @@ impl Neighbour {
             extent: None,
             formation_reference_m: None,
             formation_lineage: None,
+            way_round: None,
             age_s: 0.0,
         }
     }

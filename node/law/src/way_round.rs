@@ -1,0 +1,456 @@
+//! Links that a way round of shorter links makes redundant, freed by probes: **beyond
+//! the paper and [`super::connectivity`]**, for fleets on short radios.
+//!
+//! [`super::connectivity`] keeps every link of the relative neighbourhood graph, which
+//! holds the fleet's minimum spanning tree and so keeps it connected. That graph has
+//! cycles, and a cycle whose links are all pulled taut can freeze a fleet: two robots
+//! inside a ring, each with its slot beyond the other, pull their link open from both
+//! ends, and the ring already joins them (docs/control-law.md, "Short radios"). The
+//! longest link of a cycle is in no minimum spanning tree, but neither end can tell
+//! that from its neighbours' positions. So each robot asks:
+//!
+//! ```text
+//! for each kept link (i, j) within TAUT_BAND_M of range − margin:
+//!     i sends a probe (origin i, target j, below d_ij − TIE_M, age 0)
+//! a robot relays each probe it hears over a kept link shorter than its bound (never
+//!     the probed link itself), aging it by the state's age, up to PROBE_AGE_MAX_S
+//! the link (i, j) is released at i when j's probe reaches i, and neither end has it
+//!     locked
+//! ```
+//!
+//! A probe that reaches its target went round by links each shorter than the probed
+//! one, so the probed link is the longest of a cycle and the fleet stays connected
+//! without it, as long as the way round stays. Robots decide from states a tick or more
+//! old, so a link of the way round might itself be freed by another probe at the same
+//! time. So every link a probe crosses is **locked** at both ends for
+//! [`LOCK_HOLD_S`]: the sender locks the links over which it sends a probe the other
+//! end may take on, the receiver the link over which it took one. Neither end releases
+//! a locked link, and each end's state lists the links it holds locked
+//! ([`WayRoundNews::locked`]), so one end does not release a link the other holds. A
+//! probe of age `a` that frees a link now crossed each link of its way round `a` or
+//! less ago; since the hold outlasts the oldest probe taken ([`PROBE_AGE_MAX_S`]),
+//! every link of that way round is still locked when the link it freed opens.
+//!
+//! A robot with more neighbours than [`LINKS_MAX`], or one whose neighbour sent no news
+//! (an older client, a robot not regulating to a formation), takes no part: it releases
+//! none of those links, relays nothing, and its neighbours release no link to it.
+//! Measured on the sweep's radio class (docs/robustness.md), not proved: states a tick
+//! apart, and links that a third robot bypasses while a probe is on its way, are outside
+//! the argument above.
+
+use super::connectivity::bypassed;
+use super::gains::Gains;
+use super::types::Neighbour;
+use nalgebra::Vector2;
+
+/// How far short of `range − margin` a link counts as taut and is probed, m.
+pub const TAUT_BAND_M: f64 = 0.02;
+/// How much shorter than the probed link every link of a way round must be, m: a tie
+/// would let two links of one cycle free each other.
+pub const TIE_M: f64 = 0.001;
+/// The oldest probe a robot takes, s: bounds how far round a way may go (30 ticks of
+/// 0.1 s).
+pub const PROBE_AGE_MAX_S: f64 = 3.0;
+/// How long a link a probe crossed stays locked, s: longer than [`PROBE_AGE_MAX_S`].
+pub const LOCK_HOLD_S: f64 = 4.0;
+/// The most probes a state carries; the youngest are kept.
+pub const PROBES_MAX: usize = 16;
+/// The most neighbours a robot takes part with.
+pub const LINKS_MAX: usize = 16;
+/// Slack on comparing ages summed tick by tick, s.
+const AGE_TOLERANCE_S: f64 = 1e-6;
+
+/// A probe: is there a way from `origin` round to `target` whose every link is shorter
+/// than `below_m`?
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Probe {
+    /// The tag of the robot that sent it: one end of the probed link.
+    pub origin: u32,
+    /// The tag of the other end.
+    pub target: u32,
+    /// Every link it crosses is shorter than this, m.
+    pub below_m: f64,
+    /// How long ago its origin sent it, s, summed over the states that carried it.
+    pub age_s: f64,
+}
+
+impl Probe {
+    /// Whether it probes the link between `a` and `b`.
+    fn probes(&self, a: u32, b: u32) -> bool {
+        (self.origin == a && self.target == b) || (self.origin == b && self.target == a)
+    }
+}
+
+const NO_PROBE: Probe = Probe {
+    origin: 0,
+    target: 0,
+    below_m: 0.0,
+    age_s: 0.0,
+};
+
+/// What a robot tells its neighbours: the probes it sends and relays, and the links it
+/// holds locked (by its neighbours' tags).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WayRoundNews {
+    probes: [Probe; PROBES_MAX],
+    probes_len: usize,
+    locked: [u32; LINKS_MAX],
+    locked_len: usize,
+}
+
+impl Default for WayRoundNews {
+    fn default() -> Self {
+        Self {
+            probes: [NO_PROBE; PROBES_MAX],
+            probes_len: 0,
+            locked: [0; LINKS_MAX],
+            locked_len: 0,
+        }
+    }
+}
+
+impl WayRoundNews {
+    /// News of `probes` (the first [`PROBES_MAX`]) and `locked` links (the first
+    /// [`LINKS_MAX`]).
+    pub fn new(probes: &[Probe], locked: &[u32]) -> Self {
+        let mut out = Self::default();
+        for p in probes.iter().take(PROBES_MAX) {
+            out.probes[out.probes_len] = *p;
+            out.probes_len += 1;
+        }
+        for &t in locked.iter().take(LINKS_MAX) {
+            out.locked[out.locked_len] = t;
+            out.locked_len += 1;
+        }
+        out
+    }
+
+    /// The probes it carries.
+    pub fn probes(&self) -> &[Probe] {
+        &self.probes[..self.probes_len]
+    }
+
+    /// The tags of the neighbours whose links it holds locked.
+    pub fn locked(&self) -> &[u32] {
+        &self.locked[..self.locked_len]
+    }
+
+    /// Adds `p` unless a probe of the same link is as young; when full, in place of the
+    /// oldest, if `p` is younger.
+    fn offer(&mut self, p: Probe) {
+        let held = &mut self.probes[..self.probes_len];
+        if let Some(q) = held.iter_mut().find(|q| q.origin == p.origin && q.target == p.target) {
+            if p.age_s < q.age_s {
+                *q = p;
+            }
+            return;
+        }
+        if self.probes_len < PROBES_MAX {
+            self.probes[self.probes_len] = p;
+            self.probes_len += 1;
+        } else if let Some(oldest) = held.iter_mut().max_by(|a, b| a.age_s.total_cmp(&b.age_s))
+            && p.age_s < oldest.age_s
+        {
+            *oldest = p;
+        }
+    }
+}
+
+/// A robot's part in freeing links: what it last told its neighbours, the links it
+/// released, and when it last locked each locked link.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WayRound {
+    news: Option<WayRoundNews>,
+    released: [u32; LINKS_MAX],
+    released_len: usize,
+    locks: [(u32, f64); LINKS_MAX],
+    locks_len: usize,
+}
+
+impl Default for WayRound {
+    fn default() -> Self {
+        Self {
+            news: None,
+            released: [0; LINKS_MAX],
+            released_len: 0,
+            locks: [(0, 0.0); LINKS_MAX],
+            locks_len: 0,
+        }
+    }
+}
+
+impl WayRound {
+    /// The tags of the neighbours (and peers lost lately) whose links may open.
+    pub fn released(&self) -> &[u32] {
+        &self.released[..self.released_len]
+    }
+
+    /// What the robot tells its neighbours, `None` when it takes no part.
+    pub fn news(&self) -> Option<&WayRoundNews> {
+        self.news.as_ref()
+    }
+
+    /// One tick of robot `tag` at `me_m`, at `t_s` on its clock, with its `neighbours`
+    /// (each with the news its state carried) and the peers it lost `lately`. Takes no
+    /// part (and releases nothing) without a link range or with more than
+    /// [`LINKS_MAX`] neighbours.
+    pub fn update(
+        &mut self,
+        tag: u32,
+        me_m: Vector2<f64>,
+        neighbours: &[Neighbour],
+        lately: &[Neighbour],
+        gains: &Gains,
+        t_s: f64,
+    ) {
+        let Some(range_m) = gains.link_range_m.filter(|_| neighbours.len() <= LINKS_MAX) else {
+            // Taking no part; cleared only when it took part (most robots never do).
+            if self.news.is_some() || self.released_len > 0 {
+                *self = Self::default();
+            }
+            return;
+        };
+        let taut_m = range_m - gains.link_margin_m - TAUT_BAND_M;
+        // Each neighbour's distance, and whether its link is kept (not bypassed).
+        let mut distance_m = [0.0; LINKS_MAX];
+        let mut kept = [false; LINKS_MAX];
+        for (k, n) in neighbours.iter().enumerate() {
+            distance_m[k] = (n.pose.position_m - me_m).norm();
+            kept[k] = !bypassed(me_m, n.pose.position_m, neighbours, lately);
+        }
+        let mut out = WayRoundNews::default();
+        for (k, n) in neighbours.iter().enumerate() {
+            if kept[k] && distance_m[k] >= taut_m {
+                out.offer(Probe {
+                    origin: tag,
+                    target: n.tag,
+                    below_m: distance_m[k] - TIE_M,
+                    age_s: 0.0,
+                });
+            }
+        }
+        // The links that carry a probe this tick (by neighbour index), and the robots
+        // whose probes came round to this one.
+        let mut carrying = [false; LINKS_MAX];
+        let mut round_from = [0u32; LINKS_MAX * PROBES_MAX];
+        let mut round_len = 0;
+        for (k, n) in neighbours.iter().enumerate() {
+            let Some(news) = n.way_round.as_deref() else { continue };
+            if !kept[k] {
+                continue;
+            }
+            for p in news.probes() {
+                let age_s = p.age_s + n.age_s;
+                if p.probes(tag, n.tag) || distance_m[k] >= p.below_m || age_s > PROBE_AGE_MAX_S + AGE_TOLERANCE_S {
+                    continue;
+                }
+                carrying[k] = true;
+                if p.target == tag {
+                    round_from[round_len] = p.origin;
+                    round_len += 1;
+                } else if p.origin != tag {
+                    out.offer(Probe { age_s, ..*p });
+                }
+            }
+        }
+        // The links over which this robot sends a probe the other end may take on.
+        for p in out.probes() {
+            for (k, n) in neighbours.iter().enumerate() {
+                if kept[k] && distance_m[k] < p.below_m && !p.probes(tag, n.tag) {
+                    carrying[k] = true;
+                }
+            }
+        }
+        let mut locks = [(0u32, 0.0f64); LINKS_MAX];
+        let mut locks_len = 0;
+        for (k, n) in neighbours.iter().enumerate() {
+            let since_s = if carrying[k] {
+                Some(t_s)
+            } else {
+                self.locks[..self.locks_len]
+                    .iter()
+                    .find(|&&(x, at_s)| x == n.tag && t_s - at_s < LOCK_HOLD_S)
+                    .map(|&(_, at_s)| at_s)
+            };
+            if let Some(since_s) = since_s {
+                locks[locks_len] = (n.tag, since_s);
+                locks_len += 1;
+            }
+        }
+        let locked_here = |t: u32| locks[..locks_len].iter().any(|&(x, _)| x == t);
+        let mut released = [0u32; LINKS_MAX];
+        let mut released_len = 0;
+        for (k, n) in neighbours.iter().enumerate() {
+            let came_round = distance_m[k] >= taut_m && round_from[..round_len].contains(&n.tag);
+            let locked_there = n.way_round.as_deref().is_none_or(|news| news.locked().contains(&tag));
+            if came_round && !locked_here(n.tag) && !locked_there {
+                released[released_len] = n.tag;
+                released_len += 1;
+            }
+        }
+        // A released link that has broken stays released while the peer is remembered.
+        for n in lately {
+            if released_len < LINKS_MAX && self.released().contains(&n.tag) {
+                released[released_len] = n.tag;
+                released_len += 1;
+            }
+        }
+        for &(t, _) in &locks[..locks_len] {
+            out.locked[out.locked_len] = t;
+            out.locked_len += 1;
+        }
+        *self = Self {
+            news: Some(out),
+            released,
+            released_len,
+            locks,
+            locks_len,
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::types::Pose;
+    use std::sync::Arc;
+
+    /// A radio of 1.7 m, links kept within 1.6 m: taut from 1.58 m.
+    fn ranged() -> Gains {
+        Gains {
+            link_range_m: Some(1.7),
+            link_margin_m: 0.1,
+            ..Gains::default()
+        }
+    }
+
+    /// Robots standing at `at` (tags 1, 2, ...), each tick hearing the last tick's
+    /// news of those in range; what each has released after `ticks`, by tag, and
+    /// whether any robot released a link no cycle made redundant on the way.
+    fn run(at: &[Vector2<f64>], ticks: usize, mute: Option<u32>) -> Vec<Vec<u32>> {
+        let gains = ranged();
+        let mut robots = vec![WayRound::default(); at.len()];
+        for tick in 0..ticks {
+            let news: Vec<_> = robots.iter().map(|r| r.news().copied().map(Arc::new)).collect();
+            for (i, robot) in robots.iter_mut().enumerate() {
+                let neighbours: Vec<_> = (0..at.len())
+                    .filter(|&j| j != i && (at[j] - at[i]).norm() <= 1.7)
+                    .map(|j| {
+                        let mut n = Neighbour::new(Pose::new(at[j].x, at[j].y, 0.0), Vector2::zeros());
+                        n.tag = j as u32 + 1;
+                        n.way_round = if mute == Some(n.tag) { None } else { news[j].clone() };
+                        n.age_s = 0.1;
+                        n
+                    })
+                    .collect();
+                robot.update(i as u32 + 1, at[i], &neighbours, &[], &gains, tick as f64 * 0.1);
+            }
+        }
+        robots.iter().map(|r| r.released().to_vec()).collect()
+    }
+
+    /// Four robots on a ring of taut links, 1.600, 1.595, 1.590 and 1.585 m from 1-2 on,
+    /// its diagonals out of range.
+    fn taut_ring() -> Vec<Vector2<f64>> {
+        let a = Vector2::new(0.0, 0.0);
+        let b = Vector2::new(1.6, 0.0);
+        // C at 1.595 from B and D at 1.585 from A, C and D 1.590 apart.
+        let d = Vector2::new(0.0, 1.585);
+        let c = (0..200_000)
+            .map(|k| {
+                let angle = std::f64::consts::FRAC_PI_2 + (k as f64 - 100_000.0) * 1e-6;
+                b + 1.595 * Vector2::new(angle.cos(), angle.sin())
+            })
+            .min_by(|p, q| ((p - d).norm() - 1.59).abs().total_cmp(&((q - d).norm() - 1.59).abs()))
+            .unwrap();
+        vec![a, b, c, d]
+    }
+
+    #[test]
+    fn the_longest_link_of_a_taut_ring_is_released_at_both_ends_and_no_other() {
+        let ring = taut_ring();
+        assert!((ring[2] - ring[3]).norm() > 1.589 && (ring[2] - ring[3]).norm() < 1.591);
+        let released = run(&ring, 10, None);
+        assert_eq!(released, vec![vec![2], vec![1], vec![], vec![]]);
+    }
+
+    #[test]
+    fn a_link_with_no_way_round_is_never_released() {
+        // The ring without the link 3-4: a path 4-1-2-3, every link taut.
+        let mut path = taut_ring();
+        path[3] += Vector2::new(-0.3, 0.0);
+        assert!((path[3] - path[2]).norm() > 1.7 && (path[3] - path[0]).norm() < 1.7);
+        assert_eq!(run(&path, 40, None), vec![Vec::<u32>::new(); 4]);
+    }
+
+    #[test]
+    fn no_link_to_a_robot_that_sends_no_news_is_released() {
+        let released = run(&taut_ring(), 10, Some(2));
+        assert_eq!(released, vec![vec![], vec![1], vec![], vec![]]);
+    }
+
+    #[test]
+    fn a_link_the_other_end_holds_locked_stays() {
+        let gains = ranged();
+        let ring = taut_ring();
+        // Robot 2 hears robot 1's probe come round through 3, but robot 1 says it holds
+        // its link to 2 locked.
+        let probe = Probe {
+            origin: 1,
+            target: 2,
+            below_m: 1.599,
+            age_s: 0.2,
+        };
+        let neighbour = |j: usize, news: WayRoundNews| {
+            let mut n = Neighbour::new(Pose::new(ring[j].x, ring[j].y, 0.0), Vector2::zeros());
+            n.tag = j as u32 + 1;
+            n.way_round = Some(Arc::new(news));
+            n.age_s = 0.1;
+            n
+        };
+        for (locked, released) in [(vec![], vec![1]), (vec![2], vec![])] {
+            let neighbours = [
+                neighbour(0, WayRoundNews::new(&[], &locked)),
+                neighbour(2, WayRoundNews::new(&[probe], &[])),
+            ];
+            let mut robot = WayRound::default();
+            robot.update(2, ring[1], &neighbours, &[], &gains, 1.0);
+            assert_eq!(robot.released(), released.as_slice(), "robot 1 locks {locked:?}");
+        }
+    }
+
+    #[test]
+    fn nothing_is_released_or_sent_without_a_link_range() {
+        let mut robot = WayRound::default();
+        let n = Neighbour::new(Pose::new(1.59, 0.0, 0.0), Vector2::zeros());
+        robot.update(1, Vector2::zeros(), &[n], &[], &Gains::default(), 0.0);
+        assert_eq!((robot.released(), robot.news()), (&[][..], None));
+    }
+
+    #[test]
+    fn a_full_list_keeps_the_youngest_probes() {
+        let mut news = WayRoundNews::default();
+        for k in 0..PROBES_MAX as u32 + 4 {
+            news.offer(Probe {
+                origin: k,
+                target: 0,
+                below_m: 1.0,
+                age_s: f64::from((k * 7) % 20),
+            });
+        }
+        let mut ages: Vec<f64> = news.probes().iter().map(|p| p.age_s).collect();
+        ages.sort_by(f64::total_cmp);
+        let mut all: Vec<f64> = (0..PROBES_MAX as u32 + 4).map(|k| f64::from((k * 7) % 20)).collect();
+        all.sort_by(f64::total_cmp);
+        assert_eq!(ages, all[..PROBES_MAX]);
+        // A younger copy of a probe held replaces it; an older one does not.
+        let held = news.probes()[0];
+        news.offer(Probe {
+            age_s: held.age_s + 1.0,
+            ..held
+        });
+        assert_eq!(news.probes()[0], held);
+        news.offer(Probe { age_s: -1.0, ..held });
+        assert_eq!(news.probes()[0].age_s, -1.0);
+    }
+}

@@ -7,6 +7,7 @@ use mesh_node::control::Mode;
 use mesh_node::metrics::{CONVERGED_FORMATION_ERROR_M, CONVERGED_HEADING_SPREAD_RAD};
 use sim_mesh::run::{ObserverError, TickObserver, TickView};
 use sim_mesh::sweep::graphs::components;
+use sim_mesh::sweep::{self, ScenarioClass, SweepOptions};
 use sim_mesh::{NoObserver, Scenario, run};
 use std::f64::consts::TAU;
 use std::fmt::Write;
@@ -129,6 +130,35 @@ fn a_radio_fleet_connected_at_the_start_is_connected_at_every_tick() {
         "the fleet split on {} ticks:\n{r}",
         watch.split_ticks
     );
+    assert_eq!(r.collisions, 0, "{r}");
+}
+
+/// Ten robots on a radio barely longer than the formation's links (`radio-10-015` of
+/// the sweep's `--count 16`, a circle): two of them inside the ring, each with its slot
+/// beyond the other, are joined by a taut link that closes a cycle, and before links
+/// that a way round makes redundant could open (`mesh_node::control::way_round`) that
+/// link held them 0.5 m from formed for the whole run. The fleet forms, and is connected
+/// at every tick.
+#[test]
+fn a_taut_link_that_closes_a_cycle_opens_and_the_fleet_forms_connected() {
+    let options = SweepOptions {
+        seed: 1,
+        count: 16,
+        robots: vec![10],
+        classes: vec![ScenarioClass::Radio],
+        duration_s: 300.0,
+        threads: 1,
+    };
+    let draw = options.plan().into_iter().find(|d| d.index == 15).unwrap();
+    let sc = sweep::scenario(&draw, options.duration_s).unwrap();
+    let mut watch = Connectivity::default();
+    let r = run(&sc, &mut watch).unwrap();
+    assert_eq!(
+        watch.split_ticks, 0,
+        "the fleet split on {} ticks:\n{r}",
+        watch.split_ticks
+    );
+    assert!(r.converged_at_s.is_some(), "never formed:\n{r}");
     assert_eq!(r.collisions, 0, "{r}");
 }
 

@@ -33,7 +33,6 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
                 }))),
                 formation_reference_m: Some(Vector2::new(0.1 * k as f64, 0.0)),
                 formation_lineage: Some(Lineage::fresh(7)),
-                way_round: None,
                 age_s: 0.05,
             }
         })
@@ -57,6 +56,7 @@ fn bench(c: &mut Criterion) {
                 offset_m: Vector2::new(0.5, 0.5),
                 tag: 99,
                 neighbours: &ns,
+                way_round: &[],
                 lately: &[],
                 obstacles: &obstacles,
                 objective: Objective::Formation,

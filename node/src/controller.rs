@@ -151,6 +151,8 @@ struct Known {
 #[derive(Default)]
 struct LawBuffers {
     neighbours: Vec<Neighbour>,
+    /// What each of `neighbours` said of the links a way round frees, in their order.
+    way_round: Vec<Option<Arc<WayRoundNews>>>,
     /// Peers lost lately ([`NeighbourTable::lately_lost`]), for the links to keep.
     lately: Vec<Neighbour>,
     obstacles: Vec<Obstacle>,
@@ -361,11 +363,13 @@ impl Controller {
         let gains = &self.config.gains;
         let LawBuffers {
             neighbours,
+            way_round,
             lately: lately_lost,
             obstacles,
             known,
         } = buffers;
         neighbours.clear();
+        way_round.clear();
         lately_lost.clear();
         obstacles.clear();
         known.clear();
@@ -439,7 +443,8 @@ impl Controller {
                 };
                 let pose_now = carried(age_s);
                 let period_s = self.config.period_s;
-                let stopped_position_m = if age_s > period_s && s.mode == Mode::Avoid {
+                // Only the links kept on a radio of limited range read it.
+                let stopped_position_m = if age_s > period_s && s.mode == Mode::Avoid && gains.link_range_m.is_some() {
                     carried(period_s).position_m
                 } else {
                     pose_now.position_m
@@ -458,11 +463,13 @@ impl Controller {
                     extent: s.extent,
                     formation_reference_m: s.formation_reference_m,
                     formation_lineage: s.formation_lineage,
-                    way_round: s.way_round.clone(),
                     age_s,
                 };
                 match into_lately {
-                    false => neighbours.push(n),
+                    false => {
+                        neighbours.push(n);
+                        way_round.push(heard.way_round.cloned());
+                    }
                     true => lately_lost.push(n),
                 }
             }
@@ -491,6 +498,7 @@ impl Controller {
                     offset_m,
                     tag: self.tag,
                     neighbours: &buffers.neighbours,
+                    way_round: &buffers.way_round,
                     lately: &buffers.lately,
                     obstacles: &buffers.obstacles,
                     objective: self.formation.formation().objective,
@@ -606,7 +614,7 @@ mod tests {
         let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));
         let peer = PeerState::standing_at(4.0);
-        c.table_mut().record(id("b"), peer, 0.0);
+        c.table_mut().record(id("b"), peer, None, 0.0);
         c.table_mut().set_reachable(id("b"), true);
         let cmd = c.step(0.0, Pose::new(0.0, 0.0, 0.0));
         assert_eq!(cmd.mode, Mode::Formation);
@@ -625,7 +633,8 @@ mod tests {
         let mut t_s = 0.0;
         let mut tick_with = |c: &mut Controller, peers: &[&str]| {
             for (k, p) in peers.iter().enumerate() {
-                c.table_mut().record(id(p), PeerState::standing_at(2.0 + k as f64), t_s);
+                c.table_mut()
+                    .record(id(p), PeerState::standing_at(2.0 + k as f64), None, t_s);
             }
             c.table_mut()
                 .set_reachable_exactly(&peers.iter().map(|p| id(p)).collect::<Vec<_>>());
@@ -686,7 +695,7 @@ mod tests {
         let delay_s = c.config().gains.bump_delay_s;
         // Hears b's state at `heard_s`, steps, and says when its own bump started.
         let mut start_after = |bump_s, heard_s: f64| {
-            c.table_mut().record(id("b"), b(bump_s), heard_s);
+            c.table_mut().record(id("b"), b(bump_s), None, heard_s);
             c.step(heard_s, me);
             heard_s - c.bump_s(heard_s).unwrap()
         };

@@ -441,9 +441,10 @@ impl NodeCore {
             extent: m.extent,
             formation_reference_m: m.formation_reference_m,
             formation_lineage: m.formation_lineage,
-            way_round: m.way_round.clone(),
         };
-        self.controller.table_mut().record(m.id, state, now_s);
+        self.controller
+            .table_mut()
+            .record(m.id, state, m.way_round.clone(), now_s);
         if self.options.digest {
             self.fleet.heard_state(m, now_s);
         }

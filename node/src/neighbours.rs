@@ -15,7 +15,7 @@ use nalgebra::Vector2;
 use std::sync::Arc;
 
 /// What a robot last heard from a peer (the wire's state message, validated).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PeerState {
     /// The peer's pose, world frame.
     pub pose: Pose,
@@ -41,9 +41,6 @@ pub struct PeerState {
     pub formation_reference_m: Option<Vector2<f64>>,
     /// The lineage of its formation reference, if it said.
     pub formation_lineage: Option<Lineage>,
-    /// What it said of the links a way round frees (`mesh_node::control::way_round`),
-    /// if it said.
-    pub way_round: Option<Arc<WayRoundNews>>,
 }
 
 /// Where a peer stands with this robot now.
@@ -75,6 +72,9 @@ impl Standing {
 struct Entry {
     id: RobotId,
     state: Option<PeerState>,
+    /// What its last state said of the links a way round frees, apart from `state` so
+    /// that a state stays a plain value.
+    way_round: Option<Arc<WayRoundNews>>,
     heard_at_s: f64,
     reachable: bool,
 }
@@ -86,6 +86,9 @@ pub struct Heard<'a> {
     pub id: RobotId,
     /// Its last state.
     pub state: &'a PeerState,
+    /// What that state said of the links a way round frees
+    /// (`mesh_node::control::way_round`), if it said.
+    pub way_round: Option<&'a Arc<WayRoundNews>>,
     /// When it was heard, s.
     pub heard_at_s: f64,
 }
@@ -96,6 +99,7 @@ impl Entry {
         Some(Heard {
             id: self.id,
             state: self.state.as_ref()?,
+            way_round: self.way_round.as_ref(),
             heard_at_s: self.heard_at_s,
         })
     }
@@ -129,6 +133,7 @@ impl NeighbourTable {
                     Entry {
                         id,
                         state: None,
+                        way_round: None,
                         heard_at_s: f64::NEG_INFINITY,
                         reachable: false,
                     },
@@ -139,9 +144,17 @@ impl NeighbourTable {
         &mut self.entries[at]
     }
 
-    /// Records a state heard at `heard_at_s`. A state with a non-finite number is
-    /// refused (returns false) and never reaches the law.
-    pub fn record(&mut self, id: RobotId, state: PeerState, heard_at_s: f64) -> bool {
+    /// Records a state heard at `heard_at_s`, with what it said of the links a way
+    /// round frees. A state with a non-finite number is refused (returns false) and
+    /// never reaches the law.
+    #[inline]
+    pub fn record(
+        &mut self,
+        id: RobotId,
+        state: PeerState,
+        way_round: Option<Arc<WayRoundNews>>,
+        heard_at_s: f64,
+    ) -> bool {
         let finite = state.pose.is_finite()
             && state.commanded_speed_mps.is_finite()
             && state.commanded_turn_radps.is_finite()
@@ -149,6 +162,7 @@ impl NeighbourTable {
         if finite {
             let e = self.slot(id);
             e.state = Some(state);
+            e.way_round = way_round;
             e.heard_at_s = heard_at_s;
         }
         finite
@@ -229,7 +243,7 @@ impl NeighbourTable {
             return Standing::TokenGone;
         };
         let e = &self.entries[at];
-        match &e.state {
+        match e.state {
             _ if !e.reachable => Standing::TokenGone,
             None => Standing::Stale,
             Some(_) if !self.fresh(e, now_s) => Standing::Stale,
@@ -316,7 +330,6 @@ impl PeerState {
             extent: None,
             formation_reference_m: None,
             formation_lineage: None,
-            way_round: None,
         }
     }
 }
@@ -332,7 +345,7 @@ mod tests {
     #[test]
     fn neighbour_needs_reachable_fresh_and_in_range() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("b"), PeerState::standing_at(1.0), 0.0);
+        t.record(id("b"), PeerState::standing_at(1.0), None, 0.0);
         assert_eq!(
             t.neighbours(0.0, Vector2::zeros()).count(),
             0,
@@ -342,10 +355,10 @@ mod tests {
         t.set_reachable(id("b"), true);
         assert_eq!(t.neighbours(0.1, Vector2::zeros()).count(), 1);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "stale");
-        t.record(id("b"), PeerState::standing_at(9.0), 0.5);
+        t.record(id("b"), PeerState::standing_at(9.0), None, 0.5);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "out of range");
         assert_eq!(t.standing(&id("b"), 0.5, Vector2::zeros()), Standing::OutOfRange);
-        t.record(id("b"), PeerState::standing_at(1.0), 0.6);
+        t.record(id("b"), PeerState::standing_at(1.0), None, 0.6);
         assert_eq!(t.standing(&id("b"), 0.6, Vector2::zeros()), Standing::Neighbour);
         assert_eq!(t.standing(&id("b"), 1.0, Vector2::zeros()), Standing::Stale);
         t.set_reachable(id("b"), false);
@@ -357,7 +370,7 @@ mod tests {
     #[test]
     fn a_reachable_peer_past_the_timeout_is_lately_lost_for_the_memory() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("b"), PeerState::standing_at(1.0), 0.0);
+        t.record(id("b"), PeerState::standing_at(1.0), None, 0.0);
         t.set_reachable(id("b"), true);
         let lost = |t: &NeighbourTable, now_s| t.lately_lost(now_s, 1.0, Vector2::zeros()).count();
         assert_eq!((t.neighbours(0.2, Vector2::zeros()).count(), lost(&t, 0.2)), (1, 0));
@@ -371,7 +384,7 @@ mod tests {
     fn iterates_in_id_order_whatever_the_arrival_order() {
         let mut t = NeighbourTable::new(1.0, None);
         for name in ["r3", "r1", "r2"] {
-            t.record(id(name), PeerState::standing_at(0.0), 0.0);
+            t.record(id(name), PeerState::standing_at(0.0), None, 0.0);
         }
         t.set_reachable_exactly(&[id("r2"), id("r1"), id("r3")]);
         let order: Vec<String> = t.neighbours(0.0, Vector2::zeros()).map(|h| h.id.to_string()).collect();
@@ -383,10 +396,10 @@ mod tests {
     #[test]
     fn one_pass_gives_the_heard_and_which_of_them_are_neighbours() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("near"), PeerState::standing_at(1.0), 0.0);
-        t.record(id("far"), PeerState::standing_at(9.0), 0.0);
-        t.record(id("gone"), PeerState::standing_at(1.0), 0.0);
-        t.record(id("stale"), PeerState::standing_at(1.0), -1.0);
+        t.record(id("near"), PeerState::standing_at(1.0), None, 0.0);
+        t.record(id("far"), PeerState::standing_at(9.0), None, 0.0);
+        t.record(id("gone"), PeerState::standing_at(1.0), None, 0.0);
+        t.record(id("stale"), PeerState::standing_at(1.0), None, -1.0);
         t.set_reachable_exactly(&[id("near"), id("far"), id("stale")]);
         let both: Vec<(String, bool)> = t
             .heard_and_whether_neighbour(0.1, Vector2::zeros())
@@ -405,9 +418,9 @@ mod tests {
         let mut t = NeighbourTable::new(0.3, None);
         let mut bad = PeerState::standing_at(0.0);
         bad.pose.position_m.x = f64::NAN;
-        assert!(!t.record(id("x"), bad, 0.0));
+        assert!(!t.record(id("x"), bad, None, 0.0));
         assert!(t.is_empty());
-        t.record(id("y"), PeerState::standing_at(0.0), 0.0);
+        t.record(id("y"), PeerState::standing_at(0.0), None, 0.0);
         t.prune(1.0);
         assert!(t.is_empty());
     }

@@ -40,7 +40,6 @@ fn neighbour() -> impl Strategy<Value = Neighbour> {
                 extent: Some(Extent::alone(tag)),
                 formation_reference_m: Some(Vector2::new(zy, zx)),
                 formation_lineage: None,
-                way_round: None,
                 age_s: 0.1,
             },
         )
@@ -73,6 +72,7 @@ fn run(
         offset_m: Vector2::new(0.5, -0.5),
         tag: 3,
         neighbours,
+        way_round: &[],
         lately: &[],
         obstacles,
         objective,

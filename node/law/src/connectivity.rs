@@ -230,17 +230,7 @@ mod tests {
         coming.stopped_position_m = Vector2::new(-(3.0 - g.link_margin_m), 0.0);
         let released: &[u32] = &[];
         assert_eq!(
-            limit_speed(
-                &away,
-                0.4,
-                0.0,
-                Vector2::zeros(),
-                &[coming.clone()],
-                &[],
-                released,
-                &g,
-                0.1
-            ),
+            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[coming], &[], released, &g, 0.1),
             0.0
         );
         // Released, the link is not kept at all.
@@ -329,17 +319,7 @@ mod tests {
         let far = at(-2.95, 0.0);
         let between = at(-1.45, 0.5);
         assert_eq!(
-            limit_speed(
-                &me,
-                0.4,
-                0.0,
-                Vector2::zeros(),
-                std::slice::from_ref(&far),
-                &[between],
-                &[],
-                &g,
-                0.1
-            ),
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[between], &[], &g, 0.1),
             0.4
         );
         assert_eq!(
@@ -356,17 +336,7 @@ mod tests {
         let far = at(-2.9, 0.0);
         let between = at(-1.45, 0.5);
         assert_eq!(
-            limit_speed(
-                &me,
-                0.4,
-                0.0,
-                Vector2::zeros(),
-                &[far.clone(), between],
-                &[],
-                &[],
-                &g,
-                0.1
-            ),
+            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, between], &[], &[], &g, 0.1),
             0.4
         );
         let aside = at(-1.45, 2.6);

@@ -15,7 +15,9 @@ use super::safety::limit_speed;
 use super::spread;
 use super::state::LawState;
 use super::types::{Command, Mode, Neighbour, Objective, Obstacle, Pose};
+use super::way_round::WayRoundNews;
 use nalgebra::Vector2;
+use std::sync::Arc;
 
 /// Everything the law reads on one tick.
 #[derive(Debug, Clone, Copy)]
@@ -29,6 +31,11 @@ pub struct LawInput<'a> {
     pub tag: u32,
     /// The graph neighbours `N_i` with their offsets, speeds and shared state.
     pub neighbours: &'a [Neighbour],
+    /// What each of `neighbours` said of the links a way round frees
+    /// ([`super::way_round`]), in the same order (`None`: it said nothing; a shorter
+    /// slice leaves the rest saying nothing). Shared by every robot that heard the
+    /// same state.
+    pub way_round: &'a [Option<Arc<WayRoundNews>>],
     /// Peers that were neighbours until their states stopped coming, within
     /// [`Gains::link_memory_s`]: only the links to keep read them
     /// ([`super::connectivity`]).
@@ -130,6 +137,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         input.tag,
         me.position_m,
         input.neighbours,
+        input.way_round,
         input.lately,
         gains,
         input.t_s,
@@ -344,6 +352,7 @@ mod tests {
             offset_m: Vector2::zeros(),
             tag: 0,
             neighbours,
+            way_round: &[],
             lately: &[],
             obstacles,
             objective,

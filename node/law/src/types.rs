@@ -2,10 +2,8 @@
 
 use super::lineage::Lineage;
 use super::spread::Extent;
-use super::way_round::WayRoundNews;
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
-use std::sync::Arc;
 
 /// A planar pose in the common world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -124,13 +122,14 @@ impl Command {
 }
 
 /// What the law needs of one graph neighbour.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Neighbour {
     /// The neighbour's pose, world frame.
     pub pose: Pose,
     /// Where it would stand now had it stopped when its next state was due, world
     /// frame: its pose carried forward over one control period at most, for a
-    /// neighbour whose state said it was avoiding, which brakes and turns at once (a
+    /// neighbour on a radio of limited range whose state said it was avoiding, which
+    /// brakes and turns at once (a
     /// state not heard may have said it stopped, so it stands between this and
     /// `pose`); `pose`'s position otherwise, and while its state is no older than a
     /// period.
@@ -165,9 +164,6 @@ pub struct Neighbour {
     pub formation_reference_m: Option<Vector2<f64>>,
     /// The lineage of its formation reference ([`super::lineage`]), if it said.
     pub formation_lineage: Option<Lineage>,
-    /// What the neighbour said of the links a way round frees ([`super::way_round`]),
-    /// if it said; shared by every robot that heard the same state.
-    pub way_round: Option<Arc<WayRoundNews>>,
     /// How old the neighbour's state is, s (its pose is already carried forward to now).
     pub age_s: f64,
 }
@@ -191,7 +187,6 @@ impl Neighbour {
             extent: None,
             formation_reference_m: None,
             formation_lineage: None,
-            way_round: None,
             age_s: 0.0,
         }
     }

@@ -42,6 +42,7 @@ use super::connectivity::bypassed;
 use super::gains::Gains;
 use super::types::Neighbour;
 use nalgebra::Vector2;
+use std::sync::Arc;
 
 /// How far short of `range − margin` a link counts as taut and is probed, m.
 pub const TAUT_BAND_M: f64 = 0.02;
@@ -190,19 +191,23 @@ impl WayRound {
         self.news.as_ref()
     }
 
-    /// One tick of robot `tag` at `me_m`, at `t_s` on its clock, with its `neighbours`
-    /// (each with the news its state carried) and the peers it lost `lately`. Takes no
+    /// One tick of robot `tag` at `me_m`, at `t_s` on its clock, with its `neighbours`,
+    /// the news each one's state carried (`said`, in the same order) and the peers it
+    /// lost `lately`. Takes no
     /// part (and releases nothing) without a link range or with more than
     /// [`LINKS_MAX`] neighbours.
+    #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,
         tag: u32,
         me_m: Vector2<f64>,
         neighbours: &[Neighbour],
+        said: &[Option<Arc<WayRoundNews>>],
         lately: &[Neighbour],
         gains: &Gains,
         t_s: f64,
     ) {
+        let news_of = |k: usize| said.get(k).and_then(|n| n.as_deref());
         let Some(range_m) = gains.link_range_m.filter(|_| neighbours.len() <= LINKS_MAX) else {
             // Taking no part; cleared only when it took part (most robots never do).
             if self.news.is_some() || self.released_len > 0 {
@@ -235,7 +240,7 @@ impl WayRound {
         let mut round_from = [0u32; LINKS_MAX * PROBES_MAX];
         let mut round_len = 0;
         for (k, n) in neighbours.iter().enumerate() {
-            let Some(news) = n.way_round.as_deref() else { continue };
+            let Some(news) = news_of(k) else { continue };
             if !kept[k] {
                 continue;
             }
@@ -282,7 +287,7 @@ impl WayRound {
         let mut released_len = 0;
         for (k, n) in neighbours.iter().enumerate() {
             let came_round = distance_m[k] >= taut_m && round_from[..round_len].contains(&n.tag);
-            let locked_there = n.way_round.as_deref().is_none_or(|news| news.locked().contains(&tag));
+            let locked_there = news_of(k).is_none_or(|news| news.locked().contains(&tag));
             if came_round && !locked_here(n.tag) && !locked_there {
                 released[released_len] = n.tag;
                 released_len += 1;
@@ -313,7 +318,6 @@ impl WayRound {
 mod tests {
     use super::*;
     use crate::types::Pose;
-    use std::sync::Arc;
 
     /// A radio of 1.7 m, links kept within 1.6 m: taut from 1.58 m.
     fn ranged() -> Gains {
@@ -333,17 +337,29 @@ mod tests {
         for tick in 0..ticks {
             let news: Vec<_> = robots.iter().map(|r| r.news().copied().map(Arc::new)).collect();
             for (i, robot) in robots.iter_mut().enumerate() {
-                let neighbours: Vec<_> = (0..at.len())
+                let heard: Vec<usize> = (0..at.len())
                     .filter(|&j| j != i && (at[j] - at[i]).norm() <= 1.7)
-                    .map(|j| {
+                    .collect();
+                let neighbours: Vec<_> = heard
+                    .iter()
+                    .map(|&j| {
                         let mut n = Neighbour::new(Pose::new(at[j].x, at[j].y, 0.0), Vector2::zeros());
                         n.tag = j as u32 + 1;
-                        n.way_round = if mute == Some(n.tag) { None } else { news[j].clone() };
                         n.age_s = 0.1;
                         n
                     })
                     .collect();
-                robot.update(i as u32 + 1, at[i], &neighbours, &[], &gains, tick as f64 * 0.1);
+                let said: Vec<_> = heard
+                    .iter()
+                    .map(|&j| {
+                        if mute == Some(j as u32 + 1) {
+                            None
+                        } else {
+                            news[j].clone()
+                        }
+                    })
+                    .collect();
+                robot.update(i as u32 + 1, at[i], &neighbours, &said, &[], &gains, tick as f64 * 0.1);
             }
         }
         robots.iter().map(|r| r.released().to_vec()).collect()
@@ -401,20 +417,20 @@ mod tests {
             below_m: 1.599,
             age_s: 0.2,
         };
-        let neighbour = |j: usize, news: WayRoundNews| {
+        let neighbour = |j: usize| {
             let mut n = Neighbour::new(Pose::new(ring[j].x, ring[j].y, 0.0), Vector2::zeros());
             n.tag = j as u32 + 1;
-            n.way_round = Some(Arc::new(news));
             n.age_s = 0.1;
             n
         };
         for (locked, released) in [(vec![], vec![1]), (vec![2], vec![])] {
-            let neighbours = [
-                neighbour(0, WayRoundNews::new(&[], &locked)),
-                neighbour(2, WayRoundNews::new(&[probe], &[])),
+            let neighbours = [neighbour(0), neighbour(2)];
+            let said = [
+                Some(Arc::new(WayRoundNews::new(&[], &locked))),
+                Some(Arc::new(WayRoundNews::new(&[probe], &[]))),
             ];
             let mut robot = WayRound::default();
-            robot.update(2, ring[1], &neighbours, &[], &gains, 1.0);
+            robot.update(2, ring[1], &neighbours, &said, &[], &gains, 1.0);
             assert_eq!(robot.released(), released.as_slice(), "robot 1 locks {locked:?}");
         }
     }
@@ -423,7 +439,7 @@ mod tests {
     fn nothing_is_released_or_sent_without_a_link_range() {
         let mut robot = WayRound::default();
         let n = Neighbour::new(Pose::new(1.59, 0.0, 0.0), Vector2::zeros());
-        robot.update(1, Vector2::zeros(), &[n], &[], &Gains::default(), 0.0);
+        robot.update(1, Vector2::zeros(), &[n], &[], &[], &Gains::default(), 0.0);
         assert_eq!((robot.released(), robot.news()), (&[][..], None));
     }
 

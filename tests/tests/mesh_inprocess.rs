@@ -47,12 +47,17 @@ impl Running {
 }
 
 async fn start(fleet: &str, id: &str, start: Pose, connect: Vec<String>) -> Running {
+    let options = NodeOptions::new(Fleet::new(fleet).unwrap(), RobotId::new(id).unwrap());
+    start_with(options, start, connect).await
+}
+
+/// A robot with `options` at `start`, connected to `connect`.
+async fn start_with(options: NodeOptions, start: Pose, connect: Vec<String>) -> Running {
     let port = free_port();
     let settings = MeshSettings::explicit(vec![endpoint(port)], connect);
     let clock = MonotonicClock::new();
     let base = SimBase::new(clock.clone(), start);
-    let id = RobotId::new(id).unwrap();
-    let options = NodeOptions::new(Fleet::new(fleet).unwrap(), id);
+    let id = options.id;
     let node = Node::start(options, &settings, base.clone(), clock).await.unwrap();
     let status = node.status_handle();
     let (tx, rx) = oneshot::channel();
@@ -323,6 +328,46 @@ async fn stop_halts_within_two_periods_and_resume_continues() {
     assert!(wait_for(Duration::from_secs(60), || converged(&nodes, &f)).await);
     assert!(
         wait_for(Duration::from_secs(2), || states_say(Mode::Formation, true)).await,
+        "{:?}",
+        operator.snapshot()
+    );
+    for n in &mut nodes {
+        n.shut_down().await;
+    }
+}
+
+/// On a radio of limited range (`link_range_m` in `[gains]`) every robot that regulates
+/// to the formation says, on the wire, which links it holds locked and which probes it
+/// sends round (docs/wire.md, `way`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn on_a_radio_of_limited_range_every_robot_sends_its_way_round_news() {
+    let fleet = Fleet::new("way-round").unwrap();
+    let mut nodes: Vec<Running> = Vec::new();
+    for (id, pose) in ["r0", "r1", "r2"].into_iter().zip(starts()) {
+        let mut options = NodeOptions::new(fleet, RobotId::new(id).unwrap());
+        options.controller.gains.link_range_m = Some(3.5);
+        let connect = nodes.iter().map(|n| endpoint(n.port)).collect();
+        nodes.push(start_with(options, pose, connect).await);
+    }
+    let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
+    assert!(
+        command(
+            &operator,
+            fleet.formation(),
+            wire::encode_formation(&triangle()),
+            || nodes.iter().all(|n| n.status().formation_rev == 3)
+        )
+        .await
+    );
+    let all_say_it = || {
+        let states = operator.snapshot();
+        states.len() == nodes.len()
+            && states
+                .values()
+                .all(|m| matches!(m.mode, Mode::Formation | Mode::Avoid) && m.way_round.is_some())
+    };
+    assert!(
+        wait_for(Duration::from_secs(10), all_say_it).await,
         "{:?}",
         operator.snapshot()
     );

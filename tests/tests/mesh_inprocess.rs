@@ -107,11 +107,9 @@ fn starts() -> Vec<Pose> {
     ]
 }
 
-/// Fleet `name` of three robots, an operator session linked to all, the triangle
-/// commanded and every robot driving.
-async fn driving_triangle(name: &str) -> (Fleet, Vec<Running>, Watcher) {
-    let fleet = Fleet::new(name).unwrap();
-    let nodes = start_fleet(name, &["r0", "r1", "r2"], &starts()).await;
+/// An operator session linked to every one of `nodes`, once each holds the triangle it
+/// commanded.
+async fn triangle_commanded(fleet: Fleet, nodes: &[Running]) -> Watcher {
     let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
     assert!(
         command(
@@ -122,6 +120,15 @@ async fn driving_triangle(name: &str) -> (Fleet, Vec<Running>, Watcher) {
         )
         .await
     );
+    operator
+}
+
+/// Fleet `name` of three robots, an operator session linked to all, the triangle
+/// commanded and every robot driving.
+async fn driving_triangle(name: &str) -> (Fleet, Vec<Running>, Watcher) {
+    let fleet = Fleet::new(name).unwrap();
+    let nodes = start_fleet(name, &["r0", "r1", "r2"], &starts()).await;
+    let operator = triangle_commanded(fleet, &nodes).await;
     let moving = |nodes: &[Running]| nodes.iter().all(|n| n.base.held_command() != (0.0, 0.0));
     assert!(
         wait_for(Duration::from_secs(10), || moving(&nodes)).await,
@@ -349,16 +356,7 @@ async fn on_a_radio_of_limited_range_every_robot_sends_its_way_round_news() {
         let connect = nodes.iter().map(|n| endpoint(n.port)).collect();
         nodes.push(start_with(options, pose, connect).await);
     }
-    let operator = Watcher::new(fleet, nodes.iter().map(|n| endpoint(n.port)).collect()).await;
-    assert!(
-        command(
-            &operator,
-            fleet.formation(),
-            wire::encode_formation(&triangle()),
-            || nodes.iter().all(|n| n.status().formation_rev == 3)
-        )
-        .await
-    );
+    let operator = triangle_commanded(fleet, &nodes).await;
     let all_say_it = || {
         let states = operator.snapshot();
         states.len() == nodes.len()

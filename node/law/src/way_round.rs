@@ -193,9 +193,8 @@ impl WayRound {
 
     /// One tick of robot `tag` at `me_m`, at `t_s` on its clock, with its `neighbours`,
     /// the news each one's state carried (`said`, in the same order) and the peers it
-    /// lost `lately`. Takes no
-    /// part (and releases nothing) without a link range or with more than
-    /// [`LINKS_MAX`] neighbours.
+    /// lost `lately`. Takes no part (and releases nothing) without a link range or
+    /// with more than [`LINKS_MAX`] neighbours.
     #[allow(clippy::too_many_arguments)]
     pub fn update(
         &mut self,

@@ -63,7 +63,7 @@ const AGE_TOLERANCE_S: f64 = 1e-6;
 
 /// A probe: is there a way from `origin` round to `target` whose every link is shorter
 /// than `below_m`?
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Probe {
     /// The tag of the robot that sent it: one end of the probed link.
     pub origin: u32,
@@ -82,73 +82,89 @@ impl Probe {
     }
 }
 
-const NO_PROBE: Probe = Probe {
-    origin: 0,
-    target: 0,
-    below_m: 0.0,
-    age_s: 0.0,
-};
+/// At most `N` values in place (the law's state is a plain `Copy` value, so no `Vec`);
+/// a push beyond `N` is dropped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Bounded<T: Copy + Default, const N: usize> {
+    items: [T; N],
+    len: usize,
+}
+
+impl<T: Copy + Default, const N: usize> Default for Bounded<T, N> {
+    fn default() -> Self {
+        Self {
+            items: [T::default(); N],
+            len: 0,
+        }
+    }
+}
+
+impl<T: Copy + Default, const N: usize> Bounded<T, N> {
+    /// The first `N` of `values`.
+    fn of(values: &[T]) -> Self {
+        let mut out = Self::default();
+        for &v in values {
+            out.push(v);
+        }
+        out
+    }
+
+    fn push(&mut self, v: T) {
+        if self.len < N {
+            self.items[self.len] = v;
+            self.len += 1;
+        }
+    }
+
+    fn as_slice(&self) -> &[T] {
+        &self.items[..self.len]
+    }
+
+    fn as_mut_slice(&mut self) -> &mut [T] {
+        &mut self.items[..self.len]
+    }
+}
 
 /// What a robot tells its neighbours: the probes it sends and relays, and the links it
 /// holds locked (by its neighbours' tags).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct WayRoundNews {
-    probes: [Probe; PROBES_MAX],
-    probes_len: usize,
-    locked: [u32; LINKS_MAX],
-    locked_len: usize,
-}
-
-impl Default for WayRoundNews {
-    fn default() -> Self {
-        Self {
-            probes: [NO_PROBE; PROBES_MAX],
-            probes_len: 0,
-            locked: [0; LINKS_MAX],
-            locked_len: 0,
-        }
-    }
+    probes: Bounded<Probe, PROBES_MAX>,
+    locked: Bounded<u32, LINKS_MAX>,
 }
 
 impl WayRoundNews {
     /// News of `probes` (the first [`PROBES_MAX`]) and `locked` links (the first
     /// [`LINKS_MAX`]).
     pub fn new(probes: &[Probe], locked: &[u32]) -> Self {
-        let mut out = Self::default();
-        for p in probes.iter().take(PROBES_MAX) {
-            out.probes[out.probes_len] = *p;
-            out.probes_len += 1;
+        Self {
+            probes: Bounded::of(probes),
+            locked: Bounded::of(locked),
         }
-        for &t in locked.iter().take(LINKS_MAX) {
-            out.locked[out.locked_len] = t;
-            out.locked_len += 1;
-        }
-        out
     }
 
     /// The probes it carries.
     pub fn probes(&self) -> &[Probe] {
-        &self.probes[..self.probes_len]
+        self.probes.as_slice()
     }
 
     /// The tags of the neighbours whose links it holds locked.
     pub fn locked(&self) -> &[u32] {
-        &self.locked[..self.locked_len]
+        self.locked.as_slice()
     }
 
     /// Adds `p` unless a probe of the same link is as young; when full, in place of the
     /// oldest, if `p` is younger.
     fn offer(&mut self, p: Probe) {
-        let held = &mut self.probes[..self.probes_len];
+        let held = self.probes.as_mut_slice();
         if let Some(q) = held.iter_mut().find(|q| q.origin == p.origin && q.target == p.target) {
             if p.age_s < q.age_s {
                 *q = p;
             }
             return;
         }
-        if self.probes_len < PROBES_MAX {
-            self.probes[self.probes_len] = p;
-            self.probes_len += 1;
+        if held.len() < PROBES_MAX {
+            self.probes.push(p);
         } else if let Some(oldest) = held.iter_mut().max_by(|a, b| a.age_s.total_cmp(&b.age_s))
             && p.age_s < oldest.age_s
         {
@@ -159,31 +175,17 @@ impl WayRoundNews {
 
 /// A robot's part in freeing links: what it last told its neighbours, the links it
 /// released, and when it last locked each locked link.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct WayRound {
     news: Option<WayRoundNews>,
-    released: [u32; LINKS_MAX],
-    released_len: usize,
-    locks: [(u32, f64); LINKS_MAX],
-    locks_len: usize,
-}
-
-impl Default for WayRound {
-    fn default() -> Self {
-        Self {
-            news: None,
-            released: [0; LINKS_MAX],
-            released_len: 0,
-            locks: [(0, 0.0); LINKS_MAX],
-            locks_len: 0,
-        }
-    }
+    released: Bounded<u32, LINKS_MAX>,
+    locks: Bounded<(u32, f64), LINKS_MAX>,
 }
 
 impl WayRound {
     /// The tags of the neighbours (and peers lost lately) whose links may open.
     pub fn released(&self) -> &[u32] {
-        &self.released[..self.released_len]
+        self.released.as_slice()
     }
 
     /// What the robot tells its neighbours, `None` when it takes no part.
@@ -209,7 +211,7 @@ impl WayRound {
         let news_of = |k: usize| said.get(k).and_then(|n| n.as_deref());
         let Some(range_m) = gains.link_range_m.filter(|_| neighbours.len() <= LINKS_MAX) else {
             // Taking no part; cleared only when it took part (most robots never do).
-            if self.news.is_some() || self.released_len > 0 {
+            if self.news.is_some() || !self.released().is_empty() {
                 *self = Self::default();
             }
             return;
@@ -236,8 +238,7 @@ impl WayRound {
         // The links that carry a probe this tick (by neighbour index), and the robots
         // whose probes came round to this one.
         let mut carrying = [false; LINKS_MAX];
-        let mut round_from = [0u32; LINKS_MAX * PROBES_MAX];
-        let mut round_len = 0;
+        let mut round_from = Bounded::<u32, { LINKS_MAX * PROBES_MAX }>::default();
         for (k, n) in neighbours.iter().enumerate() {
             let Some(news) = news_of(k) else { continue };
             if !kept[k] {
@@ -250,8 +251,7 @@ impl WayRound {
                 }
                 carrying[k] = true;
                 if p.target == tag {
-                    round_from[round_len] = p.origin;
-                    round_len += 1;
+                    round_from.push(p.origin);
                 } else if p.origin != tag {
                     out.offer(Probe { age_s, ..*p });
                 }
@@ -265,50 +265,40 @@ impl WayRound {
                 }
             }
         }
-        let mut locks = [(0u32, 0.0f64); LINKS_MAX];
-        let mut locks_len = 0;
+        let mut locks = Bounded::<(u32, f64), LINKS_MAX>::default();
         for (k, n) in neighbours.iter().enumerate() {
             let since_s = if carrying[k] {
                 Some(t_s)
             } else {
-                self.locks[..self.locks_len]
+                self.locks
+                    .as_slice()
                     .iter()
                     .find(|&&(x, at_s)| x == n.tag && t_s - at_s < LOCK_HOLD_S)
                     .map(|&(_, at_s)| at_s)
             };
             if let Some(since_s) = since_s {
-                locks[locks_len] = (n.tag, since_s);
-                locks_len += 1;
+                locks.push((n.tag, since_s));
+                out.locked.push(n.tag);
             }
         }
-        let locked_here = |t: u32| locks[..locks_len].iter().any(|&(x, _)| x == t);
-        let mut released = [0u32; LINKS_MAX];
-        let mut released_len = 0;
+        let mut released = Bounded::<u32, LINKS_MAX>::default();
         for (k, n) in neighbours.iter().enumerate() {
-            let came_round = distance_m[k] >= taut_m && round_from[..round_len].contains(&n.tag);
+            let came_round = distance_m[k] >= taut_m && round_from.as_slice().contains(&n.tag);
             let locked_there = news_of(k).is_none_or(|news| news.locked().contains(&tag));
-            if came_round && !locked_here(n.tag) && !locked_there {
-                released[released_len] = n.tag;
-                released_len += 1;
+            if came_round && !out.locked().contains(&n.tag) && !locked_there {
+                released.push(n.tag);
             }
         }
         // A released link that has broken stays released while the peer is remembered.
         for n in lately {
-            if released_len < LINKS_MAX && self.released().contains(&n.tag) {
-                released[released_len] = n.tag;
-                released_len += 1;
+            if self.released().contains(&n.tag) {
+                released.push(n.tag);
             }
-        }
-        for &(t, _) in &locks[..locks_len] {
-            out.locked[out.locked_len] = t;
-            out.locked_len += 1;
         }
         *self = Self {
             news: Some(out),
             released,
-            released_len,
             locks,
-            locks_len,
         };
     }
 }

@@ -12,6 +12,9 @@ use mesh_node::{Pose, RobotId};
 use nalgebra::Vector2;
 use std::collections::BTreeSet;
 
+/// Slack for the rounding of integrated positions in [`RunMetrics::separation_may_change`], m.
+const ROUNDING_M: f64 = 1e-9;
+
 /// The accumulator.
 #[derive(Debug, Clone)]
 pub struct RunMetrics {
@@ -98,6 +101,20 @@ impl RunMetrics {
         }
     }
 
+    /// Whether a check at positions each at most `moved_m` from those of the last
+    /// [`separation`](Self::separation) check could find anything new: a pair closer
+    /// than the closest so far, or a contact begun or ended. Two bodies close by at most
+    /// twice `moved_m`, so when the closest pair of the last check is farther than that
+    /// from both the closest so far and contact, with none in contact, nothing can.
+    pub fn separation_may_change(&self, moved_m: f64) -> bool {
+        match (self.closest_now_m, self.min_separation_m) {
+            (Some(now_m), Some(min_m)) => {
+                !self.in_contact.is_empty() || now_m - 2.0 * moved_m - ROUNDING_M <= min_m.max(self.contact_m)
+            }
+            _ => true,
+        }
+    }
+
     /// How many formations have started.
     pub fn formation_count(&self) -> usize {
         self.segments.len()
@@ -137,5 +154,87 @@ impl RunMetrics {
                 })
                 .collect(),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mesh_node::base::integrate_unicycle;
+
+    /// Twelve bodies wandering in a crowd, bodies closer than `contact_m` in contact, checked at every step and only where
+    /// [`RunMetrics::separation_may_change`] says a check could find something new: the
+    /// closest approach, the contacts and each tick's closest pair come out the same.
+    #[test]
+    fn checks_skipped_where_nothing_can_change_change_nothing() {
+        // Without contacts, the closest approach so far decides alone.
+        for contact_m in [0.34, 0.0] {
+            wander(contact_m);
+        }
+    }
+
+    fn wander(contact_m: f64) {
+        let (substeps, dt_s) = (10, 0.01);
+        let mut poses: Vec<Pose> = (0..12)
+            .map(|i| Pose::new(f64::from(i % 4) * 1.5, f64::from(i / 4) * 1.5, f64::from(i)))
+            .collect();
+        let mut positions: Vec<Vector2<f64>> = poses.iter().map(|p| p.position_m).collect();
+        let (mut every, mut skipping) = (RunMetrics::new(contact_m), RunMetrics::new(contact_m));
+        let (mut every_grid, mut skipping_grid) = (Grid::default(), Grid::default());
+        for (metrics, grid) in [(&mut every, &mut every_grid), (&mut skipping, &mut skipping_grid)] {
+            grid.rebuild(&positions, 2.0);
+            metrics.separation(&positions, grid);
+        }
+        let mut random = 0x2545_f491_4f6c_dd1d_u64;
+        let mut next = move || {
+            random ^= random << 13;
+            random ^= random >> 7;
+            random ^= random << 17;
+            (random >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut skipped, mut checked) = (0, 0);
+        for _ in 0..600 {
+            // Each tick a new speed and turn rate; bodies far from the middle turn back.
+            let commands: Vec<(f64, f64)> = poses
+                .iter()
+                .map(|p| {
+                    let home = (-p.position_m).y.atan2((-p.position_m).x);
+                    let w = if p.position_m.norm() > 3.0 {
+                        2.0 * mesh_node::control::angle::wrap(home - p.heading_rad)
+                    } else {
+                        4.0 * next() - 2.0
+                    };
+                    (next(), w)
+                })
+                .collect();
+            let fastest_mps = commands.iter().map(|c| c.0.abs()).fold(0.0, f64::max);
+            let mut unchecked_s = 0.0;
+            for step in 1..=substeps {
+                for ((pose, p), &(v, w)) in poses.iter_mut().zip(&mut positions).zip(&commands) {
+                    integrate_unicycle(pose, v, w, dt_s);
+                    *p = pose.position_m;
+                }
+                every_grid.rebuild(&positions, 2.0);
+                every.separation(&positions, &every_grid);
+                unchecked_s += dt_s;
+                if step == substeps || skipping.separation_may_change(fastest_mps * unchecked_s) {
+                    skipping_grid.rebuild(&positions, 2.0);
+                    skipping.separation(&positions, &skipping_grid);
+                    unchecked_s = 0.0;
+                    checked += 1;
+                } else {
+                    skipped += 1;
+                }
+            }
+            assert_eq!(skipping.closest_now_m, every.closest_now_m);
+        }
+        assert!(
+            (contact_m == 0.0 || every.collisions > 0) && skipped > 0 && checked > 600,
+            "{every:?}, {skipped} skipped"
+        );
+        assert_eq!(
+            (skipping.min_separation_m, skipping.collisions, &skipping.in_contact),
+            (every.min_separation_m, every.collisions, &every.in_contact)
+        );
     }
 }

@@ -14,7 +14,8 @@
 //! 5. which states get through to the cores linked to their senders is drawn (each
 //!    lost with the radio's loss probability);
 //! 6. the commands are held for `T` while the unicycles are integrated in steps of
-//!    `dt`, checking separation and collisions at every step.
+//!    `dt`, checking separation and collisions at every step where they could change
+//!    (each body moves at most its speed times the time since the last check).
 //!
 //! The states of tick `t` are delivered, stamped `t`, at the start of step 4 of the
 //! next tick, as typed messages or, with [`Delivery::Encoded`], encoded and decoded by
@@ -461,13 +462,31 @@ pub fn run_with(
         }
         observer.on_tick(&view)?;
 
-        for _ in 0..substeps {
+        // The fastest body this tick (a speed that is not a number moves as far as any).
+        let fastest_mps = commands
+            .iter()
+            .map(|c| {
+                if c.v_mps.is_finite() {
+                    c.v_mps.abs()
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .fold(0.0, f64::max);
+        let mut unchecked_s = 0.0;
+        for step in 1..=substeps {
             for ((pose, p), cmd) in poses.iter_mut().zip(&mut positions).zip(&commands) {
                 integrate(pose, cmd.v_mps, cmd.w_radps, dt_s);
                 *p = pose.position_m;
             }
-            grid.rebuild(&positions, gains.sensing_radius_m);
-            metrics.separation(&positions, &grid);
+            unchecked_s += dt_s;
+            // Every step where separation could change is checked, and the last always
+            // (the next tick senses with the grid and samples its closest pair).
+            if step == substeps || metrics.separation_may_change(fastest_mps * unchecked_s) {
+                grid.rebuild(&positions, gains.sensing_radius_m);
+                metrics.separation(&positions, &grid);
+                unchecked_s = 0.0;
+            }
         }
     }
     Ok(metrics.report(scenario, ticks, &ids, &poses))

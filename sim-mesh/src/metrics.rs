@@ -162,7 +162,7 @@ mod tests {
     use super::*;
     use mesh_node::base::integrate_unicycle;
 
-    /// Twelve bodies wandering in a crowd, bodies closer than `contact_m` in contact, checked at every step and only where
+    /// Bodies checked at every step and only where
     /// [`RunMetrics::separation_may_change`] says a check could find something new: the
     /// closest approach, the contacts and each tick's closest pair come out the same.
     #[test]
@@ -173,6 +173,8 @@ mod tests {
         }
     }
 
+    /// Twelve bodies wandering in a crowd for 600 ticks, those closer than `contact_m`
+    /// in contact, checked both ways.
     fn wander(contact_m: f64) {
         let (substeps, dt_s) = (10, 0.01);
         let mut poses: Vec<Pose> = (0..12)

@@ -30,8 +30,8 @@ pub struct Report {
     pub final_formation_error_m: Option<f64>,
     /// Heading spread at the end, rad.
     pub final_heading_spread_rad: f64,
-    /// Smallest centre-to-centre distance over the run (every integration step), m;
-    /// `null` with one robot.
+    /// Smallest centre-to-centre distance over the run (at every integration step: those
+    /// skipped could not change it), m; `null` with one robot.
     pub min_separation_m: Option<f64>,
     /// Times two bodies came closer than two body radii (each pair counted once per
     /// contact).

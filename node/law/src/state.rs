@@ -9,7 +9,7 @@ use super::way_round::WayRound;
 use nalgebra::Vector2;
 
 /// One robot's law state; start from `default()`.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct LawState {
     /// The feed-forward bump timer.
     pub feed_forward: FeedForward,

@@ -82,7 +82,7 @@ impl Probe {
     }
 }
 
-/// At most `N` values in place (the law's state is a plain `Copy` value, so no `Vec`);
+/// At most `N` values in place (nothing allocated a tick);
 /// a push beyond `N` is dropped.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Bounded<T: Copy + Default, const N: usize> {
@@ -173,10 +173,17 @@ impl WayRoundNews {
     }
 }
 
-/// A robot's part in freeing links: what it last told its neighbours, the links it
-/// released, and when it last locked each locked link.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// A robot's part in freeing links, kept apart (boxed) once it has taken part: most
+/// robots never do (no link range), and it is about 0.8 kB.
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct WayRound {
+    part: Option<Box<Part>>,
+}
+
+/// What a robot last told its neighbours, the links it released, and when it last
+/// locked each locked link.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Part {
     news: Option<WayRoundNews>,
     released: Bounded<u32, LINKS_MAX>,
     locks: Bounded<(u32, f64), LINKS_MAX>,
@@ -185,12 +192,12 @@ pub struct WayRound {
 impl WayRound {
     /// The tags of the neighbours (and peers lost lately) whose links may open.
     pub fn released(&self) -> &[u32] {
-        self.released.as_slice()
+        self.part.as_ref().map_or(&[], |p| p.released.as_slice())
     }
 
     /// What the robot tells its neighbours, `None` when it takes no part.
     pub fn news(&self) -> Option<&WayRoundNews> {
-        self.news.as_ref()
+        self.part.as_ref().and_then(|p| p.news.as_ref())
     }
 
     /// One tick of robot `tag` at `me_m`, at `t_s` on its clock, with its `neighbours`,
@@ -211,11 +218,14 @@ impl WayRound {
         let news_of = |k: usize| said.get(k).and_then(|n| n.as_deref());
         let Some(range_m) = gains.link_range_m.filter(|_| neighbours.len() <= LINKS_MAX) else {
             // Taking no part; cleared only when it took part (most robots never do).
-            if self.news.is_some() || !self.released().is_empty() {
-                *self = Self::default();
+            if let Some(part) = self.part.as_deref_mut()
+                && (part.news.is_some() || !part.released.as_slice().is_empty())
+            {
+                *part = Part::default();
             }
             return;
         };
+        let last = self.part.get_or_insert_default();
         let taut_m = range_m - gains.link_margin_m - TAUT_BAND_M;
         // Each neighbour's distance, and whether its link is kept (not bypassed).
         let mut distance_m = [0.0; LINKS_MAX];
@@ -270,7 +280,7 @@ impl WayRound {
             let since_s = if carrying[k] {
                 Some(t_s)
             } else {
-                self.locks
+                last.locks
                     .as_slice()
                     .iter()
                     .find(|&&(x, at_s)| x == n.tag && t_s - at_s < LOCK_HOLD_S)
@@ -291,11 +301,11 @@ impl WayRound {
         }
         // A released link that has broken stays released while the peer is remembered.
         for n in lately {
-            if self.released().contains(&n.tag) {
+            if last.released.as_slice().contains(&n.tag) {
                 released.push(n.tag);
             }
         }
-        *self = Self {
+        **last = Part {
             news: Some(out),
             released,
             locks,

@@ -82,8 +82,7 @@ impl Probe {
     }
 }
 
-/// At most `N` values in place (nothing allocated a tick);
-/// a push beyond `N` is dropped.
+/// At most `N` values in place (nothing allocated a tick); a push beyond `N` is dropped.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Bounded<T: Copy + Default, const N: usize> {
     items: [T; N],

@@ -1,15 +1,18 @@
 //! One robot's command, the law alone: 2, 6 and 20 neighbours, with and without an
-//! obstacle in range. `cargo bench -p mesh-node --bench law`; under `cargo test` each
-//! case runs once.
+//! obstacle in range, and on a radio of limited range (every link taut, so the robot
+//! sends probes round cycles, relays its neighbours' and keeps its links). `cargo bench
+//! -p mesh-node --bench law`; under `cargo test` each case runs once.
 
 #![allow(missing_docs)] // criterion's macros generate the undocumented `benches` and `main`
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use mesh_node::control::lineage::Lineage;
 use mesh_node::control::spread::{Extent, Extreme};
+use mesh_node::control::way_round::{Probe, WayRoundNews};
 use mesh_node::control::{Gains, LawInput, LawState, Neighbour, Objective, Obstacle, Pose, command};
 use nalgebra::Vector2;
 use std::hint::black_box;
+use std::sync::Arc;
 
 fn neighbours(n: usize) -> Vec<Neighbour> {
     (0..n)
@@ -39,24 +42,52 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
         .collect()
 }
 
+/// What each of `n` neighbours says of the way round: two probes it relays, one of
+/// them come round to the bench's robot (tag 99), and every other one holds its link
+/// to it locked.
+fn way_round_news(n: usize) -> Vec<Option<Arc<WayRoundNews>>> {
+    (0..n)
+        .map(|k| {
+            let probe = |origin: usize, target: u32| Probe {
+                origin: origin as u32,
+                target,
+                below_m: 2.999,
+                age_s: 0.1 * (k % 3) as f64,
+            };
+            let probes = [probe((k + 1) % n, 99), probe((k + 2) % n, ((k + 3) % n) as u32)];
+            let locked: &[u32] = if k % 2 == 0 { &[99] } else { &[] };
+            Some(Arc::new(WayRoundNews::new(&probes, locked)))
+        })
+        .collect()
+}
+
 fn bench(c: &mut Criterion) {
-    let gains = Gains::default();
     let mut group = c.benchmark_group("command");
     for n in [2usize, 6, 20] {
         let ns = neighbours(n);
-        for (label, obstacles) in [
-            ("no obstacle", Vec::new()),
+        let news = way_round_news(n);
+        // The neighbours stand 3 m off: a radio of 3.11 m keeps links within 3.01 m, so
+        // every link is within the way round's taut band.
+        let radio = Gains {
+            link_range_m: Some(3.11),
+            ..Gains::default()
+        };
+        for (label, obstacles, gains, way_round) in [
+            ("no obstacle", Vec::new(), Gains::default(), &[][..]),
             (
                 "obstacle in range",
                 vec![Obstacle::robot(Vector2::new(0.8, 0.1), Vector2::new(-0.2, 0.0))],
+                Gains::default(),
+                &[][..],
             ),
+            ("radio", Vec::new(), radio, &news[..]),
         ] {
             let input = LawInput {
                 pose: Pose::new(0.0, 0.0, 0.1),
                 offset_m: Vector2::new(0.5, 0.5),
                 tag: 99,
                 neighbours: &ns,
-                way_round: &[],
+                way_round,
                 lately: &[],
                 obstacles: &obstacles,
                 objective: Objective::Formation,

@@ -526,17 +526,9 @@ impl Controller {
         let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
         c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
-        c.v_mps = connectivity::limit_speed(
-            &pose,
-            c.v_mps,
-            c.w_radps,
-            drift_mps,
-            &buffers.neighbours,
-            &buffers.lately,
-            self.law_state.way_round.released(),
-            gains,
-            period_s,
-        );
+        let links = connectivity::Links::new(pose.position_m, &buffers.neighbours, &buffers.lately, gains)
+            .released(self.law_state.way_round.released());
+        c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, drift_mps, &links, gains, period_s);
         c
     }
 }

@@ -54,10 +54,10 @@
 //! The [`super::safety`] layer still limits the linear speed afterwards.
 
 use super::angle::wrap;
-use super::connectivity;
+use super::connectivity::{self, Links};
 use super::gains::Gains;
 use super::orca::{self, Line, Other};
-use super::types::{Neighbour, Obstacle, ObstacleKind, Pose};
+use super::types::{Obstacle, ObstacleKind, Pose};
 use nalgebra::Vector2;
 
 /// How fast the heading turns towards the velocity being tracked, per second of
@@ -88,9 +88,7 @@ pub fn lines(
     velocity_mps: Vector2<f64>,
     drift_mps: Vector2<f64>,
     obstacles: &[Obstacle],
-    neighbours: &[Neighbour],
-    lately: &[Neighbour],
-    released: &[u32],
+    links: &Links<'_>,
     gains: &Gains,
     period_s: f64,
     stuck: bool,
@@ -121,16 +119,8 @@ pub fn lines(
         )
     };
     // At most one line per link and one per obstacle: allocated once.
-    let mut lines: Vec<Line> = Vec::with_capacity(neighbours.len() + lately.len() + obstacles.len());
-    lines.extend(connectivity::lines(
-        me.position_m,
-        drift_mps,
-        neighbours,
-        lately,
-        released,
-        gains,
-        period_s,
-    ));
+    let mut lines: Vec<Line> = Vec::with_capacity(links.neighbours().len() + links.lately().len() + obstacles.len());
+    lines.extend(connectivity::lines(me.position_m, drift_mps, links, gains, period_s));
     lines.extend(
         obstacles
             .iter()
@@ -185,9 +175,7 @@ pub enum Decision {
 #[allow(clippy::too_many_arguments)]
 pub fn decide(
     me: &Pose,
-    neighbours: &[Neighbour],
-    lately: &[Neighbour],
-    released: &[u32],
+    links: &Links<'_>,
     speed_mps: f64,
     command_speed_mps: f64,
     wish_mps: Vector2<f64>,
@@ -211,9 +199,7 @@ pub fn decide(
         heading * speed_mps,
         drift_mps,
         obstacles,
-        neighbours,
-        lately,
-        released,
+        links,
         gains,
         period_s,
         stuck,
@@ -259,6 +245,7 @@ pub fn decide(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::types::Neighbour;
 
     fn decide_now(
         me: &Pose,
@@ -269,9 +256,7 @@ mod tests {
     ) -> Decision {
         decide(
             me,
-            &[],
-            &[],
-            &[],
+            &Links::default(),
             command,
             command,
             wish,
@@ -329,9 +314,7 @@ mod tests {
                 through,
                 Vector2::zeros(),
                 &pair,
-                &[],
-                &[],
-                &[],
+                &Links::default(),
                 &Gains::default(),
                 0.1,
                 stuck,
@@ -365,9 +348,7 @@ mod tests {
             let mut s = AvoidanceState::default();
             let d = decide(
                 &me,
-                &[],
-                &[],
-                &[],
+                &Links::default(),
                 0.1,
                 0.3,
                 wish,
@@ -411,9 +392,7 @@ mod tests {
             let t_s = STUCK_AFTER_S + 0.1 * tick as f64;
             let Decision::Avoid(u) = decide(
                 &me,
-                &[],
-                &[],
-                &[],
+                &Links::default(),
                 0.0,
                 0.3,
                 wish,
@@ -449,9 +428,7 @@ mod tests {
             };
             let d = decide(
                 &me,
-                &[],
-                &[],
-                &[],
+                &Links::default(),
                 0.2,
                 0.5,
                 wish,
@@ -501,11 +478,10 @@ mod tests {
         let me = Pose::new(0.0, 0.0, (80.0f64).to_radians());
         let wish = Vector2::new(0.0, 0.5);
         let mut s = AvoidanceState::default();
+        let links = Links::new(me.position_m, &link, &[], &g);
         let d = decide(
             &me,
-            &link,
-            &[],
-            &[],
+            &links,
             0.3,
             0.3,
             wish,
@@ -527,17 +503,9 @@ mod tests {
         // Tracking it 1 deg off, outward, the link limit still lets the robot move (a
         // plan on the boundary itself stopped it there).
         let heading = u.y.atan2(u.x) - (1.0f64).to_radians();
-        let v = connectivity::limit_speed(
-            &Pose::new(0.0, 0.0, heading),
-            u.norm(),
-            0.0,
-            Vector2::zeros(),
-            &link,
-            &[],
-            &[],
-            &g,
-            0.1,
-        );
+        let tracking = Pose::new(0.0, 0.0, heading);
+        let links = Links::new(tracking.position_m, &link, &[], &g);
+        let v = connectivity::limit_speed(&tracking, u.norm(), 0.0, Vector2::zeros(), &links, &g, 0.1);
         assert!(v > 0.4, "{v}");
     }
 }

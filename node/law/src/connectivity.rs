@@ -65,12 +65,71 @@ use nalgebra::Vector2;
 /// Whether the link to a robot at `pj` may open: it is not an edge of the relative
 /// neighbourhood graph, a neighbour or a peer lost lately being closer than it to both
 /// ends.
-pub(crate) fn bypassed(me_m: Vector2<f64>, pj: Vector2<f64>, neighbours: &[Neighbour], lately: &[Neighbour]) -> bool {
+fn bypassed(me_m: Vector2<f64>, pj: Vector2<f64>, neighbours: &[Neighbour], lately: &[Neighbour]) -> bool {
     let d_ij = (pj - me_m).norm();
     neighbours.iter().chain(lately).any(|n| {
         let pk = n.pose.position_m;
         (pk - me_m).norm() < d_ij && (pk - pj).norm() < d_ij
     })
+}
+
+/// A robot's links on a radio of limited range, worked out once a tick: to its
+/// neighbours and to the peers it lost lately (heard within [`Gains::link_memory_s`],
+/// their states past the neighbour timeout), which of them a third robot bypasses, and
+/// which the robot released ([`super::way_round`]). None without a link range.
+#[derive(Debug, Clone, Default)]
+pub struct Links<'a> {
+    neighbours: &'a [Neighbour],
+    lately: &'a [Neighbour],
+    /// One a link, the neighbours' first, then the peers lost lately's.
+    bypassed: Vec<bool>,
+    released: &'a [u32],
+}
+
+impl<'a> Links<'a> {
+    /// The links of a robot at `me_m` to its `neighbours` and the peers it lost
+    /// `lately`, none released.
+    pub fn new(me_m: Vector2<f64>, neighbours: &'a [Neighbour], lately: &'a [Neighbour], gains: &Gains) -> Self {
+        if gains.link_range_m.is_none() {
+            return Self::default();
+        }
+        Self {
+            neighbours,
+            lately,
+            bypassed: neighbours
+                .iter()
+                .chain(lately)
+                .map(|n| bypassed(me_m, n.pose.position_m, neighbours, lately))
+                .collect(),
+            released: &[],
+        }
+    }
+
+    /// The same links, those to the robots tagged `released` released.
+    pub fn released(self, released: &'a [u32]) -> Self {
+        Self { released, ..self }
+    }
+
+    /// The neighbours linked to (none without a link range).
+    pub fn neighbours(&self) -> &'a [Neighbour] {
+        self.neighbours
+    }
+
+    /// The peers lost lately linked to.
+    pub fn lately(&self) -> &'a [Neighbour] {
+        self.lately
+    }
+
+    /// Whether the link to neighbour `k` (an index into [`Self::neighbours`]) is an edge
+    /// of the relative neighbourhood graph, no third robot closer than it to both ends.
+    pub fn kept(&self, k: usize) -> bool {
+        self.bypassed.get(k) == Some(&false)
+    }
+
+    /// The tags of the robots whose links were released.
+    pub fn released_tags(&self) -> &'a [u32] {
+        self.released
+    }
 }
 
 /// A link the robot must not open faster than `opening_max_mps`.
@@ -82,28 +141,19 @@ pub struct NeededLink {
     pub opening_max_mps: f64,
 }
 
-/// The links of a robot at `me_m` that it must keep, with how fast each may open in
-/// a fleet drifting at `drift_mps` (world frame); none without a link range. The links
-/// are to its `neighbours` and to the peers it has `lately` lost (heard within
-/// [`Gains::link_memory_s`], their states past the neighbour timeout); both bypass a
-/// link.
+/// The `links` of a robot at `me_m` that it must keep, with how fast each may open in
+/// a fleet drifting at `drift_mps` (world frame): those neither bypassed nor released.
 pub fn needed_links<'a>(
     me_m: Vector2<f64>,
     drift_mps: Vector2<f64>,
-    neighbours: &'a [Neighbour],
-    lately: &'a [Neighbour],
-    released: &'a [u32],
+    links: &'a Links<'a>,
     gains: &'a Gains,
     period_s: f64,
 ) -> impl Iterator<Item = NeededLink> + 'a {
     let range_m = gains.link_range_m.unwrap_or(f64::INFINITY);
     let keep_m = range_m - gains.link_margin_m;
-    let (limited, lately): (&[Neighbour], &[Neighbour]) = if gains.link_range_m.is_some() {
-        (neighbours, lately)
-    } else {
-        (&[], &[])
-    };
-    limited.iter().chain(lately).filter_map(move |n| {
+    let linked = links.neighbours.iter().chain(links.lately);
+    linked.zip(&links.bypassed).filter_map(move |(n, &bypassed)| {
         // From the farther of where the neighbour would be now and where it would be
         // had it braked on a state not heard.
         let (away_now, away_stopped) = (me_m - n.pose.position_m, me_m - n.stopped_position_m);
@@ -113,7 +163,7 @@ pub fn needed_links<'a>(
             away_now
         };
         let distance_m = away.norm();
-        if distance_m < 1e-9 || released.contains(&n.tag) || bypassed(me_m, n.pose.position_m, neighbours, lately) {
+        if distance_m < 1e-9 || bypassed || links.released.contains(&n.tag) {
             return None;
         }
         let away = away / distance_m;
@@ -134,36 +184,31 @@ pub fn needed_links<'a>(
 /// drive's 0.74 m/s).
 pub const PLAN_MARGIN_MPS: f64 = 0.02;
 
-/// The half-planes of velocities that keep every needed link in a fleet drifting at
-/// `drift_mps`, [`PLAN_MARGIN_MPS`] inside, in the form of [`super::orca::Line`], for
-/// avoidance to choose within.
+/// The half-planes of velocities that keep every needed link of `links` in a fleet
+/// drifting at `drift_mps`, [`PLAN_MARGIN_MPS`] inside, in the form of
+/// [`super::orca::Line`], for avoidance to choose within.
 pub fn lines<'a>(
     me_m: Vector2<f64>,
     drift_mps: Vector2<f64>,
-    neighbours: &'a [Neighbour],
-    lately: &'a [Neighbour],
-    released: &'a [u32],
+    links: &'a Links<'a>,
     gains: &'a Gains,
     period_s: f64,
 ) -> impl Iterator<Item = Line> + 'a {
-    needed_links(me_m, drift_mps, neighbours, lately, released, gains, period_s).map(|l| Line {
+    needed_links(me_m, drift_mps, links, gains, period_s).map(|l| Line {
         point: l.away * (l.opening_max_mps - PLAN_MARGIN_MPS),
         direction: Vector2::new(-l.away.y, l.away.x),
     })
 }
 
-/// Limits `v_mps` so that no needed link (to `neighbours` and peers lost `lately`,
-/// [`needed_links`]) opens beyond `range − margin` in a fleet drifting at `drift_mps`;
-/// `v_mps` unchanged without a link range.
-#[allow(clippy::too_many_arguments)]
+/// Limits `v_mps` so that no needed link of `links` ([`needed_links`]) opens beyond
+/// `range − margin` in a fleet drifting at `drift_mps`; `v_mps` unchanged without a
+/// link range.
 pub fn limit_speed(
     me: &Pose,
     v_mps: f64,
     w_radps: f64,
     drift_mps: Vector2<f64>,
-    neighbours: &[Neighbour],
-    lately: &[Neighbour],
-    released: &[u32],
+    links: &Links<'_>,
     gains: &Gains,
     period_s: f64,
 ) -> f64 {
@@ -176,7 +221,7 @@ pub fn limit_speed(
     let travel = me.heading_unit() * v_mps.signum();
     let turn_rad = w_radps * period_s;
     let mut speed = v_mps.abs();
-    for link in needed_links(me.position_m, drift_mps, neighbours, lately, released, gains, period_s) {
+    for link in needed_links(me.position_m, drift_mps, links, gains, period_s) {
         let worst_angle = worst_angle_rad(travel, link.away, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 {
             continue;
@@ -194,6 +239,23 @@ mod tests {
         Neighbour::new(Pose::new(x, y, 0.0), Vector2::zeros())
     }
 
+    /// [`limit_speed`] for the links of a robot at `me` to `neighbours` and to `lately`,
+    /// those to `released` released, at a period of 0.1 s.
+    #[allow(clippy::too_many_arguments)]
+    fn limit(
+        me: &Pose,
+        v_mps: f64,
+        w_radps: f64,
+        drift_mps: Vector2<f64>,
+        neighbours: &[Neighbour],
+        lately: &[Neighbour],
+        released: &[u32],
+        gains: &Gains,
+    ) -> f64 {
+        let links = Links::new(me.position_m, neighbours, lately, gains).released(released);
+        limit_speed(me, v_mps, w_radps, drift_mps, &links, gains, 0.1)
+    }
+
     fn ranged() -> Gains {
         Gains {
             link_range_m: Some(3.0),
@@ -205,7 +267,7 @@ mod tests {
     fn without_a_range_nothing_is_limited() {
         let me = Pose::new(0.0, 0.0, 0.0);
         assert_eq!(
-            limit_speed(
+            limit(
                 &me,
                 0.4,
                 0.0,
@@ -213,8 +275,7 @@ mod tests {
                 &[at(-2.95, 0.0)],
                 &[],
                 &[],
-                &Gains::default(),
-                0.1
+                &Gains::default()
             ),
             0.4
         );
@@ -230,14 +291,11 @@ mod tests {
         coming.stopped_position_m = Vector2::new(-(3.0 - g.link_margin_m), 0.0);
         let released: &[u32] = &[];
         assert_eq!(
-            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[coming], &[], released, &g, 0.1),
+            limit(&away, 0.4, 0.0, Vector2::zeros(), &[coming], &[], released, &g),
             0.0
         );
         // Released, the link is not kept at all.
-        assert_eq!(
-            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[coming], &[], &[0], &g, 0.1),
-            0.4
-        );
+        assert_eq!(limit(&away, 0.4, 0.0, Vector2::zeros(), &[coming], &[], &[0], &g), 0.4);
     }
 
     #[test]
@@ -245,26 +303,23 @@ mod tests {
         let g = ranged();
         let behind = [at(-(3.0 - g.link_margin_m), 0.0)];
         let away = Pose::new(0.0, 0.0, 0.0);
+        assert_eq!(limit(&away, 0.4, 0.0, Vector2::zeros(), &behind, &[], &[], &g), 0.0);
         assert_eq!(
-            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &behind, &[], &[], &g, 0.1),
-            0.0
-        );
-        assert_eq!(
-            limit_speed(&away, -0.4, 0.0, Vector2::zeros(), &behind, &[], &[], &g, 0.1),
+            limit(&away, -0.4, 0.0, Vector2::zeros(), &behind, &[], &[], &g),
             -0.4,
             "closing is free"
         );
         let near = [at(-1.0, 0.0)];
         assert_eq!(
-            limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &near, &[], &[], &g, 0.1),
+            limit(&away, 0.4, 0.0, Vector2::zeros(), &near, &[], &[], &g),
             0.4,
             "slack enough"
         );
-        let v = limit_speed(&away, 0.4, 0.0, Vector2::zeros(), &[at(-2.85, 0.0)], &[], &[], &g, 0.1);
+        let v = limit(&away, 0.4, 0.0, Vector2::zeros(), &[at(-2.85, 0.0)], &[], &[], &g);
         assert!(v > 0.0 && v < 0.4, "{v}");
         let square = Pose::new(0.0, 0.0, std::f64::consts::FRAC_PI_2);
         assert_eq!(
-            limit_speed(&square, 0.4, 0.0, Vector2::zeros(), &behind, &[], &[], &g, 0.1),
+            limit(&square, 0.4, 0.0, Vector2::zeros(), &behind, &[], &[], &g),
             0.4,
             "square to it"
         );
@@ -276,7 +331,8 @@ mod tests {
         let (a, b) = (Vector2::new(0.0, 0.0), Vector2::new(-2.85, 0.0));
         let opening = |me: Vector2<f64>, other: Vector2<f64>, drift: Vector2<f64>| {
             let link = [Neighbour::new(Pose::new(other.x, other.y, 0.0), Vector2::zeros())];
-            let links: Vec<_> = needed_links(me, drift, &link, &[], &[], &g, 0.1).collect();
+            let links = Links::new(me, &link, &[], &g);
+            let links: Vec<_> = needed_links(me, drift, &links, &g, 0.1).collect();
             links[0].opening_max_mps
         };
         let share = opening(a, b, Vector2::zeros());
@@ -295,13 +351,10 @@ mod tests {
         let drift = Vector2::new(0.37, 0.0);
         let ahead = Pose::new(a.x, a.y, 0.0);
         let behind = [Neighbour::new(Pose::new(b.x, b.y, 0.0), Vector2::zeros())];
-        assert_eq!(
-            limit_speed(&ahead, 0.6, 0.0, drift, &behind, &[], &[], &g, 0.1),
-            2.0 * share
-        );
+        assert_eq!(limit(&ahead, 0.6, 0.0, drift, &behind, &[], &[], &g), 2.0 * share);
         let back = Pose::new(b.x, b.y, std::f64::consts::PI);
         let front = [Neighbour::new(ahead, Vector2::zeros())];
-        assert_eq!(limit_speed(&back, 0.3, 0.0, drift, &front, &[], &[], &g, 0.1), 0.0);
+        assert_eq!(limit(&back, 0.3, 0.0, drift, &front, &[], &[], &g), 0.0);
     }
 
     #[test]
@@ -310,20 +363,14 @@ mod tests {
         let g = ranged();
         let me = Pose::new(0.0, 0.0, 0.0);
         let lost = [at(-(3.0 - g.link_margin_m), 0.0)];
-        assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[], &lost, &[], &g, 0.1),
-            0.0
-        );
+        assert_eq!(limit(&me, 0.4, 0.0, Vector2::zeros(), &[], &lost, &[], &g), 0.0);
         // A link past `range − margin`, bypassed by a peer whose states were missed
         // for a moment: the robot drives on.
         let far = at(-2.95, 0.0);
         let between = at(-1.45, 0.5);
+        assert_eq!(limit(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[between], &[], &g), 0.4);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[between], &[], &g, 0.1),
-            0.4
-        );
-        assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[], &[], &g, 0.1),
+            limit(&me, 0.4, 0.0, Vector2::zeros(), &[far], &[], &[], &g),
             0.0,
             "without it, the link is kept"
         );
@@ -336,12 +383,12 @@ mod tests {
         let far = at(-2.9, 0.0);
         let between = at(-1.45, 0.5);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, between], &[], &[], &g, 0.1),
+            limit(&me, 0.4, 0.0, Vector2::zeros(), &[far, between], &[], &[], &g),
             0.4
         );
         let aside = at(-1.45, 2.6);
         assert_eq!(
-            limit_speed(&me, 0.4, 0.0, Vector2::zeros(), &[far, aside], &[], &[], &g, 0.1),
+            limit(&me, 0.4, 0.0, Vector2::zeros(), &[far, aside], &[], &[], &g),
             0.0,
             "farther from the far end than the link is long"
         );

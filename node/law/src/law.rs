@@ -3,7 +3,7 @@
 
 use super::angle::wrap;
 use super::avoidance::{self, Decision};
-use super::connectivity;
+use super::connectivity::{self, Links};
 use super::consensus::virtual_position;
 use super::feed_forward::{BumpStart, Progress};
 use super::formation_reference;
@@ -133,15 +133,12 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         gains.formed_window_hops,
     );
     state.extent = Some(estimate);
-    state.way_round.update(
-        input.tag,
-        me.position_m,
-        input.neighbours,
-        input.way_round,
-        input.lately,
-        gains,
-        input.t_s,
-    );
+    // The links to keep on a radio of limited range, worked out once for the tick.
+    let links = Links::new(me.position_m, input.neighbours, input.lately, gains);
+    state
+        .way_round
+        .update(input.tag, me.position_m, &links, input.way_round, gains, input.t_s);
+    let links = links.released(state.way_round.released());
     let extent = estimate.extent;
     // How old the news of the fleet's farthest robots is: a hop a tick.
     let news_age_s = f64::from(extent.hops()) * input.period_s;
@@ -264,9 +261,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     });
     let decision = avoidance::decide(
         me,
-        input.neighbours,
-        input.lately,
-        state.way_round.released(),
+        &links,
         input.speed_mps,
         formation_command.map_or(0.0, |(v, _)| v),
         wish_mps,
@@ -283,15 +278,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         (Decision::Keep, Some(command)) => (command, Mode::Formation),
         (Decision::Keep, None) => return Command::still(Mode::Hold),
     };
-    let v_mps = speed_limit(
-        me,
-        v,
-        w_radps,
-        reference_drift_mps,
-        input,
-        state.way_round.released(),
-        gains,
-    );
+    let v_mps = speed_limit(me, v, w_radps, reference_drift_mps, input, &links, gains);
     Command { v_mps, w_radps, mode }
 }
 
@@ -306,29 +293,19 @@ fn neighbour_starts(neighbours: &[Neighbour]) -> impl Iterator<Item = BumpStart>
 }
 
 /// `v_mps` limited by the [`super::safety`] layer for `input`'s obstacles and by
-/// [`connectivity`] for its neighbours in a fleet drifting at `drift_mps`: what the
-/// robot may drive at with `w_radps`.
+/// [`connectivity`] for its `links` in a fleet drifting at `drift_mps`: what the robot
+/// may drive at with `w_radps`.
 fn speed_limit(
     me: &Pose,
     v_mps: f64,
     w_radps: f64,
     drift_mps: Vector2<f64>,
     input: &LawInput<'_>,
-    released: &[u32],
+    links: &Links<'_>,
     gains: &Gains,
 ) -> f64 {
     let safe_mps = limit_speed(me, v_mps, w_radps, input.obstacles, gains, input.period_s);
-    connectivity::limit_speed(
-        me,
-        safe_mps,
-        w_radps,
-        drift_mps,
-        input.neighbours,
-        input.lately,
-        released,
-        gains,
-        input.period_s,
-    )
+    connectivity::limit_speed(me, safe_mps, w_radps, drift_mps, links, gains, input.period_s)
 }
 
 #[cfg(test)]

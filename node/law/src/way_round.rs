@@ -38,9 +38,8 @@
 //! apart, and links that a third robot bypasses while a probe is on its way, are outside
 //! the argument above.
 
-use super::connectivity::bypassed;
+use super::connectivity::Links;
 use super::gains::Gains;
-use super::types::Neighbour;
 use nalgebra::Vector2;
 use std::sync::Arc;
 
@@ -199,21 +198,20 @@ impl WayRound {
         self.part.as_ref().and_then(|p| p.news.as_ref())
     }
 
-    /// One tick of robot `tag` at `me_m`, at `t_s` on its clock, with its `neighbours`,
-    /// the news each one's state carried (`said`, in the same order) and the peers it
-    /// lost `lately`. Takes no part (and releases nothing) without a link range or
-    /// with more than [`LINKS_MAX`] neighbours.
-    #[allow(clippy::too_many_arguments)]
+    /// One tick of robot `tag` at `me_m`, at `t_s` on its clock, with its `links` (to
+    /// its neighbours and the peers it lost lately) and the news each neighbour's state
+    /// carried (`said`, in the neighbours' order). Takes no part (and releases nothing)
+    /// without a link range or with more than [`LINKS_MAX`] neighbours.
     pub fn update(
         &mut self,
         tag: u32,
         me_m: Vector2<f64>,
-        neighbours: &[Neighbour],
+        links: &Links<'_>,
         said: &[Option<Arc<WayRoundNews>>],
-        lately: &[Neighbour],
         gains: &Gains,
         t_s: f64,
     ) {
+        let (neighbours, lately) = (links.neighbours(), links.lately());
         let news_of = |k: usize| said.get(k).and_then(|n| n.as_deref());
         let Some(range_m) = gains.link_range_m.filter(|_| neighbours.len() <= LINKS_MAX) else {
             // Taking no part; cleared only when it took part (most robots never do).
@@ -231,7 +229,7 @@ impl WayRound {
         let mut kept = [false; LINKS_MAX];
         for (k, n) in neighbours.iter().enumerate() {
             distance_m[k] = (n.pose.position_m - me_m).norm();
-            kept[k] = !bypassed(me_m, n.pose.position_m, neighbours, lately);
+            kept[k] = links.kept(k);
         }
         let mut out = WayRoundNews::default();
         for (k, n) in neighbours.iter().enumerate() {
@@ -244,10 +242,10 @@ impl WayRound {
                 });
             }
         }
-        // The links that carry a probe this tick (by neighbour index), and the robots
-        // whose probes came round to this one.
+        // The links that carry a probe this tick, and the neighbours whose probes came
+        // round to this one (by neighbour index).
         let mut carrying = [false; LINKS_MAX];
-        let mut round_from = Bounded::<u32, { LINKS_MAX * PROBES_MAX }>::default();
+        let mut round_from = [false; LINKS_MAX];
         for (k, n) in neighbours.iter().enumerate() {
             let Some(news) = news_of(k) else { continue };
             if !kept[k] {
@@ -260,7 +258,9 @@ impl WayRound {
                 }
                 carrying[k] = true;
                 if p.target == tag {
-                    round_from.push(p.origin);
+                    for (from, m) in round_from.iter_mut().zip(neighbours) {
+                        *from |= m.tag == p.origin;
+                    }
                 } else if p.origin != tag {
                     out.offer(Probe { age_s, ..*p });
                 }
@@ -292,7 +292,7 @@ impl WayRound {
         }
         let mut released = Bounded::<u32, LINKS_MAX>::default();
         for (k, n) in neighbours.iter().enumerate() {
-            let came_round = distance_m[k] >= taut_m && round_from.as_slice().contains(&n.tag);
+            let came_round = distance_m[k] >= taut_m && round_from[k];
             let locked_there = news_of(k).is_none_or(|news| news.locked().contains(&tag));
             if came_round && !out.locked().contains(&n.tag) && !locked_there {
                 released.push(n.tag);
@@ -315,6 +315,7 @@ impl WayRound {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::types::Neighbour;
     use crate::types::Pose;
 
     /// A radio of 1.7 m, links kept within 1.6 m: taut from 1.58 m.
@@ -357,7 +358,8 @@ mod tests {
                         }
                     })
                     .collect();
-                robot.update(i as u32 + 1, at[i], &neighbours, &said, &[], &gains, tick as f64 * 0.1);
+                let links = Links::new(at[i], &neighbours, &[], &gains);
+                robot.update(i as u32 + 1, at[i], &links, &said, &gains, tick as f64 * 0.1);
             }
         }
         robots.iter().map(|r| r.released().to_vec()).collect()
@@ -428,7 +430,14 @@ mod tests {
                 Some(Arc::new(WayRoundNews::new(&[probe], &[]))),
             ];
             let mut robot = WayRound::default();
-            robot.update(2, ring[1], &neighbours, &said, &[], &gains, 1.0);
+            robot.update(
+                2,
+                ring[1],
+                &Links::new(ring[1], &neighbours, &[], &gains),
+                &said,
+                &gains,
+                1.0,
+            );
             assert_eq!(robot.released(), released.as_slice(), "robot 1 locks {locked:?}");
         }
     }
@@ -437,7 +446,9 @@ mod tests {
     fn nothing_is_released_or_sent_without_a_link_range() {
         let mut robot = WayRound::default();
         let n = Neighbour::new(Pose::new(1.59, 0.0, 0.0), Vector2::zeros());
-        robot.update(1, Vector2::zeros(), &[n], &[], &[], &Gains::default(), 0.0);
+        let neighbours = [n];
+        let links = Links::new(Vector2::zeros(), &neighbours, &[], &Gains::default());
+        robot.update(1, Vector2::zeros(), &links, &[], &Gains::default(), 0.0);
         assert_eq!((robot.released(), robot.news()), (&[][..], None));
     }
 

@@ -62,17 +62,6 @@ use super::safety::{allowed_closing_mps, worst_angle_rad};
 use super::types::{Neighbour, Pose};
 use nalgebra::Vector2;
 
-/// Whether the link to a robot at `pj` may open: it is not an edge of the relative
-/// neighbourhood graph, a neighbour or a peer lost lately being closer than it to both
-/// ends.
-fn bypassed(me_m: Vector2<f64>, pj: Vector2<f64>, neighbours: &[Neighbour], lately: &[Neighbour]) -> bool {
-    let d_ij = (pj - me_m).norm();
-    neighbours.iter().chain(lately).any(|n| {
-        let pk = n.pose.position_m;
-        (pk - me_m).norm() < d_ij && (pk - pj).norm() < d_ij
-    })
-}
-
 /// A robot's links on a radio of limited range, worked out once a tick: to its
 /// neighbours and to the peers it lost lately (heard within [`Gains::link_memory_s`],
 /// their states past the neighbour timeout), which of them a third robot bypasses, and
@@ -93,14 +82,22 @@ impl<'a> Links<'a> {
         if gains.link_range_m.is_none() {
             return Self::default();
         }
+        // The link to `j` may open when some `k` is closer than `j` to both ends: it is
+        // not an edge of the relative neighbourhood graph.
+        let linked = || neighbours.iter().chain(lately).map(|n| n.pose.position_m);
+        let from_me_m: Vec<f64> = linked().map(|p| (p - me_m).norm()).collect();
+        let bypassed = linked()
+            .zip(&from_me_m)
+            .map(|(pj, &d_ij)| {
+                linked()
+                    .zip(&from_me_m)
+                    .any(|(pk, &d_ik)| d_ik < d_ij && (pk - pj).norm() < d_ij)
+            })
+            .collect();
         Self {
             neighbours,
             lately,
-            bypassed: neighbours
-                .iter()
-                .chain(lately)
-                .map(|n| bypassed(me_m, n.pose.position_m, neighbours, lately))
-                .collect(),
+            bypassed,
             released: &[],
         }
     }

@@ -119,7 +119,7 @@ enum Seen {
 pub struct Controller {
     id: RobotId,
     tag: u32,
-    config: ControllerConfig,
+    config: Arc<ControllerConfig>,
     formation: SharedFormation,
     table: NeighbourTable,
     law_state: LawState,
@@ -165,8 +165,10 @@ thread_local! {
 }
 
 impl Controller {
-    /// A controller for robot `id`, holding no formation yet (it holds still).
-    pub fn new(id: RobotId, config: ControllerConfig) -> Self {
+    /// A controller for robot `id`, holding no formation yet (it holds still). Robots
+    /// of one process may share their `config` (a simulator's thousands do).
+    pub fn new(id: RobotId, config: impl Into<Arc<ControllerConfig>>) -> Self {
+        let config = config.into();
         Self {
             id,
             tag: heading_reference::tag_of(id.as_str().as_bytes()),

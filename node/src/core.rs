@@ -31,6 +31,7 @@ use crate::mesh::Incoming;
 use crate::neighbours::{PeerState, Standing};
 use crate::wire::{self, DigestEntry, DigestMsg, Halt, StateMsg, StopMsg};
 use std::collections::{BTreeMap, VecDeque};
+use std::sync::Arc;
 
 /// How many recent events a node keeps for inspection.
 pub const EVENT_HISTORY: usize = 256;
@@ -45,8 +46,9 @@ pub struct NodeOptions {
     pub fleet: Fleet,
     /// This robot.
     pub id: RobotId,
-    /// Law, drive, period, neighbour timeout, range.
-    pub controller: ControllerConfig,
+    /// Law, drive, period, neighbour timeout, range (shared: a simulator's robots hold
+    /// one).
+    pub controller: Arc<ControllerConfig>,
     /// An external pose older than this is not used, s.
     pub external_pose_timeout_s: f64,
     /// While no formation is held, or a neighbour holds a newer one, the peers are asked
@@ -70,7 +72,7 @@ impl NodeOptions {
         Self {
             fleet,
             id,
-            controller: ControllerConfig::with_period(0.1),
+            controller: Arc::new(ControllerConfig::with_period(0.1)),
             external_pose_timeout_s: 0.5,
             formation_query_timeout_s: 1.0,
             digest: true,
@@ -210,7 +212,7 @@ impl NodeCore {
     /// robot ran before: the start time in µs since the Unix epoch does).
     pub fn new(options: NodeOptions, session: u64) -> Self {
         Self {
-            controller: Controller::new(options.id, options.controller),
+            controller: Controller::new(options.id, Arc::clone(&options.controller)),
             options,
             session,
             inbox: Inbox::new(),

@@ -24,6 +24,7 @@ use nalgebra::Vector2;
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 /// A robot of a peer-to-peer formation mesh (Jin & Gans 2017 over zenoh).
@@ -180,7 +181,7 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
     let settings = cfg.mesh_settings(fleet, id, &overrides)?;
     let ros2 = cfg.ros2(matches!(base, BaseKind::Ros2))?;
     let options = NodeOptions {
-        controller: cfg.controller()?,
+        controller: cfg.controller()?.into(),
         external_pose_timeout_s: cfg.external_pose_timeout_s()?,
         authority: Authority::for_settings(fleet, &settings)?,
         ..NodeOptions::new(fleet, id)
@@ -210,11 +211,12 @@ async fn run_robot(args: RunArgs) -> anyhow::Result<()> {
             let driver = cfg.create_driver(port.as_deref(), model)?;
             // The law plans with the robot's real wheel base, and never past its wheels.
             let mut options = options;
-            options.controller.drive = DriveLimits {
+            let drive = DriveLimits {
                 wheel_base_m: driver.model.wheel_base_m(),
                 max_wheel_speed_mps: options.controller.drive.max_wheel_speed_mps.min(MAX_WHEEL_SPEED_MPS),
                 ..options.controller.drive
             };
+            Arc::make_mut(&mut options.controller).drive = drive;
             let port = driver.port.clone();
             // The driver blocks while it connects; it retries for its connect timeout.
             let base = tokio::task::spawn_blocking(move || CreateBase::connect(driver, start)).await??;

@@ -241,7 +241,7 @@ pub async fn run_on_mesh(
                 .flatten(),
         };
         let options = NodeOptions {
-            controller,
+            controller: controller.into(),
             authority: tls_dir
                 .map(|d| {
                     let operator = RobotId::new(OPERATOR_CERT_NAME)?;

@@ -46,6 +46,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::cell::RefCell;
+use std::sync::Arc;
 
 /// An observer's failure (e.g. the trace file could not be written); it ends the run.
 pub type ObserverError = Box<dyn std::error::Error + Send + Sync>;
@@ -267,11 +268,13 @@ pub fn run_with(
     let position_noise = Normal::new(0.0, scenario.position_stddev_m).ok();
     let heading_noise = Normal::new(0.0, scenario.heading_stddev_rad).ok();
 
-    let config = ControllerConfig {
+    // One configuration for every robot: each tick reads it, and at 100 000 robots
+    // copies of it would each be read from memory.
+    let config = Arc::new(ControllerConfig {
         gains,
         drive: scenario.drive,
         ..ControllerConfig::with_period(period_s)
-    };
+    });
     let statics: Vec<Obstacle> = scenario
         .obstacles
         .iter()
@@ -283,7 +286,7 @@ pub fn run_with(
         .iter()
         .map(|id| {
             let options = NodeOptions {
-                controller: config,
+                controller: Arc::clone(&config),
                 digest: false,
                 event_history: 0,
                 ..NodeOptions::new(fleet, *id)

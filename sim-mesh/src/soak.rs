@@ -159,7 +159,7 @@ impl World {
         }
         let settings = MeshSettings::explicit(vec!["tcp/127.0.0.1:0".into()], connect);
         let options = NodeOptions {
-            controller: self.controller,
+            controller: self.controller.into(),
             ..NodeOptions::new(self.fleet, self.ids[i])
         };
         let mut node = Node::start(options, &settings, self.bases[i].clone(), self.clock.clone()).await?;

@@ -352,7 +352,7 @@ async fn on_a_radio_of_limited_range_every_robot_sends_its_way_round_news() {
     let mut nodes: Vec<Running> = Vec::new();
     for (id, pose) in ["r0", "r1", "r2"].into_iter().zip(starts()) {
         let mut options = NodeOptions::new(fleet, RobotId::new(id).unwrap());
-        options.controller.gains.link_range_m = Some(3.5);
+        std::sync::Arc::make_mut(&mut options.controller).gains.link_range_m = Some(3.5);
         let connect = nodes.iter().map(|n| endpoint(n.port)).collect();
         nodes.push(start_with(options, pose, connect).await);
     }

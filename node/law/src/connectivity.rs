@@ -122,11 +122,6 @@ impl<'a> Links<'a> {
     pub fn kept(&self, k: usize) -> bool {
         self.bypassed.get(k) == Some(&false)
     }
-
-    /// The tags of the robots whose links were released.
-    pub fn released_tags(&self) -> &'a [u32] {
-        self.released
-    }
 }
 
 /// A link the robot must not open faster than `opening_max_mps`.

@@ -70,7 +70,10 @@ use nalgebra::Vector2;
 pub struct Links<'a> {
     neighbours: &'a [Neighbour],
     lately: &'a [Neighbour],
-    /// One a link, the neighbours' first, then the peers lost lately's.
+    /// How far each linked robot is, m, the neighbours first, then the peers lost
+    /// lately.
+    distance_m: Vec<f64>,
+    /// Whether a third robot bypasses each link, in the same order.
     bypassed: Vec<bool>,
     released: &'a [u32],
 }
@@ -85,18 +88,19 @@ impl<'a> Links<'a> {
         // The link to `j` may open when some `k` is closer than `j` to both ends: it is
         // not an edge of the relative neighbourhood graph.
         let linked = || neighbours.iter().chain(lately).map(|n| n.pose.position_m);
-        let from_me_m: Vec<f64> = linked().map(|p| (p - me_m).norm()).collect();
+        let distance_m: Vec<f64> = linked().map(|p| (p - me_m).norm()).collect();
         let bypassed = linked()
-            .zip(&from_me_m)
+            .zip(&distance_m)
             .map(|(pj, &d_ij)| {
                 linked()
-                    .zip(&from_me_m)
+                    .zip(&distance_m)
                     .any(|(pk, &d_ik)| d_ik < d_ij && (pk - pj).norm() < d_ij)
             })
             .collect();
         Self {
             neighbours,
             lately,
+            distance_m,
             bypassed,
             released: &[],
         }
@@ -121,6 +125,11 @@ impl<'a> Links<'a> {
     /// of the relative neighbourhood graph, no third robot closer than it to both ends.
     pub fn kept(&self, k: usize) -> bool {
         self.bypassed.get(k) == Some(&false)
+    }
+
+    /// How far neighbour `k` (an index into [`Self::neighbours`]) is from the robot, m.
+    pub fn distance_m(&self, k: usize) -> f64 {
+        self.distance_m[k]
     }
 }
 

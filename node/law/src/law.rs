@@ -137,7 +137,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     let links = Links::new(me.position_m, input.neighbours, input.lately, gains);
     state
         .way_round
-        .update(input.tag, me.position_m, &links, input.way_round, gains, input.t_s);
+        .update(input.tag, &links, input.way_round, gains, input.t_s);
     let links = links.released(state.way_round.released());
     let extent = estimate.extent;
     // How old the news of the fleet's farthest robots is: a hop a tick.

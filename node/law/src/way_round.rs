@@ -40,7 +40,6 @@
 
 use super::connectivity::Links;
 use super::gains::Gains;
-use nalgebra::Vector2;
 use std::sync::Arc;
 
 /// How far short of `range − margin` a link counts as taut and is probed, m.
@@ -198,19 +197,11 @@ impl WayRound {
         self.part.as_ref().and_then(|p| p.news.as_ref())
     }
 
-    /// One tick of robot `tag` at `me_m`, at `t_s` on its clock, with its `links` (to
-    /// its neighbours and the peers it lost lately) and the news each neighbour's state
+    /// One tick of robot `tag`, at `t_s` on its clock, with its `links` (to its
+    /// neighbours and the peers it lost lately) and the news each neighbour's state
     /// carried (`said`, in the neighbours' order). Takes no part (and releases nothing)
     /// without a link range or with more than [`LINKS_MAX`] neighbours.
-    pub fn update(
-        &mut self,
-        tag: u32,
-        me_m: Vector2<f64>,
-        links: &Links<'_>,
-        said: &[Option<Arc<WayRoundNews>>],
-        gains: &Gains,
-        t_s: f64,
-    ) {
+    pub fn update(&mut self, tag: u32, links: &Links<'_>, said: &[Option<Arc<WayRoundNews>>], gains: &Gains, t_s: f64) {
         let (neighbours, lately) = (links.neighbours(), links.lately());
         let news_of = |k: usize| said.get(k).and_then(|n| n.as_deref());
         let Some(range_m) = gains.link_range_m.filter(|_| neighbours.len() <= LINKS_MAX) else {
@@ -224,20 +215,13 @@ impl WayRound {
         };
         let last = self.part.get_or_insert_default();
         let taut_m = range_m - gains.link_margin_m - TAUT_BAND_M;
-        // Each neighbour's distance, and whether its link is kept (not bypassed).
-        let mut distance_m = [0.0; LINKS_MAX];
-        let mut kept = [false; LINKS_MAX];
-        for (k, n) in neighbours.iter().enumerate() {
-            distance_m[k] = (n.pose.position_m - me_m).norm();
-            kept[k] = links.kept(k);
-        }
         let mut out = WayRoundNews::default();
         for (k, n) in neighbours.iter().enumerate() {
-            if kept[k] && distance_m[k] >= taut_m {
+            if links.kept(k) && links.distance_m(k) >= taut_m {
                 out.offer(Probe {
                     origin: tag,
                     target: n.tag,
-                    below_m: distance_m[k] - TIE_M,
+                    below_m: links.distance_m(k) - TIE_M,
                     age_s: 0.0,
                 });
             }
@@ -248,12 +232,13 @@ impl WayRound {
         let mut round_from = [false; LINKS_MAX];
         for (k, n) in neighbours.iter().enumerate() {
             let Some(news) = news_of(k) else { continue };
-            if !kept[k] {
+            if !links.kept(k) {
                 continue;
             }
             for p in news.probes() {
                 let age_s = p.age_s + n.age_s;
-                if p.probes(tag, n.tag) || distance_m[k] >= p.below_m || age_s > PROBE_AGE_MAX_S + AGE_TOLERANCE_S {
+                if p.probes(tag, n.tag) || links.distance_m(k) >= p.below_m || age_s > PROBE_AGE_MAX_S + AGE_TOLERANCE_S
+                {
                     continue;
                 }
                 carrying[k] = true;
@@ -269,7 +254,7 @@ impl WayRound {
         // The links over which this robot sends a probe the other end may take on.
         for p in out.probes() {
             for (k, n) in neighbours.iter().enumerate() {
-                if kept[k] && distance_m[k] < p.below_m && !p.probes(tag, n.tag) {
+                if links.kept(k) && links.distance_m(k) < p.below_m && !p.probes(tag, n.tag) {
                     carrying[k] = true;
                 }
             }
@@ -292,7 +277,7 @@ impl WayRound {
         }
         let mut released = Bounded::<u32, LINKS_MAX>::default();
         for (k, n) in neighbours.iter().enumerate() {
-            let came_round = distance_m[k] >= taut_m && round_from[k];
+            let came_round = links.distance_m(k) >= taut_m && round_from[k];
             let locked_there = news_of(k).is_none_or(|news| news.locked().contains(&tag));
             if came_round && !out.locked().contains(&n.tag) && !locked_there {
                 released.push(n.tag);
@@ -317,6 +302,7 @@ mod tests {
     use super::*;
     use crate::types::Neighbour;
     use crate::types::Pose;
+    use nalgebra::Vector2;
 
     /// A radio of 1.7 m, links kept within 1.6 m: taut from 1.58 m.
     fn ranged() -> Gains {
@@ -359,7 +345,7 @@ mod tests {
                     })
                     .collect();
                 let links = Links::new(at[i], &neighbours, &[], &gains);
-                robot.update(i as u32 + 1, at[i], &links, &said, &gains, tick as f64 * 0.1);
+                robot.update(i as u32 + 1, &links, &said, &gains, tick as f64 * 0.1);
             }
         }
         robots.iter().map(|r| r.released().to_vec()).collect()
@@ -430,14 +416,7 @@ mod tests {
                 Some(Arc::new(WayRoundNews::new(&[probe], &[]))),
             ];
             let mut robot = WayRound::default();
-            robot.update(
-                2,
-                ring[1],
-                &Links::new(ring[1], &neighbours, &[], &gains),
-                &said,
-                &gains,
-                1.0,
-            );
+            robot.update(2, &Links::new(ring[1], &neighbours, &[], &gains), &said, &gains, 1.0);
             assert_eq!(robot.released(), released.as_slice(), "robot 1 locks {locked:?}");
         }
     }
@@ -448,7 +427,7 @@ mod tests {
         let n = Neighbour::new(Pose::new(1.59, 0.0, 0.0), Vector2::zeros());
         let neighbours = [n];
         let links = Links::new(Vector2::zeros(), &neighbours, &[], &Gains::default());
-        robot.update(1, Vector2::zeros(), &links, &[], &Gains::default(), 0.0);
+        robot.update(1, &links, &[], &Gains::default(), 0.0);
         assert_eq!((robot.released(), robot.news()), (&[][..], None));
     }
 

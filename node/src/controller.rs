@@ -121,6 +121,10 @@ pub struct Controller {
     tag: u32,
     config: Arc<ControllerConfig>,
     formation: SharedFormation,
+    /// This robot's own offset in `formation` (`None`: not in it), kept from when the
+    /// formation was applied: a lookup every tick in the fleet's map of offsets was a
+    /// cache miss at every step of a large lockstep fleet.
+    own_offset_m: Option<Vector2<f64>>,
     table: NeighbourTable,
     law_state: LawState,
     last: Command,
@@ -175,6 +179,7 @@ impl Controller {
             table: NeighbourTable::new(config.neighbour_timeout_s, config.max_range_m),
             config,
             formation: SharedFormation::default(),
+            own_offset_m: None,
             law_state: LawState::default(),
             last: Command::still(Mode::Hold),
             own_speeds: SpeedHistory::default(),
@@ -206,6 +211,10 @@ impl Controller {
         if formation.formation().rev <= self.formation.formation().rev || !formation.is_finite() {
             return false;
         }
+        self.own_offset_m = match formation.formation().objective {
+            Objective::Heading => Some(Vector2::zeros()),
+            Objective::Formation => formation.offset_m(&self.id),
+        };
         self.formation = formation;
         self.known.clear();
         self.law_state.restart();
@@ -484,11 +493,7 @@ impl Controller {
         }
         let buffers = &*buffers;
 
-        let own_offset = match self.formation.formation().objective {
-            Objective::Heading => Some(Vector2::zeros()),
-            Objective::Formation => self.formation.offset_m(&self.id),
-        };
-        let cmd = match (self.stopped, own_offset) {
+        let cmd = match (self.stopped, self.own_offset_m) {
             (true, _) => {
                 self.law_state.restart();
                 Command::still(Mode::Stopped)

@@ -163,7 +163,7 @@ pub fn update(
         };
         (e.origin != tag && !way_heard && hops <= window_hops && ahead_m.is_finite()).then_some((kept, last.via[d]))
     });
-    for (k, n) in neighbours.iter().enumerate() {
+    for n in neighbours {
         let Some(relayed) = n.extent.as_ref() else { continue };
         for (d, step_m) in steps(n).into_iter().enumerate() {
             let e = &relayed.0[d];
@@ -173,12 +173,13 @@ pub fn update(
                 continue;
             }
             let fresher_kept = kept[d].is_some_and(|(x, _)| x.origin == e.origin && x.hops < hops);
-            let fresher_elsewhere = neighbours.iter().enumerate().any(|(l, m)| {
-                m.tag == e.origin
-                    || (l != k
-                        && m.extent
-                            .as_ref()
-                            .is_some_and(|x| x.0[d].origin == e.origin && x.0[d].hops < e.hops))
+            // Each neighbour's two tests are taken together, not one after the other:
+            // which of them answers is a coin toss in a crowd, and its branches were
+            // mispredicted more often than any other of a lockstep step. The neighbour
+            // that relays it has no fresher copy than its own, so it need not be left out.
+            let fresher_elsewhere = neighbours.iter().any(|m| {
+                let copy = m.extent.as_ref().map(|x| x.0[d]);
+                (m.tag == e.origin) | copy.is_some_and(|x| (x.origin == e.origin) & (x.hops < e.hops))
             });
             if !(fresher_kept || fresher_elsewhere) {
                 out.extent.0[d] = Extreme {

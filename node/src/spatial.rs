@@ -100,10 +100,6 @@ pub struct Grid {
     slot_of: Vec<u32>,
 }
 
-/// How many robots of a column [`Grid::for_each_within`] measures before it hands on
-/// their hits.
-const HITS_AT_ONCE: usize = 16;
-
 fn cell_of(p: Vector2<f64>, cell_size_m: f64) -> Cell {
     // `as` saturates, so far-out or non-finite positions land in an edge cell; their
     // distances still decide membership.
@@ -274,19 +270,10 @@ impl Grid {
         };
         for x in x_lo..=x_hi {
             self.column(x, y_lo, y_hi, |robots| {
-                // The hits of a few robots at a time are gathered without a branch on
-                // the distance, which a crowd makes a coin toss (a third to a half of
-                // the robots of the cells round a query are within its radius), then
-                // handed on in the same order.
-                for few in robots.chunks(HITS_AT_ONCE) {
-                    let mut hits = [(0, 0.0); HITS_AT_ONCE];
-                    let mut count = 0;
-                    for &i in few {
-                        let d = (positions[i as usize] - centre).norm();
-                        hits[count] = (i as usize, d);
-                        count += usize::from(d <= radius_m);
-                    }
-                    for &(i, d) in &hits[..count] {
+                for &i in robots {
+                    let i = i as usize;
+                    let d = (positions[i] - centre).norm();
+                    if d <= radius_m {
                         f(i, d);
                     }
                 }

@@ -6,8 +6,8 @@ use crate::base::integrate_unicycle_from;
 use crate::control::lineage::Lineage;
 use crate::control::way_round::WayRoundNews;
 use crate::control::{
-    Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose,
-    command_keeping_links, connectivity, heading_reference, safety, smoothing, wheels,
+    Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
+    connectivity, heading_reference, safety, smoothing, wheels,
 };
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
@@ -498,7 +498,7 @@ impl Controller {
                 self.law_state.restart();
                 Command::still(Mode::Stopped)
             }
-            (false, None) => self.smooth(pose, Command::still(Mode::Hold), buffers, None),
+            (false, None) => self.smooth(pose, Command::still(Mode::Hold), buffers),
             (false, Some(offset_m)) => {
                 let input = LawInput {
                     pose,
@@ -513,9 +513,8 @@ impl Controller {
                     t_s: now_s,
                     period_s: self.config.period_s,
                 };
-                let (target, links) = command_keeping_links(&input, &mut self.law_state, gains);
-                let target = wheels::saturate(target, &self.config.drive);
-                self.smooth(pose, target, buffers, links)
+                let target = wheels::saturate(command(&input, &mut self.law_state, gains), &self.config.drive);
+                self.smooth(pose, target, buffers)
             }
         };
         self.last = cmd;
@@ -529,23 +528,13 @@ impl Controller {
     /// acceleration limits (`mesh_node::control::smoothing`), saturated, and braked at
     /// once where the safety layer (or a needed link, `mesh_node::control::connectivity`)
     /// allows less speed for it.
-    /// `target` within the drive's rate limits, then limited again by the safety layer
-    /// and the links to keep (`links`, the law's, or worked out here when it did not).
-    fn smooth(
-        &self,
-        pose: Pose,
-        target: Command,
-        buffers: &LawBuffers,
-        links: Option<connectivity::Links<'_>>,
-    ) -> Command {
+    fn smooth(&self, pose: Pose, target: Command, buffers: &LawBuffers) -> Command {
         let (drive, gains, period_s) = (&self.config.drive, &self.config.gains, self.config.period_s);
         let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
         c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
-        let links = links.unwrap_or_else(|| {
-            connectivity::Links::new(pose.position_m, &buffers.neighbours, &buffers.lately, gains)
-                .released(self.law_state.way_round.released())
-        });
+        let links = connectivity::Links::new(pose.position_m, &buffers.neighbours, &buffers.lately, gains)
+            .released(self.law_state.way_round.released());
         c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, drift_mps, &links, gains, period_s);
         c
     }

@@ -75,9 +75,7 @@ pub struct Links<'a> {
     distance_m: Vec<f64>,
     /// Whether a third robot bypasses each link, in the same order.
     bypassed: Vec<bool>,
-    /// Kept by the links themselves (none, most often, which allocates nothing), so
-    /// that they outlive the tick's borrow of the way round that released them.
-    released: Vec<u32>,
+    released: &'a [u32],
 }
 
 impl<'a> Links<'a> {
@@ -104,16 +102,13 @@ impl<'a> Links<'a> {
             lately,
             distance_m,
             bypassed,
-            released: Vec::new(),
+            released: &[],
         }
     }
 
     /// The same links, those to the robots tagged `released` released.
-    pub fn released(self, released: &[u32]) -> Self {
-        Self {
-            released: released.to_vec(),
-            ..self
-        }
+    pub fn released(self, released: &'a [u32]) -> Self {
+        Self { released, ..self }
     }
 
     /// The neighbours linked to (none without a link range).

@@ -70,23 +70,11 @@ pub struct LawInput<'a> {
 ///
 /// The linear speed then passes the [`super::safety`] layer.
 pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Command {
-    command_keeping_links(input, state, gains).0
-}
-
-/// [`command`], and the links it kept on a radio of limited range when it worked them
-/// out (the formation objective, for a finite input), so that a caller that limits the
-/// command again after smoothing it ([`connectivity::limit_speed`]) need not work them
-/// out a second time.
-pub fn command_keeping_links<'a>(
-    input: &LawInput<'a>,
-    state: &mut LawState,
-    gains: &Gains,
-) -> (Command, Option<Links<'a>>) {
     let me = &input.pose;
     let offset_finite = input.offset_m.x.is_finite() && input.offset_m.y.is_finite();
     let period_ok = input.period_s.is_finite() && input.period_s > 0.0;
     if !(me.is_finite() && offset_finite && input.t_s.is_finite() && period_ok) {
-        return (Command::still(Mode::Hold), None);
+        return Command::still(Mode::Hold);
     }
     let mut claim = state.heading_claim.unwrap_or_else(|| Claim::fresh(input.tag));
     let own_reference = match claim.step(
@@ -115,30 +103,21 @@ pub fn command_keeping_links<'a>(
             state.avoidance = avoidance::AvoidanceState::default();
             state.extent = None;
             if input.neighbours.is_empty() {
-                return (Command::still(Mode::Hold), None);
+                return Command::still(Mode::Hold);
             }
             let heading_rad = heading_reference::heading_rad(reference, me.heading_rad);
-            let turn = Command {
+            Command {
                 v_mps: 0.0,
                 w_radps: gains.k_theta * wrap(heading_rad - me.heading_rad),
                 mode: Mode::Heading,
-            };
-            (turn, None)
+            }
         }
-        Objective::Formation => {
-            let (command, links) = formation(input, reference, state, gains);
-            (command, Some(links))
-        }
+        Objective::Formation => formation(input, reference, state, gains),
     }
 }
 
 /// The formation objective, towards the heading of the heading reference `reference`.
-fn formation<'a>(
-    input: &LawInput<'a>,
-    reference: Vector2<f64>,
-    state: &mut LawState,
-    gains: &Gains,
-) -> (Command, Links<'a>) {
+fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState, gains: &Gains) -> Command {
     let me = &input.pose;
     let heading_unit = heading_reference::heading_unit(reference, me.heading_rad);
     let virtual_me = Pose {
@@ -297,10 +276,10 @@ fn formation<'a>(
     let ((v, w_radps), mode) = match (decision, formation_command) {
         (Decision::Avoid(u), _) => (avoidance::track(me, u), Mode::Avoid),
         (Decision::Keep, Some(command)) => (command, Mode::Formation),
-        (Decision::Keep, None) => return (Command::still(Mode::Hold), links),
+        (Decision::Keep, None) => return Command::still(Mode::Hold),
     };
     let v_mps = speed_limit(me, v, w_radps, reference_drift_mps, input, &links, gains);
-    (Command { v_mps, w_radps, mode }, links)
+    Command { v_mps, w_radps, mode }
 }
 
 /// The neighbours' bump starts, of those that say where their bump is.

@@ -44,7 +44,7 @@ pub mod wheels;
 
 pub use feed_forward::FeedForward;
 pub use gains::{DriveLimits, Gains, GainsError};
-pub use law::{LawInput, command, command_keeping_links};
+pub use law::{LawInput, command};
 pub use spread::Extent;
 pub use state::LawState;
 pub use types::{Command, Mode, Neighbour, Objective, Obstacle, ObstacleKind, Pose};

@@ -155,16 +155,19 @@ pub fn needed_links<'a>(
     let keep_m = range_m - gains.link_margin_m;
     let linked = links.neighbours.iter().chain(links.lately);
     linked.zip(&links.bypassed).filter_map(move |(n, &bypassed)| {
+        if bypassed || links.released.contains(&n.tag) {
+            return None;
+        }
         // From the farther of where the neighbour would be now and where it would be
         // had it braked on a state not heard.
         let (away_now, away_stopped) = (me_m - n.pose.position_m, me_m - n.stopped_position_m);
-        let away = if away_stopped.norm() > away_now.norm() {
-            away_stopped
+        let (now_m, stopped_m) = (away_now.norm(), away_stopped.norm());
+        let (away, distance_m) = if stopped_m > now_m {
+            (away_stopped, stopped_m)
         } else {
-            away_now
+            (away_now, now_m)
         };
-        let distance_m = away.norm();
-        if distance_m < 1e-9 || bypassed || links.released.contains(&n.tag) {
+        if distance_m < 1e-9 {
             return None;
         }
         let away = away / distance_m;

@@ -23,6 +23,7 @@ use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
 use mesh_node::control::lineage::{self, Lineage};
 use mesh_node::control::spread::{Extent, Extreme};
+use mesh_node::slots::{Offer, SlotNews, Took};
 use mesh_node::control::way_round::{LINKS_MAX, PROBES_MAX, Probe, WayRoundNews};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
@@ -125,6 +126,18 @@ fn state(mode: Mode) -> StateMsg {
             }],
             &[90210],
         ))),
+        slots: Some(Box::new(SlotNews {
+            slot: Some(id("r2")),
+            offer: Some(Offer {
+                to: 90210,
+                give: id("r2"),
+                take: id("r5"),
+            }),
+            took: Some(Took {
+                from: 31337,
+                left: id("r1"),
+            }),
+        })),
         session: Some(3),
         halt: Some(wire::Halt {
             epoch: 2,
@@ -257,6 +270,7 @@ fn wire_seeds() -> Seeds {
         heading_lineage: None,
         formation_lineage: None,
         way_round: None,
+        slots: None,
         session: None,
         halt: None,
         dropped: None,
@@ -296,6 +310,18 @@ fn wire_seeds() -> Seeds {
             }; PROBES_MAX],
             &[u32::MAX; LINKS_MAX],
         ))),
+        slots: Some(Box::new(SlotNews {
+            slot: Some(id(&LONG_ID.repeat(8))),
+            offer: Some(Offer {
+                to: u32::MAX,
+                give: id(&LONG_ID.repeat(8)),
+                take: id(&LONG_ID.repeat(8)),
+            }),
+            took: Some(Took {
+                from: u32::MAX,
+                left: id(&LONG_ID.repeat(8)),
+            }),
+        })),
         session: Some(u64::MAX),
         halt: Some(wire::Halt {
             epoch: u64::MAX,

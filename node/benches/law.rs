@@ -94,6 +94,7 @@ fn bench(c: &mut Criterion) {
                 speed_mps: 0.2,
                 t_s: 10.0,
                 period_s: 0.1,
+                held: None,
             };
             group.bench_with_input(BenchmarkId::new(label, n), &input, |b, input| {
                 let mut state = LawState::default();

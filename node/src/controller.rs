@@ -11,6 +11,7 @@ use crate::control::{
 };
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
+use crate::slots::{Me, Peer, SlotNews, Slots};
 use foldhash::HashMap as FastMap;
 use nalgebra::Vector2;
 use std::cell::RefCell;
@@ -125,6 +126,8 @@ pub struct Controller {
     /// formation was applied: a lookup every tick in the fleet's map of offsets was a
     /// cache miss at every step of a large lockstep fleet.
     own_offset_m: Option<Vector2<f64>>,
+    /// The formation slot this robot holds and the trade it is in (`crate::slots`).
+    slots: Slots,
     table: NeighbourTable,
     law_state: LawState,
     last: Command,
@@ -162,6 +165,8 @@ struct LawBuffers {
     obstacles: Vec<Obstacle>,
     /// This tick's neighbours as [`Controller`] keeps them.
     known: Vec<Known>,
+    /// This tick's neighbours as slot trades see them (filled only where slots trade).
+    traders: Vec<Peer>,
 }
 
 thread_local! {
@@ -180,6 +185,7 @@ impl Controller {
             config,
             formation: SharedFormation::default(),
             own_offset_m: None,
+            slots: Slots::default(),
             law_state: LawState::default(),
             last: Command::still(Mode::Hold),
             own_speeds: SpeedHistory::default(),
@@ -216,6 +222,7 @@ impl Controller {
             Objective::Formation => formation.offset_m(&self.id),
         };
         self.formation = formation;
+        self.slots.reset();
         self.known.clear();
         self.law_state.restart();
         true
@@ -349,6 +356,18 @@ impl Controller {
             .flatten()
     }
 
+    /// What the robot tells its neighbours of its formation slot (`crate::slots`):
+    /// `None` while it holds its own and is in no trade.
+    pub fn slot_news(&self) -> Option<Box<SlotNews>> {
+        self.slots.news().map(Box::new)
+    }
+
+    /// The formation slot this robot holds: the id of the robot whose offset it
+    /// regulates to (its own unless slots are traded, `crate::slots`).
+    pub fn slot(&self) -> RobotId {
+        self.slots.slot(self.id)
+    }
+
     /// How many neighbours the last tick used.
     pub fn neighbour_count(&self) -> usize {
         self.neighbour_count
@@ -378,12 +397,15 @@ impl Controller {
             lately: lately_lost,
             obstacles,
             known,
+            traders,
         } = buffers;
         neighbours.clear();
         way_round.clear();
         lately_lost.clear();
         obstacles.clear();
         known.clear();
+        traders.clear();
+        let trading = gains.trade_slots && self.formation.formation().objective == Objective::Formation;
         let mut kept = self.known.iter().peekable();
         self.own_speeds.forget_before(now_s - self.config.neighbour_timeout_s);
         // Peers lost lately matter only to the links kept on a radio of limited range.
@@ -433,9 +455,10 @@ impl Controller {
                 known.push(found);
                 found
             };
-            let offset_m = match self.formation.formation().objective {
-                Objective::Heading => Some(Vector2::zeros()),
-                Objective::Formation => found.offset_m,
+            let offset_m = match (self.formation.formation().objective, heard.slots.and_then(|n| n.slot)) {
+                (Objective::Heading, _) => Some(Vector2::zeros()),
+                (Objective::Formation, None) => found.offset_m,
+                (Objective::Formation, Some(slot)) => self.formation.offset_m(&slot),
             };
             if let Some(offset_m) = offset_m {
                 let tag = found.tag;
@@ -478,6 +501,14 @@ impl Controller {
                 };
                 match into_lately {
                     false => {
+                        if trading {
+                            traders.push(Peer {
+                                tag,
+                                id,
+                                position_m: pose_now.position_m,
+                                news: heard.slots.copied().unwrap_or_default(),
+                            });
+                        }
                         neighbours.push(n);
                         way_round.push(heard.way_round.cloned());
                     }
@@ -491,9 +522,23 @@ impl Controller {
         if *known != self.known {
             self.known.clone_from(known);
         }
+        if trading && !self.stopped {
+            let me = Me {
+                tag: self.tag,
+                id: self.id,
+                position_m: pose.position_m,
+                reach_m: gains.link_range_m.map_or(f64::INFINITY, |r| r - gains.link_margin_m),
+            };
+            let formation = &self.formation;
+            self.slots.step(me, traders, |slot| formation.offset_m(&slot), now_s);
+        }
+        let own_offset_m = match self.slots.held() {
+            None => self.own_offset_m,
+            Some(slot) => self.formation.offset_m(&slot),
+        };
         let buffers = &*buffers;
 
-        let cmd = match (self.stopped, self.own_offset_m) {
+        let cmd = match (self.stopped, own_offset_m) {
             (true, _) => {
                 self.law_state.restart();
                 Command::still(Mode::Stopped)
@@ -512,6 +557,7 @@ impl Controller {
                     speed_mps: self.last.v_mps,
                     t_s: now_s,
                     period_s: self.config.period_s,
+                    held: self.slots.partner(),
                 };
                 let target = wheels::saturate(command(&input, &mut self.law_state, gains), &self.config.drive);
                 self.smooth(pose, target, buffers)
@@ -534,7 +580,8 @@ impl Controller {
         c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
         let links = connectivity::Links::new(pose.position_m, &buffers.neighbours, &buffers.lately, gains)
-            .released(self.law_state.way_round.released());
+            .released(self.law_state.way_round.released())
+            .held(self.slots.partner());
         c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, drift_mps, &links, gains, period_s);
         c
     }

@@ -444,9 +444,13 @@ impl NodeCore {
             formation_reference_m: m.formation_reference_m,
             formation_lineage: m.formation_lineage,
         };
-        self.controller
-            .table_mut()
-            .record(m.id, state, m.way_round.clone(), now_s);
+        let table = self.controller.table_mut();
+        // Slots change hands only where trades are on (most fleets never say one).
+        if table.record(m.id, state, m.way_round.clone(), now_s) && self.controller.config().gains.trade_slots {
+            self.controller
+                .table_mut()
+                .record_slots(m.id, m.slots.as_deref().copied().unwrap_or_default());
+        }
         if self.options.digest {
             self.fleet.heard_state(m, now_s);
         }
@@ -606,6 +610,7 @@ impl NodeCore {
             formation_reference_m: self.controller.formation_reference_m(now_s),
             formation_lineage: self.controller.formation_lineage(),
             way_round: self.controller.way_round_news(),
+            slots: self.controller.slot_news(),
             session: Some(self.session),
             halt: Some(self.halt),
             dropped: Some(self.dropped_states),

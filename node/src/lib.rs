@@ -35,6 +35,7 @@ pub mod operator;
 pub mod process;
 pub mod ros2;
 pub mod runtime;
+pub mod slots;
 pub mod spatial;
 pub mod tls;
 pub mod watch;

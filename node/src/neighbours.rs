@@ -11,6 +11,7 @@ use crate::control::lineage::Lineage;
 use crate::control::way_round::WayRoundNews;
 use crate::control::{Extent, Mode, Pose};
 use crate::id::RobotId;
+use crate::slots::SlotNews;
 use nalgebra::Vector2;
 use std::sync::Arc;
 
@@ -75,6 +76,9 @@ struct Entry {
     /// What its last state said of the links a way round frees, apart from `state` so
     /// that a state stays a plain value.
     way_round: Option<Arc<WayRoundNews>>,
+    /// What its last state said of its formation slot, when it said anything (boxed:
+    /// most robots never trade, and it is about 150 bytes).
+    slots: Option<Box<SlotNews>>,
     heard_at_s: f64,
     reachable: bool,
 }
@@ -89,6 +93,8 @@ pub struct Heard<'a> {
     /// What that state said of the links a way round frees
     /// (`mesh_node::control::way_round`), if it said.
     pub way_round: Option<&'a Arc<WayRoundNews>>,
+    /// What that state said of its formation slot (`crate::slots`), if anything.
+    pub slots: Option<&'a SlotNews>,
     /// When it was heard, s.
     pub heard_at_s: f64,
 }
@@ -100,6 +106,7 @@ impl Entry {
             id: self.id,
             state: self.state.as_ref()?,
             way_round: self.way_round.as_ref(),
+            slots: self.slots.as_deref(),
             heard_at_s: self.heard_at_s,
         })
     }
@@ -134,6 +141,7 @@ impl NeighbourTable {
                         id,
                         state: None,
                         way_round: None,
+                        slots: None,
                         heard_at_s: f64::NEG_INFINITY,
                         reachable: false,
                     },
@@ -166,6 +174,16 @@ impl NeighbourTable {
             e.heard_at_s = heard_at_s;
         }
         finite
+    }
+
+    /// Records what the state last recorded of `id` said of its formation slot.
+    pub fn record_slots(&mut self, id: RobotId, news: SlotNews) {
+        let e = self.slot(id);
+        match (&mut e.slots, news == SlotNews::default()) {
+            (slots, true) => *slots = None,
+            (Some(held), false) => **held = news,
+            (slots @ None, false) => *slots = Some(Box::new(news)),
+        }
     }
 
     /// Marks one peer reachable or not (a liveliness token appearing or going).

@@ -14,6 +14,7 @@ use crate::control::way_round::{LINKS_MAX, PROBES_MAX, Probe, WayRoundNews};
 use crate::control::{Mode, Objective, Pose};
 use crate::controller::Formation;
 use crate::id::RobotId;
+use crate::slots::{Offer, SlotNews, Took};
 use cbor4ii::core::Value;
 use cbor4ii::core::dec::{Decode, Read};
 use cbor4ii::core::utils::SliceReader;
@@ -164,6 +165,11 @@ pub struct StateMsg {
     /// on the wire; sent while it regulates to the formation on a radio of limited
     /// range; `mesh_node::control::way_round`).
     pub way_round: Option<Arc<WayRoundNews>>,
+    /// The formation slot the robot holds when not its own, and the trade it is in
+    /// (optional on the wire: `slot`, `offer` and `took`; `mesh_node::slots`); `None`
+    /// when it says none of them (boxed: most robots never trade, and it is about 150
+    /// bytes a state).
+    pub slots: Option<Box<SlotNews>>,
     /// The sender's session epoch: a robot restarted takes a higher one, so its new
     /// states are not replays of the old session's (optional on the wire; absent
     /// counts as 0).
@@ -198,6 +204,7 @@ impl StateMsg {
             formation_reference_m: None,
             formation_lineage: None,
             way_round: None,
+            slots: None,
             session: None,
             halt: None,
             dropped: None,
@@ -306,6 +313,12 @@ struct StateWire<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     way: Option<WayWire>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    slot: Option<&'a str>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    offer: Option<(u32, &'a str, &'a str)>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    took: Option<(u32, &'a str)>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     sess: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     halt: Option<(u64, bool)>,
@@ -385,6 +398,9 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
                 w.locked().to_vec(),
             )
         }),
+        slot: m.slots.as_ref().and_then(|n| n.slot.as_ref()).map(RobotId::as_str),
+        offer: (m.slots.as_ref().and_then(|n| n.offer.as_ref())).map(|o| (o.to, o.give.as_str(), o.take.as_str())),
+        took: (m.slots.as_ref().and_then(|n| n.took.as_ref())).map(|t| (t.from, t.left.as_str())),
         sess: m.session,
         halt: m.halt.map(|h| (h.epoch, h.stopped)),
         dropped: m.dropped,
@@ -698,6 +714,40 @@ fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
 }
 
 /// `halt`: `[epoch, stopped]`.
+/// A formation slot: the id of the robot whose offset it is.
+fn slot_id(v: &Value, name: &str) -> Result<RobotId, Reject> {
+    match v {
+        Value::Text(t) => RobotId::new(t).map_err(|e| reject(RejectReason::WrongType, format!("{name:?}: {e}"))),
+        _ => Err(reject(RejectReason::WrongType, format!("{name:?}: a slot is not text"))),
+    }
+}
+
+/// `offer`: `[to, give, take]`, a tag and two slots.
+fn offer(fields: &Fields, name: &str) -> Result<Offer, Reject> {
+    match fields.get(name)? {
+        Value::Array(items) if items.len() == 3 => Ok(Offer {
+            to: small_integer(&items[0], name)?,
+            give: slot_id(&items[1], name)?,
+            take: slot_id(&items[2], name)?,
+        }),
+        _ => Err(reject(
+            RejectReason::WrongType,
+            format!("{name:?} is not [to, give, take]"),
+        )),
+    }
+}
+
+/// `took`: `[from, left]`, a tag and a slot.
+fn took(fields: &Fields, name: &str) -> Result<Took, Reject> {
+    match fields.get(name)? {
+        Value::Array(items) if items.len() == 2 => Ok(Took {
+            from: small_integer(&items[0], name)?,
+            left: slot_id(&items[1], name)?,
+        }),
+        _ => Err(reject(RejectReason::WrongType, format!("{name:?} is not [from, left]"))),
+    }
+}
+
 fn halt(fields: &Fields, name: &str) -> Result<Halt, Reject> {
     match fields.get(name)? {
         Value::Array(items) if items.len() == 2 => {
@@ -785,6 +835,12 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
             )
         })?,
         way_round: f.optional("way", way_round)?.map(Arc::new),
+        slots: Some(Box::new(SlotNews {
+            slot: f.optional("slot", |f, name| slot_id(f.get(name)?, name))?,
+            offer: f.optional("offer", offer)?,
+            took: f.optional("took", took)?,
+        }))
+        .filter(|n| **n != SlotNews::default()),
         session: f.optional("sess", Fields::u64)?,
         halt: f.optional("halt", halt)?,
         dropped: f.optional("dropped", Fields::u64)?,
@@ -1019,6 +1075,18 @@ mod tests {
                 ],
                 &[9, 31337],
             ))),
+            slots: Some(Box::new(SlotNews {
+                slot: Some(RobotId::new("r9").unwrap()),
+                offer: Some(Offer {
+                    to: 77,
+                    give: RobotId::new("r9").unwrap(),
+                    take: RobotId::new("r1").unwrap(),
+                }),
+                took: Some(Took {
+                    from: u32::MAX,
+                    left: RobotId::new("r3").unwrap(),
+                }),
+            })),
             session: Some(1_765_000_000_123_456),
             halt: Some(Halt {
                 epoch: 42,
@@ -1086,6 +1154,38 @@ mod tests {
             pose: Pose::new(1.0, 2.0, -1.0),
         };
         assert_eq!(decode_pose_in(&encode_pose_in(&p)).unwrap(), p);
+    }
+
+    #[test]
+    fn the_slot_fields_are_optional_and_checked() {
+        assert_eq!(decode_state(&state_value("", None), "r3").unwrap().slots, None);
+        let with = |name: &str, v: Value| decode_state(&state_value("", Some((name, v))), "r3");
+        let text = |s: &str| Value::Text(s.into());
+        assert_eq!(
+            with("slot", text("r7")).unwrap().slots.unwrap().slot,
+            Some(RobotId::new("r7").unwrap())
+        );
+        assert_eq!(
+            with("slot", text("not an id")).unwrap_err().reason,
+            RejectReason::WrongType
+        );
+        assert_eq!(
+            with("slot", Value::Integer(7)).unwrap_err().reason,
+            RejectReason::WrongType
+        );
+        let offer = Value::Array(vec![Value::Integer(5), text("r1"), text("r2")]);
+        assert_eq!(
+            with("offer", offer).unwrap().slots.unwrap().offer,
+            Some(Offer {
+                to: 5,
+                give: RobotId::new("r1").unwrap(),
+                take: RobotId::new("r2").unwrap()
+            })
+        );
+        let short = Value::Array(vec![Value::Integer(5), text("r1")]);
+        assert_eq!(with("offer", short).unwrap_err().reason, RejectReason::WrongType);
+        let took = Value::Array(vec![Value::Integer(1 << 32), text("r1")]);
+        assert_eq!(with("took", took).unwrap_err().reason, RejectReason::WrongType);
     }
 
     #[test]

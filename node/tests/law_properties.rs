@@ -79,6 +79,7 @@ fn run(
         speed_mps: 0.2,
         t_s,
         period_s: 0.1,
+        held: None,
     };
     command(&input, state, &Gains::default())
 }

@@ -17,6 +17,7 @@ use mesh_node::control::way_round::{LINKS_MAX, PROBES_MAX, Probe, WayRoundNews};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
 use mesh_node::inbox::Inbox;
+use mesh_node::slots::{Offer, SlotNews, Took};
 use mesh_node::wire::{
     Halt, MAX_COORDINATE_M, MAX_HEADING_REFERENCE, MAX_PAYLOAD_BYTES, PoseInMsg, RejectReason, StateMsg, StopMsg,
     decode_digest, decode_formation, decode_pose_in, decode_state, decode_stop, encode_digest, encode_formation,
@@ -299,6 +300,11 @@ proptest! {
                     &[Probe { origin: 3, target: 4, below_m: 2.4, age_s: 0.3 }],
                     &[4],
                 ))),
+                slots: Some(Box::new(SlotNews {
+                    slot: Some(RobotId::new("r2").unwrap()),
+                    offer: Some(Offer { to: 5, give: RobotId::new("r2").unwrap(), take: RobotId::new("r7").unwrap() }),
+                    took: Some(Took { from: 6, left: RobotId::new("r1").unwrap() }),
+                })),
                 session: Some(77),
                 halt: Some(Halt { epoch: 5, stopped: true }),
                 dropped: Some(2),
@@ -367,6 +373,7 @@ proptest! {
                 &[Probe { origin: 1, target: 2, below_m: 1.5, age_s: 0.0 }],
                 &[2, 3],
             ))),
+            slots: Some(Box::new(SlotNews { slot: Some(RobotId::new("r4").unwrap()), offer: None, took: None })),
             session: Some(seq / 2),
             halt: None,
             dropped: None,
@@ -412,7 +419,14 @@ proptest! {
             let probes: Vec<_> = probes.into_iter().map(|(origin, target, below_m, age_s)| Probe { origin, target, below_m, age_s }).collect();
             Arc::new(WayRoundNews::new(&probes, &locked))
         });
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, bump_origin: bump_s.map(|_| seq as u32), heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, way_round, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
+        let slot = RobotId::new(&id).unwrap();
+        let slots = Some(Box::new(SlotNews {
+            slot: (seq % 3 == 0).then_some(slot),
+            offer: (seq % 5 == 0).then_some(Offer { to: rev as u32, give: slot, take: slot }),
+            took: (seq % 7 == 0).then_some(Took { from: seq as u32, left: slot }),
+        }))
+        .filter(|n| **n != SlotNews::default());
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, bump_origin: bump_s.map(|_| seq as u32), heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, way_round, slots, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

@@ -120,6 +120,10 @@ struct SweepArgs {
     /// after the table.
     #[arg(long)]
     failures: bool,
+    /// Let neighbours trade their formation slots (`trade_slots` in `[gains]`), for
+    /// interchangeable robots; a robot keeps its own slot otherwise.
+    #[arg(long)]
+    trade_slots: bool,
 }
 
 #[derive(Subcommand)]
@@ -364,6 +368,7 @@ fn run_sweep(args: SweepArgs) -> anyhow::Result<ExitCode> {
         },
         duration_s: args.duration_s,
         threads: args.threads,
+        trade_slots: args.trade_slots,
     };
     if let Some(dir) = &args.dump {
         let paths = sim_mesh::sweep::dump_all(&options, dir)?;

@@ -328,6 +328,9 @@ pub fn run_with(
     let (mut kept, mut kept_from) = (Vec::<bool>::new(), Vec::<usize>::with_capacity(n + 1));
 
     let mut next_formation = 0usize;
+    // Where slots trade, the offset each robot holds now (`mesh_node::slots`), by index.
+    let index_of: std::collections::HashMap<RobotId, usize> = ids.iter().enumerate().map(|(i, id)| (*id, i)).collect();
+    let mut held_offsets_m: Vec<Vector2<f64>> = Vec::new();
     let mut metrics = RunMetrics::new(contact_m);
     grid.rebuild(&positions, gains.sensing_radius_m);
     metrics.separation(&positions, &grid);
@@ -377,10 +380,21 @@ pub fn run_with(
             next_formation += 1;
         }
         let current = &scenario.formations[next_formation - 1];
+        let offsets_m = if gains.trade_slots && current.offsets_m.len() == n {
+            held_offsets_m.clear();
+            held_offsets_m.extend(
+                cores
+                    .iter()
+                    .map(|c| current.offsets_m[index_of[&c.controller().slot()]]),
+            );
+            &held_offsets_m
+        } else {
+            &current.offsets_m
+        };
         let formation = FormationView {
             rev: metrics.formation_count() as u64,
             objective: current.objective,
-            offsets_m: &current.offsets_m,
+            offsets_m,
         };
         let measures = metrics.sample(t_s, &poses, &formation);
         let links = graph.links_at(t_s, &positions, &workers);

@@ -96,6 +96,8 @@ fn a_dense_swap_forms_without_a_collision() {
 struct Connectivity {
     ticks: u64,
     split_ticks: u64,
+    /// Each robot's last x, m.
+    last_x_m: Vec<f64>,
 }
 
 impl TickObserver for Connectivity {
@@ -104,6 +106,7 @@ impl TickObserver for Connectivity {
         if components(view.links) > 1 {
             self.split_ticks += 1;
         }
+        self.last_x_m = view.poses.iter().map(|p| p.position_m.x).collect();
         Ok(())
     }
 }
@@ -148,6 +151,7 @@ fn a_taut_link_that_closes_a_cycle_opens_and_the_fleet_forms_connected() {
         classes: vec![ScenarioClass::Radio],
         duration_s: 300.0,
         threads: 1,
+        trade_slots: false,
     };
     let draw = options.plan().into_iter().find(|d| d.index == 15).unwrap();
     let sc = sweep::scenario(&draw, options.duration_s).unwrap();
@@ -213,4 +217,39 @@ fn a_long_line_does_not_stop_before_it_is_formed() {
             "the {name} came to rest {at_rest} m from formed:\n{r}"
         );
     }
+}
+
+/// A file of robots on a radio that just links each to the next, every slot at the
+/// other end of the file from its robot. With fixed slots the robots pass one another
+/// along the file, up to 7 m each; interchangeable robots trade slots with their
+/// neighbours instead (`mesh_node::slots`), and the file forms where it stands,
+/// connected at every tick, its robots near where they started.
+#[test]
+fn interchangeable_robots_trade_slots_and_a_reversed_file_forms_where_it_stands() {
+    let n = 8;
+    let starts = (0..n).map(|i| (i as f64, 0.0, 90.0));
+    let slots = (0..n).map(|i| ((n - 1 - i) as f64, 0.0));
+    let text = format!(
+        "duration_s = 60.0\n[graph]\nkind = \"radio\"\nrange_m = 1.3\n[gains]\ntrade_slots = true\n{}\n[[formations]]\nat_s = 0.0\noffsets_m = {}\n",
+        robots(starts),
+        offsets(slots)
+    );
+    let mut watch = Connectivity::default();
+    let r = run(&Scenario::parse(&text, "reversed-file").unwrap(), &mut watch).unwrap();
+    assert!(r.converged_at_s.is_some(), "{r}");
+    assert!(
+        r.final_formation_error_m
+            .is_some_and(|e| e < CONVERGED_FORMATION_ERROR_M),
+        "{r}"
+    );
+    assert_eq!((watch.split_ticks, r.collisions), (0, 0), "{r}");
+    // Each robot's own slot is |7 − 2i| m along the file from it, 32 m in all; traded,
+    // the robots move about their own positions.
+    let moved_m: f64 = watch
+        .last_x_m
+        .iter()
+        .enumerate()
+        .map(|(i, x)| (x - i as f64).abs())
+        .sum();
+    assert!(moved_m < 10.0, "{moved_m} m along the file: {:?}\n{r}", watch.last_x_m);
 }

@@ -16,6 +16,7 @@ fn smallest(threads: usize) -> SweepOptions {
         classes: ScenarioClass::ALL.to_vec(),
         duration_s: 300.0,
         threads,
+        trade_slots: false,
     }
 }
 

@@ -76,6 +76,8 @@ pub struct Links<'a> {
     /// Whether a third robot bypasses each link, in the same order.
     bypassed: Vec<bool>,
     released: &'a [u32],
+    /// A robot whose link is kept whatever the relative neighbourhood graph says.
+    held: Option<u32>,
 }
 
 impl<'a> Links<'a> {
@@ -103,12 +105,20 @@ impl<'a> Links<'a> {
             distance_m,
             bypassed,
             released: &[],
+            held: None,
         }
     }
 
     /// The same links, those to the robots tagged `released` released.
     pub fn released(self, released: &'a [u32]) -> Self {
         Self { released, ..self }
+    }
+
+    /// The same links, the one to the robot tagged `held` (if any) kept whatever the
+    /// relative neighbourhood graph and the way round say: the robot trading slots with
+    /// this one (`mesh_node::slots`), which must stay in range until the trade is done.
+    pub fn held(self, held: Option<u32>) -> Self {
+        Self { held, ..self }
     }
 
     /// The neighbours linked to (none without a link range).
@@ -155,7 +165,7 @@ pub fn needed_links<'a>(
     let keep_m = range_m - gains.link_margin_m;
     let linked = links.neighbours.iter().chain(links.lately);
     linked.zip(&links.bypassed).filter_map(move |(n, &bypassed)| {
-        if bypassed || links.released.contains(&n.tag) {
+        if (bypassed || links.released.contains(&n.tag)) && links.held != Some(n.tag) {
             return None;
         }
         // From the farther of where the neighbour would be now and where it would be

@@ -104,6 +104,10 @@ pub struct Gains {
     /// but a lossy radio loses three states in a row now and then, and the link is still
     /// there. Default 1 s.
     pub link_memory_s: f64,
+    /// Whether neighbours may trade their formation slots (`mesh_node::slots`): for
+    /// robots that are interchangeable, so that one whose slot lies across the fleet need
+    /// not pass every robot in between. Default false (each robot keeps its own slot).
+    pub trade_slots: bool,
 }
 
 impl Default for Gains {
@@ -135,6 +139,7 @@ impl Default for Gains {
             link_range_m: None,
             link_margin_m: 0.1,
             link_memory_s: 1.0,
+            trade_slots: false,
         }
     }
 }

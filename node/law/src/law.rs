@@ -50,6 +50,9 @@ pub struct LawInput<'a> {
     pub t_s: f64,
     /// Control period `T`, s: how long this command will be held.
     pub period_s: f64,
+    /// A neighbour whose link is kept whatever else the links to keep say
+    /// ([`Links::held`]): the robot trading slots with this one.
+    pub held: Option<u32>,
 }
 
 /// The command for one tick. `state` is this robot's memory between ticks (the bump
@@ -138,7 +141,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     state
         .way_round
         .update(input.tag, &links, input.way_round, gains, input.t_s);
-    let links = links.released(state.way_round.released());
+    let links = links.released(state.way_round.released()).held(input.held);
     let extent = estimate.extent;
     // How old the news of the fleet's farthest robots is: a hop a tick.
     let news_age_s = f64::from(extent.hops()) * input.period_s;
@@ -336,6 +339,7 @@ mod tests {
             speed_mps: 0.0,
             t_s: 0.0,
             period_s: 0.1,
+            held: None,
         }
     }
 

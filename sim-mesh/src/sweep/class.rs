@@ -79,6 +79,8 @@ pub struct Draw {
     /// Seed of the generator and of the run (radio loss), below 2⁶³ so that a scenario
     /// file can hold it.
     pub seed: u64,
+    /// Whether its robots may trade formation slots (`Gains::trade_slots`).
+    pub trade_slots: bool,
 }
 
 impl Draw {
@@ -106,7 +108,7 @@ pub fn scenario_seed(sweep_seed: u64, class: ScenarioClass, robots: usize, index
 
 /// Every scenario of a sweep, in its order: class by class (in the order given), size
 /// by size, then by index.
-pub fn plan(sweep_seed: u64, classes: &[ScenarioClass], sizes: &[usize], count: usize) -> Vec<Draw> {
+pub fn plan(sweep_seed: u64, classes: &[ScenarioClass], sizes: &[usize], count: usize, trade_slots: bool) -> Vec<Draw> {
     let mut draws = Vec::with_capacity(classes.len() * sizes.len() * count);
     for &class in classes {
         for &robots in sizes {
@@ -116,6 +118,7 @@ pub fn plan(sweep_seed: u64, classes: &[ScenarioClass], sizes: &[usize], count: 
                     robots,
                     index,
                     seed: scenario_seed(sweep_seed, class, robots, index),
+                    trade_slots,
                 });
             }
         }
@@ -138,7 +141,7 @@ mod tests {
 
     #[test]
     fn seeds_differ_and_fit_a_toml_integer() {
-        let draws = plan(7, &ScenarioClass::ALL, &[5, 10], 3);
+        let draws = plan(7, &ScenarioClass::ALL, &[5, 10], 3, false);
         let mut seeds: Vec<u64> = draws.iter().map(|d| d.seed).collect();
         assert!(seeds.iter().all(|s| *s < 1 << 63));
         seeds.sort_unstable();

@@ -40,9 +40,16 @@ fn edge_files(edges: &Edges) -> Vec<EdgeFile> {
 }
 
 impl Layout {
-    /// The scenario file of this layout, with default gains, drive, period and step and
-    /// no noise.
-    pub fn into_file(self, name: String, description: String, duration_s: f64, seed: u64) -> ScenarioFile {
+    /// The scenario file of this layout, with default gains (slots traded when
+    /// `trade_slots` says), drive, period and step and no noise.
+    pub fn into_file(
+        self,
+        name: String,
+        description: String,
+        duration_s: f64,
+        seed: u64,
+        trade_slots: bool,
+    ) -> ScenarioFile {
         let robots = self
             .starts_m
             .iter()
@@ -105,7 +112,10 @@ impl Layout {
             control_period_s: CONTROL_PERIOD_S,
             integration_step_s: INTEGRATION_STEP_S,
             seed,
-            gains: Gains::default(),
+            gains: Gains {
+                trade_slots,
+                ..Gains::default()
+            },
             drive: DriveLimits::default(),
             robots,
             graph,

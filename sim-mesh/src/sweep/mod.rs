@@ -46,6 +46,9 @@ pub struct SweepOptions {
     pub duration_s: f64,
     /// Worker threads (does not change the results).
     pub threads: usize,
+    /// Whether the robots may trade formation slots (`Gains::trade_slots`; every other
+    /// gain stays at its default).
+    pub trade_slots: bool,
 }
 
 impl Default for SweepOptions {
@@ -59,6 +62,7 @@ impl Default for SweepOptions {
             classes: ScenarioClass::ALL.to_vec(),
             duration_s: 300.0,
             threads: 2,
+            trade_slots: false,
         }
     }
 }
@@ -169,7 +173,7 @@ impl SweepOptions {
 
     /// Every scenario of the sweep, in order.
     pub fn plan(&self) -> Vec<Draw> {
-        class::plan(self.seed, &self.classes, &self.robots, self.count)
+        class::plan(self.seed, &self.classes, &self.robots, self.count, self.trade_slots)
     }
 }
 
@@ -185,7 +189,7 @@ fn file_of(draw: &Draw, layout: layout::Layout, duration_s: f64) -> ScenarioFile
         "sweep class {}, {} robots, scenario {}: {}",
         draw.class, draw.robots, draw.index, layout.detail
     );
-    layout.into_file(draw.name(), description, duration_s, draw.seed)
+    layout.into_file(draw.name(), description, duration_s, draw.seed, draw.trade_slots)
 }
 
 /// The scenario file of `draw` (what a dump writes), lasting `duration_s`.

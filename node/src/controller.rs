@@ -126,8 +126,9 @@ pub struct Controller {
     /// formation was applied: a lookup every tick in the fleet's map of offsets was a
     /// cache miss at every step of a large lockstep fleet.
     own_offset_m: Option<Vector2<f64>>,
-    /// The formation slot this robot holds and the trade it is in (`crate::slots`).
-    slots: Slots,
+    /// The formation slot this robot holds and the trade it is in (`crate::slots`),
+    /// boxed once it has traded: most robots never do, and it is about 170 bytes.
+    slots: Option<Box<Slots>>,
     table: NeighbourTable,
     law_state: LawState,
     last: Command,
@@ -185,7 +186,7 @@ impl Controller {
             config,
             formation: SharedFormation::default(),
             own_offset_m: None,
-            slots: Slots::default(),
+            slots: None,
             law_state: LawState::default(),
             last: Command::still(Mode::Hold),
             own_speeds: SpeedHistory::default(),
@@ -222,7 +223,7 @@ impl Controller {
             Objective::Formation => formation.offset_m(&self.id),
         };
         self.formation = formation;
-        self.slots.reset();
+        self.slots = None;
         self.known.clear();
         self.law_state.restart();
         true
@@ -359,13 +360,18 @@ impl Controller {
     /// What the robot tells its neighbours of its formation slot (`crate::slots`):
     /// `None` while it holds its own and is in no trade.
     pub fn slot_news(&self) -> Option<Box<SlotNews>> {
-        self.slots.news().map(Box::new)
+        self.slots.as_ref().and_then(|s| s.news()).map(Box::new)
     }
 
     /// The formation slot this robot holds: the id of the robot whose offset it
     /// regulates to (its own unless slots are traded, `crate::slots`).
     pub fn slot(&self) -> RobotId {
-        self.slots.slot(self.id)
+        self.slots.as_ref().map_or(self.id, |s| s.slot(self.id))
+    }
+
+    /// The tag of the robot this one is trading slots with, if any.
+    fn trading_with(&self) -> Option<u32> {
+        self.slots.as_ref().and_then(|s| s.partner())
     }
 
     /// How many neighbours the last tick used.
@@ -530,9 +536,9 @@ impl Controller {
                 reach_m: gains.link_range_m.map_or(f64::INFINITY, |r| r - gains.link_margin_m),
             };
             let formation = &self.formation;
-            self.slots.step(me, traders, |slot| formation.offset_m(&slot), now_s);
+            (self.slots.get_or_insert_default()).step(me, traders, |slot| formation.offset_m(&slot), now_s);
         }
-        let own_offset_m = match self.slots.held() {
+        let own_offset_m = match self.slots.as_ref().and_then(|s| s.held()) {
             None => self.own_offset_m,
             Some(slot) => self.formation.offset_m(&slot),
         };
@@ -557,7 +563,7 @@ impl Controller {
                     speed_mps: self.last.v_mps,
                     t_s: now_s,
                     period_s: self.config.period_s,
-                    held: self.slots.partner(),
+                    held: self.trading_with(),
                 };
                 let target = wheels::saturate(command(&input, &mut self.law_state, gains), &self.config.drive);
                 self.smooth(pose, target, buffers)
@@ -581,7 +587,7 @@ impl Controller {
         let drift_mps = self.law_state.drift_mps();
         let links = connectivity::Links::new(pose.position_m, &buffers.neighbours, &buffers.lately, gains)
             .released(self.law_state.way_round.released())
-            .held(self.slots.partner());
+            .held(self.trading_with());
         c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, drift_mps, &links, gains, period_s);
         c
     }

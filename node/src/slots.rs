@@ -137,11 +137,6 @@ impl Slots {
             .or(self.settling)
     }
 
-    /// Back to its own slot, in no trade (a new formation).
-    pub fn reset(&mut self) {
-        *self = Self::default();
-    }
-
     /// One tick at `t_s`: the trade under way moves on, or a new one is taken or offered
     /// among `peers` (the robot's neighbours), with the formation's offsets by slot from
     /// `offset_of`.

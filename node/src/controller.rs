@@ -363,10 +363,13 @@ impl Controller {
         self.slots.as_ref().and_then(|s| s.news()).map(Box::new)
     }
 
-    /// The formation slot this robot holds: the id of the robot whose offset it
-    /// regulates to (its own unless slots are traded, `crate::slots`).
-    pub fn slot(&self) -> RobotId {
-        self.slots.as_ref().map_or(self.id, |s| s.slot(self.id))
+    /// The offset this robot regulates to: that of the slot it holds (`None`: not in the
+    /// formation held).
+    pub fn held_offset_m(&self) -> Option<Vector2<f64>> {
+        match self.slots.as_ref().and_then(|s| s.held()) {
+            None => self.own_offset_m,
+            Some(slot) => self.formation.offset_m(&slot),
+        }
     }
 
     /// The tag of the robot this one is trading slots with, if any.
@@ -538,10 +541,7 @@ impl Controller {
             let formation = &self.formation;
             (self.slots.get_or_insert_default()).step(me, traders, |slot| formation.offset_m(&slot), now_s);
         }
-        let own_offset_m = match self.slots.as_ref().and_then(|s| s.held()) {
-            None => self.own_offset_m,
-            Some(slot) => self.formation.offset_m(&slot),
-        };
+        let own_offset_m = self.held_offset_m();
         let buffers = &*buffers;
 
         let cmd = match (self.stopped, own_offset_m) {
@@ -666,7 +666,7 @@ mod tests {
         let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));
         let peer = PeerState::standing_at(4.0);
-        c.table_mut().record(id("b"), peer, None, 0.0);
+        c.table_mut().record(id("b"), peer, None, None, 0.0);
         c.table_mut().set_reachable(id("b"), true);
         let cmd = c.step(0.0, Pose::new(0.0, 0.0, 0.0));
         assert_eq!(cmd.mode, Mode::Formation);
@@ -686,7 +686,7 @@ mod tests {
         let mut tick_with = |c: &mut Controller, peers: &[&str]| {
             for (k, p) in peers.iter().enumerate() {
                 c.table_mut()
-                    .record(id(p), PeerState::standing_at(2.0 + k as f64), None, t_s);
+                    .record(id(p), PeerState::standing_at(2.0 + k as f64), None, None, t_s);
             }
             c.table_mut()
                 .set_reachable_exactly(&peers.iter().map(|p| id(p)).collect::<Vec<_>>());
@@ -747,7 +747,7 @@ mod tests {
         let delay_s = c.config().gains.bump_delay_s;
         // Hears b's state at `heard_s`, steps, and says when its own bump started.
         let mut start_after = |bump_s, heard_s: f64| {
-            c.table_mut().record(id("b"), b(bump_s), None, heard_s);
+            c.table_mut().record(id("b"), b(bump_s), None, None, heard_s);
             c.step(heard_s, me);
             heard_s - c.bump_s(heard_s).unwrap()
         };

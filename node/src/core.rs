@@ -444,13 +444,14 @@ impl NodeCore {
             formation_reference_m: m.formation_reference_m,
             formation_lineage: m.formation_lineage,
         };
-        let table = self.controller.table_mut();
-        // Slots change hands only where trades are on (most fleets never say one).
-        if table.record(m.id, state, m.way_round.clone(), now_s) && self.controller.config().gains.trade_slots {
-            self.controller
-                .table_mut()
-                .record_slots(m.id, m.slots.as_deref().copied().unwrap_or_default());
-        }
+        // Slots change hands only where trades are on.
+        let slots = m
+            .slots
+            .as_deref()
+            .filter(|_| self.controller.config().gains.trade_slots);
+        self.controller
+            .table_mut()
+            .record(m.id, state, m.way_round.clone(), slots, now_s);
         if self.options.digest {
             self.fleet.heard_state(m, now_s);
         }

@@ -153,14 +153,15 @@ impl NeighbourTable {
     }
 
     /// Records a state heard at `heard_at_s`, with what it said of the links a way
-    /// round frees. A state with a non-finite number is refused (returns false) and
-    /// never reaches the law.
+    /// round frees and of its formation slot (`crate::slots`). A state with a
+    /// non-finite number is refused (returns false) and never reaches the law.
     #[inline]
     pub fn record(
         &mut self,
         id: RobotId,
         state: PeerState,
         way_round: Option<Arc<WayRoundNews>>,
+        slots: Option<&SlotNews>,
         heard_at_s: f64,
     ) -> bool {
         let finite = state.pose.is_finite()
@@ -171,19 +172,14 @@ impl NeighbourTable {
             let e = self.slot(id);
             e.state = Some(state);
             e.way_round = way_round;
+            match (&mut e.slots, slots) {
+                (held, None) => *held = None,
+                (Some(held), Some(news)) => **held = *news,
+                (held @ None, Some(news)) => *held = Some(Box::new(*news)),
+            }
             e.heard_at_s = heard_at_s;
         }
         finite
-    }
-
-    /// Records what the state last recorded of `id` said of its formation slot.
-    pub fn record_slots(&mut self, id: RobotId, news: SlotNews) {
-        let e = self.slot(id);
-        match (&mut e.slots, news == SlotNews::default()) {
-            (slots, true) => *slots = None,
-            (Some(held), false) => **held = news,
-            (slots @ None, false) => *slots = Some(Box::new(news)),
-        }
     }
 
     /// Marks one peer reachable or not (a liveliness token appearing or going).
@@ -363,7 +359,7 @@ mod tests {
     #[test]
     fn neighbour_needs_reachable_fresh_and_in_range() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("b"), PeerState::standing_at(1.0), None, 0.0);
+        t.record(id("b"), PeerState::standing_at(1.0), None, None, 0.0);
         assert_eq!(
             t.neighbours(0.0, Vector2::zeros()).count(),
             0,
@@ -373,10 +369,10 @@ mod tests {
         t.set_reachable(id("b"), true);
         assert_eq!(t.neighbours(0.1, Vector2::zeros()).count(), 1);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "stale");
-        t.record(id("b"), PeerState::standing_at(9.0), None, 0.5);
+        t.record(id("b"), PeerState::standing_at(9.0), None, None, 0.5);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "out of range");
         assert_eq!(t.standing(&id("b"), 0.5, Vector2::zeros()), Standing::OutOfRange);
-        t.record(id("b"), PeerState::standing_at(1.0), None, 0.6);
+        t.record(id("b"), PeerState::standing_at(1.0), None, None, 0.6);
         assert_eq!(t.standing(&id("b"), 0.6, Vector2::zeros()), Standing::Neighbour);
         assert_eq!(t.standing(&id("b"), 1.0, Vector2::zeros()), Standing::Stale);
         t.set_reachable(id("b"), false);
@@ -388,7 +384,7 @@ mod tests {
     #[test]
     fn a_reachable_peer_past_the_timeout_is_lately_lost_for_the_memory() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("b"), PeerState::standing_at(1.0), None, 0.0);
+        t.record(id("b"), PeerState::standing_at(1.0), None, None, 0.0);
         t.set_reachable(id("b"), true);
         let lost = |t: &NeighbourTable, now_s| t.lately_lost(now_s, 1.0, Vector2::zeros()).count();
         assert_eq!((t.neighbours(0.2, Vector2::zeros()).count(), lost(&t, 0.2)), (1, 0));
@@ -402,7 +398,7 @@ mod tests {
     fn iterates_in_id_order_whatever_the_arrival_order() {
         let mut t = NeighbourTable::new(1.0, None);
         for name in ["r3", "r1", "r2"] {
-            t.record(id(name), PeerState::standing_at(0.0), None, 0.0);
+            t.record(id(name), PeerState::standing_at(0.0), None, None, 0.0);
         }
         t.set_reachable_exactly(&[id("r2"), id("r1"), id("r3")]);
         let order: Vec<String> = t.neighbours(0.0, Vector2::zeros()).map(|h| h.id.to_string()).collect();
@@ -414,10 +410,10 @@ mod tests {
     #[test]
     fn one_pass_gives_the_heard_and_which_of_them_are_neighbours() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("near"), PeerState::standing_at(1.0), None, 0.0);
-        t.record(id("far"), PeerState::standing_at(9.0), None, 0.0);
-        t.record(id("gone"), PeerState::standing_at(1.0), None, 0.0);
-        t.record(id("stale"), PeerState::standing_at(1.0), None, -1.0);
+        t.record(id("near"), PeerState::standing_at(1.0), None, None, 0.0);
+        t.record(id("far"), PeerState::standing_at(9.0), None, None, 0.0);
+        t.record(id("gone"), PeerState::standing_at(1.0), None, None, 0.0);
+        t.record(id("stale"), PeerState::standing_at(1.0), None, None, -1.0);
         t.set_reachable_exactly(&[id("near"), id("far"), id("stale")]);
         let both: Vec<(String, bool)> = t
             .heard_and_whether_neighbour(0.1, Vector2::zeros())
@@ -436,9 +432,9 @@ mod tests {
         let mut t = NeighbourTable::new(0.3, None);
         let mut bad = PeerState::standing_at(0.0);
         bad.pose.position_m.x = f64::NAN;
-        assert!(!t.record(id("x"), bad, None, 0.0));
+        assert!(!t.record(id("x"), bad, None, None, 0.0));
         assert!(t.is_empty());
-        t.record(id("y"), PeerState::standing_at(0.0), None, 0.0);
+        t.record(id("y"), PeerState::standing_at(0.0), None, None, 0.0);
         t.prune(1.0);
         assert!(t.is_empty());
     }

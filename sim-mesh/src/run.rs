@@ -329,7 +329,6 @@ pub fn run_with(
 
     let mut next_formation = 0usize;
     // Where slots trade, the offset each robot holds now (`mesh_node::slots`), by index.
-    let index_of: std::collections::HashMap<RobotId, usize> = ids.iter().enumerate().map(|(i, id)| (*id, i)).collect();
     let mut held_offsets_m: Vec<Vector2<f64>> = Vec::new();
     let mut metrics = RunMetrics::new(contact_m);
     grid.rebuild(&positions, gains.sensing_radius_m);
@@ -383,9 +382,7 @@ pub fn run_with(
         let offsets_m = if gains.trade_slots && current.offsets_m.len() == n {
             held_offsets_m.clear();
             held_offsets_m.extend(
-                cores
-                    .iter()
-                    .map(|c| current.offsets_m[index_of[&c.controller().slot()]]),
+                (cores.iter().zip(&current.offsets_m)).map(|(c, own)| c.controller().held_offset_m().unwrap_or(*own)),
             );
             &held_offsets_m
         } else {

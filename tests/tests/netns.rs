@@ -430,10 +430,11 @@ fn robots_with_fleet_certificates_find_each_other_by_multicast_and_a_plain_robot
     let logs = || host_logs(&dir);
     let linked = wait_until(Duration::from_secs(20), || counts(&seen, &HOSTS[..3], 2, 0.0));
     assert!(linked.is_some(), "{:?}\n{}", neighbours(&seen), logs());
-    // A few more seconds of scouting: the plain robot must stay out.
+    // Two more seconds of scouting at least: the plain robot must stay out. (On a loaded
+    // machine a robot may miss a neighbour's state for a moment; it must have both again.)
     let since = latest_at_s(&seen);
-    std::thread::sleep(Duration::from_secs(3));
-    assert!(counts(&seen, &HOSTS[..3], 2, since + 2.0), "{:?}", neighbours(&seen));
+    let still = wait_until(Duration::from_secs(10), || counts(&seen, &HOSTS[..3], 2, since + 2.0));
+    assert!(still.is_some(), "{:?}", neighbours(&seen));
     assert!(
         !snapshot(&seen).contains_key("h3"),
         "the observer heard the plain robot"

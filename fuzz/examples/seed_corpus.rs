@@ -23,15 +23,15 @@ use cbor4ii::core::utils::BufWriter;
 use mesh_node::RobotId;
 use mesh_node::control::lineage::{self, Lineage};
 use mesh_node::control::spread::{Extent, Extreme};
-use mesh_node::slots::{Offer, SlotNews, Took};
 use mesh_node::control::way_round::{LINKS_MAX, PROBES_MAX, Probe, WayRoundNews};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
+use mesh_node::slots::{Offer, SlotNews, Took};
 use mesh_node::wire::{self, PoseInMsg, StateMsg, StopMsg};
 use nalgebra::Vector2;
 use std::f64::consts::PI;
-use std::sync::Arc;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 type Seeds = Vec<(String, Vec<u8>)>;
 
@@ -121,10 +121,12 @@ fn state(mode: Mode) -> StateMsg {
             &[Probe {
                 origin: 31337,
                 target: 90210,
-                below_m: 1.579,
+                length_m: 1.579,
+                weight_m: 2.5,
                 age_s: 0.3,
             }],
             &[90210],
+            &[4242],
         ))),
         slots: Some(Box::new(SlotNews {
             slot: Some(id("r2")),
@@ -305,9 +307,11 @@ fn wire_seeds() -> Seeds {
             &[Probe {
                 origin: u32::MAX,
                 target: u32::MAX,
-                below_m: 2.0 * wire::MAX_COORDINATE_M,
+                length_m: 2.0 * wire::MAX_COORDINATE_M,
+                weight_m: 2.0 * wire::MAX_COORDINATE_M,
                 age_s: f64::MAX,
             }; PROBES_MAX],
+            &[u32::MAX; LINKS_MAX],
             &[u32::MAX; LINKS_MAX],
         ))),
         slots: Some(Box::new(SlotNews {

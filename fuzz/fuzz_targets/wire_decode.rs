@@ -79,7 +79,10 @@ fn check_state(data: &[u8], key_id: &str) {
     );
     assert!(
         m.way_round.as_deref().is_none_or(|w| w.probes().iter().all(|p| {
-            (0.0..=2.0 * MAX_COORDINATE_M).contains(&p.below_m) && p.age_s.is_finite() && p.age_s >= 0.0
+            (0.0..=2.0 * MAX_COORDINATE_M).contains(&p.length_m)
+                && (0.0..=2.0 * MAX_COORDINATE_M).contains(&p.weight_m)
+                && p.age_s.is_finite()
+                && p.age_s >= 0.0
         })),
         "{m:?}"
     );

@@ -43,20 +43,21 @@ fn neighbours(n: usize) -> Vec<Neighbour> {
 }
 
 /// What each of `n` neighbours says of the way round: two probes it relays, one of
-/// them come round to the bench's robot (tag 99), and every other one holds its link
-/// to it locked.
+/// them come round to the bench's robot (tag 99); every other one holds its link to it
+/// locked, and the rest are ready to let it open.
 fn way_round_news(n: usize) -> Vec<Option<Arc<WayRoundNews>>> {
     (0..n)
         .map(|k| {
             let probe = |origin: usize, target: u32| Probe {
                 origin: origin as u32,
                 target,
-                below_m: 2.999,
+                length_m: 2.999,
+                weight_m: 0.0,
                 age_s: 0.1 * (k % 3) as f64,
             };
             let probes = [probe((k + 1) % n, 99), probe((k + 2) % n, ((k + 3) % n) as u32)];
-            let locked: &[u32] = if k % 2 == 0 { &[99] } else { &[] };
-            Some(Arc::new(WayRoundNews::new(&probes, locked)))
+            let (locked, ready): (&[u32], &[u32]) = if k % 2 == 0 { (&[99], &[]) } else { (&[], &[99]) };
+            Some(Arc::new(WayRoundNews::new(&probes, locked, ready)))
         })
         .collect()
 }

@@ -7,7 +7,7 @@ use crate::control::lineage::Lineage;
 use crate::control::way_round::WayRoundNews;
 use crate::control::{
     Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
-    connectivity, heading_reference, safety, smoothing, wheels,
+    connectivity, consensus, heading_reference, safety, smoothing, wheels,
 };
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
@@ -585,9 +585,21 @@ impl Controller {
         let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
         c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
-        let links = connectivity::Links::new(pose.position_m, &buffers.neighbours, &buffers.lately, gains)
-            .released(self.law_state.way_round.released())
-            .held(self.trading_with());
+        // As far from its slot as the law judged it on this tick.
+        let own_error_m = match (self.law_state.formation_reference, self.held_offset_m()) {
+            (Some(r), Some(o)) => (consensus::virtual_position(pose.position_m, o) - r.point_m).norm(),
+            _ => 0.0,
+        };
+        let links = connectivity::Links::new(
+            self.tag,
+            pose.position_m,
+            own_error_m,
+            &buffers.neighbours,
+            &buffers.lately,
+            gains,
+        )
+        .released(self.law_state.way_round.released())
+        .held(self.trading_with());
         c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, drift_mps, &links, gains, period_s);
         c
     }

@@ -326,8 +326,9 @@ struct StateWire<'a> {
     dropped: Option<u64>,
 }
 
-/// `way`: the probes `[origin, target, below_m, age_s]` and the locked links' tags.
-type WayWire = (Vec<(u32, u32, f64, f64)>, Vec<u32>);
+/// `way`: the probes `[origin, target, length_m, age_s, weight_m]`, the locked links' tags
+/// and the tags of the links ready to open.
+type WayWire = (Vec<(u32, u32, f64, f64, f64)>, Vec<u32>, Vec<u32>);
 
 #[derive(Serialize)]
 struct FormationWire<'a> {
@@ -393,9 +394,18 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
             (
                 w.probes()
                     .iter()
-                    .map(|p| (p.origin, p.target, p.below_m, p.age_s))
+                    .map(|p| {
+                        (
+                            p.origin,
+                            p.target,
+                            p.length_m,
+                            p.age_s,
+                            p.weight_m.min(2.0 * MAX_COORDINATE_M),
+                        )
+                    })
                     .collect(),
                 w.locked().to_vec(),
+                w.ready().to_vec(),
             )
         }),
         slot: m.slots.as_ref().and_then(|n| n.slot.as_ref()).map(RobotId::as_str),
@@ -662,55 +672,70 @@ fn extent(fields: &Fields, name: &str) -> Result<Extent, Reject> {
     Ok(out)
 }
 
-/// `way`: `[probes, locked]`, at most [`PROBES_MAX`] probes `[origin, target, below_m,
-/// age_s]` (distances within the coordinates, ages not negative) and at most
-/// [`LINKS_MAX`] tags.
+/// `way`: `[probes, locked, ready]` (`ready` absent from an older client: none), at most
+/// [`PROBES_MAX`] probes `[origin, target, length_m,
+/// age_s, weight_m]` (lengths and weights within the coordinates, ages not negative;
+/// an older client's probe, without the weight, weighs nothing) and at most
+/// [`LINKS_MAX`] tags in each list.
+/// What a probe that is not one is told.
+const NOT_A_PROBE: &str =
+    "a probe is not [origin, target, length_m, age_s] or [origin, target, length_m, age_s, weight_m]";
+
 fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
     let wrong = |what: &str| reject(RejectReason::WrongType, format!("{name:?}: {what}"));
-    let (probes, locked) = match fields.get(name)? {
-        Value::Array(pair) if pair.len() == 2 => match (&pair[0], &pair[1]) {
-            (Value::Array(p), Value::Array(l)) => (p, l),
-            _ => return Err(wrong("not [probes, locked]")),
+    let none = Vec::new();
+    let (probes, locked, ready) = match fields.get(name)? {
+        Value::Array(parts) => match parts.as_slice() {
+            [Value::Array(p), Value::Array(l)] => (p, l, &none),
+            [Value::Array(p), Value::Array(l), Value::Array(r)] => (p, l, r),
+            _ => return Err(wrong("not [probes, locked] or [probes, locked, ready]")),
         },
-        _ => return Err(wrong("not an array of 2")),
+        _ => return Err(wrong("not an array")),
     };
-    if probes.len() > PROBES_MAX || locked.len() > LINKS_MAX {
+    if probes.len() > PROBES_MAX || locked.len() > LINKS_MAX || ready.len() > LINKS_MAX {
         return Err(reject(
             RejectReason::OutOfRange,
             format!(
-                "{name:?}: {} probes and {} locked links, above {PROBES_MAX} and {LINKS_MAX}",
+                "{name:?}: {} probes, {} locked links and {} ready, above {PROBES_MAX}, {LINKS_MAX} and {LINKS_MAX}",
                 probes.len(),
-                locked.len()
+                locked.len(),
+                ready.len()
             ),
         ));
     }
     let mut read = Vec::with_capacity(probes.len());
     for item in probes {
         let Value::Array(q) = item else {
-            return Err(wrong("a probe is not [origin, target, below_m, age_s]"));
+            return Err(wrong(NOT_A_PROBE));
         };
-        let [origin, target, below, age] = q.as_slice() else {
-            return Err(wrong("a probe is not [origin, target, below_m, age_s]"));
+        let (origin, target, length, age, weight) = match q.as_slice() {
+            [origin, target, length, age] => (origin, target, length, age, None),
+            [origin, target, length, age, weight] => (origin, target, length, age, Some(weight)),
+            _ => return Err(wrong(NOT_A_PROBE)),
         };
-        let (below_m, age_s) = (number(below, name)?, number(age, name)?);
-        if !(0.0..=2.0 * MAX_COORDINATE_M).contains(&below_m) || age_s < 0.0 {
+        let (length_m, age_s) = (number(length, name)?, number(age, name)?);
+        let weight_m = weight.map_or(Ok(0.0), |w| number(w, name))?;
+        let within = |x: f64| (0.0..=2.0 * MAX_COORDINATE_M).contains(&x);
+        if !within(length_m) || !within(weight_m) || age_s < 0.0 {
             return Err(reject(
                 RejectReason::OutOfRange,
-                format!("{name:?}: a probe below {below_m} m, {age_s} s old"),
+                format!("{name:?}: a probe of a link {length_m} m long weighing {weight_m} m, {age_s} s old"),
             ));
         }
         read.push(Probe {
             origin: small_integer(origin, name)?,
             target: small_integer(target, name)?,
-            below_m,
+            length_m,
+            weight_m,
             age_s,
         });
     }
-    let tags = locked
-        .iter()
-        .map(|t| small_integer(t, name))
-        .collect::<Result<Vec<_>, _>>()?;
-    Ok(WayRoundNews::new(&read, &tags))
+    let tags = |list: &[Value]| {
+        list.iter()
+            .map(|t| small_integer(t, name))
+            .collect::<Result<Vec<_>, _>>()
+    };
+    Ok(WayRoundNews::new(&read, &tags(locked)?, &tags(ready)?))
 }
 
 /// `halt`: `[epoch, stopped]`.
@@ -1063,17 +1088,20 @@ mod tests {
                     Probe {
                         origin: 7,
                         target: u32::MAX,
-                        below_m: 2.479,
+                        length_m: 2.479,
+                        weight_m: 7.25,
                         age_s: 0.0,
                     },
                     Probe {
                         origin: 8,
                         target: 9,
-                        below_m: 0.5,
+                        length_m: 0.5,
+                        weight_m: 0.0,
                         age_s: 2.9000000000000004,
                     },
                 ],
                 &[9, 31337],
+                &[9],
             ))),
             slots: Some(Box::new(SlotNews {
                 slot: Some(RobotId::new("r9").unwrap()),
@@ -1279,11 +1307,34 @@ mod tests {
         let want = Probe {
             origin: 1,
             target: 2,
-            below_m: 1.5,
+            length_m: 1.5,
+            weight_m: 0.0,
             age_s: 0.25,
         };
         assert_eq!((read.probes(), read.locked()), (&[want][..], &[9][..]));
+        // With its weight (an older client's probe has none, and weighs nothing).
+        let weighed = |weight: Value| {
+            let Value::Array(mut q) = probe(1.5, 0.25) else {
+                unreachable!()
+            };
+            q.push(weight);
+            Value::Array(q)
+        };
+        let read = way(vec![weighed(Value::Float(3.5))], vec![])
+            .unwrap()
+            .way_round
+            .unwrap();
+        assert_eq!(read.probes(), &[Probe { weight_m: 3.5, ..want }][..]);
         let reason = |m: Result<StateMsg, Reject>| m.unwrap_err().reason;
+        assert_eq!(
+            reason(way(vec![weighed(Value::Float(-0.5))], vec![])),
+            RejectReason::OutOfRange
+        );
+        let Value::Array(mut six) = weighed(Value::Float(1.0)) else {
+            unreachable!()
+        };
+        six.push(Value::Float(1.0));
+        assert_eq!(reason(way(vec![Value::Array(six)], vec![])), RejectReason::WrongType);
         let many = vec![probe(1.0, 0.0); PROBES_MAX + 1];
         assert_eq!(reason(way(many, vec![])), RejectReason::OutOfRange);
         let tags = vec![Value::Integer(3); LINKS_MAX + 1];
@@ -1293,6 +1344,22 @@ mod tests {
         assert_eq!(reason(way(vec![probe(f64::NAN, 0.0)], vec![])), RejectReason::NonFinite);
         assert_eq!(reason(way(vec![Value::Integer(1)], vec![])), RejectReason::WrongType);
         assert_eq!(reason(way(vec![], vec![Value::Integer(-1)])), RejectReason::WrongType);
+        // The links ready to open, a third list (none from an older client).
+        let ready = |r: Vec<Value>| {
+            let v = Value::Array(vec![Value::Array(vec![]), Value::Array(vec![]), Value::Array(r)]);
+            decode_state(&state_value("", Some(("way", v))), "r3")
+        };
+        let read = ready(vec![Value::Integer(4)]).unwrap().way_round.unwrap();
+        assert_eq!((read.locked(), read.ready()), (&[][..], &[4][..]));
+        assert_eq!(
+            way(vec![], vec![Value::Integer(4)]).unwrap().way_round.unwrap().ready(),
+            &[] as &[u32]
+        );
+        assert_eq!(
+            reason(ready(vec![Value::Integer(3); LINKS_MAX + 1])),
+            RejectReason::OutOfRange
+        );
+        assert_eq!(reason(ready(vec![Value::Float(0.5)])), RejectReason::WrongType);
         let v = Value::Array(vec![Value::Array(vec![])]);
         assert_eq!(
             reason(decode_state(&state_value("", Some(("way", v))), "r3")),

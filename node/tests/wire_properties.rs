@@ -297,8 +297,9 @@ proptest! {
                 formation_reference_m: Some(nalgebra::Vector2::new(1.0, -2.0)),
                 formation_lineage: Some(Lineage(9)),
                 way_round: Some(Arc::new(WayRoundNews::new(
-                    &[Probe { origin: 3, target: 4, below_m: 2.4, age_s: 0.3 }],
+                    &[Probe { origin: 3, target: 4, length_m: 2.4, weight_m: 5.5, age_s: 0.3 }],
                     &[4],
+                    &[5],
                 ))),
                 slots: Some(Box::new(SlotNews {
                     slot: Some(RobotId::new("r2").unwrap()),
@@ -370,8 +371,9 @@ proptest! {
             formation_reference_m: None,
             formation_lineage: None,
             way_round: Some(Arc::new(WayRoundNews::new(
-                &[Probe { origin: 1, target: 2, below_m: 1.5, age_s: 0.0 }],
+                &[Probe { origin: 1, target: 2, length_m: 1.5, weight_m: 0.0, age_s: 0.0 }],
                 &[2, 3],
+                &[],
             ))),
             slots: Some(Box::new(SlotNews { slot: Some(RobotId::new("r4").unwrap()), offer: None, took: None })),
             session: Some(seq / 2),
@@ -406,7 +408,7 @@ proptest! {
         ext in proptest::option::of(prop::array::uniform4((0.0..1e6f64, any::<u32>(), any::<u32>()))),
         lin in proptest::option::of(0..(1u64 << 33)),
         way in proptest::option::of((
-            prop::collection::vec((any::<u32>(), any::<u32>(), 0.0..2e6f64, 0.0..1e9f64), 0..=PROBES_MAX),
+            prop::collection::vec((any::<u32>(), any::<u32>(), 0.0..2e6f64, 0.0..1e9f64, 0.0..2e6f64), 0..=PROBES_MAX),
             prop::collection::vec(any::<u32>(), 0..=LINKS_MAX),
         )),
     ) {
@@ -416,8 +418,8 @@ proptest! {
         let heading_lineage = lin.map(Lineage);
         let formation_lineage = lin.map(|l| Lineage(l ^ 1));
         let way_round = way.map(|(probes, locked)| {
-            let probes: Vec<_> = probes.into_iter().map(|(origin, target, below_m, age_s)| Probe { origin, target, below_m, age_s }).collect();
-            Arc::new(WayRoundNews::new(&probes, &locked))
+            let probes: Vec<_> = probes.into_iter().map(|(origin, target, length_m, age_s, weight_m)| Probe { origin, target, length_m, weight_m, age_s }).collect();
+            Arc::new(WayRoundNews::new(&probes, &locked, &locked[..locked.len() / 2]))
         });
         let slot = RobotId::new(&id).unwrap();
         let slots = Some(Box::new(SlotNews {

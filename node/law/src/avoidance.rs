@@ -478,7 +478,7 @@ mod tests {
         let me = Pose::new(0.0, 0.0, (80.0f64).to_radians());
         let wish = Vector2::new(0.0, 0.5);
         let mut s = AvoidanceState::default();
-        let links = Links::new(me.position_m, &link, &[], &g);
+        let links = Links::new(99, me.position_m, 0.0, &link, &[], &g);
         let d = decide(
             &me,
             &links,
@@ -504,7 +504,7 @@ mod tests {
         // plan on the boundary itself stopped it there).
         let heading = u.y.atan2(u.x) - (1.0f64).to_radians();
         let tracking = Pose::new(0.0, 0.0, heading);
-        let links = Links::new(tracking.position_m, &link, &[], &g);
+        let links = Links::new(99, tracking.position_m, 0.0, &link, &[], &g);
         let v = connectivity::limit_speed(&tracking, u.norm(), 0.0, Vector2::zeros(), &links, &g, 0.1);
         assert!(v > 0.4, "{v}");
     }

@@ -60,6 +60,7 @@ use super::gains::Gains;
 use super::orca::Line;
 use super::safety::{allowed_closing_mps, worst_angle_rad};
 use super::types::{Neighbour, Pose};
+use super::way_round::{self, Rank};
 use nalgebra::Vector2;
 
 /// A robot's links on a radio of limited range, worked out once a tick: to its
@@ -73,6 +74,8 @@ pub struct Links<'a> {
     /// How far each linked robot is, m, the neighbours first, then the peers lost
     /// lately.
     distance_m: Vec<f64>,
+    /// Each link's rank (`way_round::rank`), in the same order.
+    ranks: Vec<Rank>,
     /// Whether a third robot bypasses each link, in the same order.
     bypassed: Vec<bool>,
     released: &'a [u32],
@@ -81,28 +84,47 @@ pub struct Links<'a> {
 }
 
 impl<'a> Links<'a> {
-    /// The links of a robot at `me_m` to its `neighbours` and the peers it lost
-    /// `lately`, none released.
-    pub fn new(me_m: Vector2<f64>, neighbours: &'a [Neighbour], lately: &'a [Neighbour], gains: &Gains) -> Self {
-        if gains.link_range_m.is_none() {
+    /// The links of robot `me`, at `me_m` and `own_error_m` from its slot, to its
+    /// `neighbours` and the peers it lost `lately`, none released.
+    pub fn new(
+        me: u32,
+        me_m: Vector2<f64>,
+        own_error_m: f64,
+        neighbours: &'a [Neighbour],
+        lately: &'a [Neighbour],
+        gains: &Gains,
+    ) -> Self {
+        let Some(range_m) = gains.link_range_m else {
             return Self::default();
-        }
-        // The link to `j` may open when some `k` is closer than `j` to both ends: it is
-        // not an edge of the relative neighbourhood graph.
-        let linked = || neighbours.iter().chain(lately).map(|n| n.pose.position_m);
-        let distance_m: Vec<f64> = linked().map(|p| (p - me_m).norm()).collect();
-        let bypassed = linked()
-            .zip(&distance_m)
-            .map(|(pj, &d_ij)| {
-                linked()
-                    .zip(&distance_m)
-                    .any(|(pk, &d_ik)| d_ik < d_ij && (pk - pj).norm() < d_ij)
+        };
+        // The link to `j` may open when some `k` in range of both ends is linked to
+        // both by links of lower rank (`way_round::rank`, the order the way round lets
+        // links open by: by length below taut): it is not an edge of the relative
+        // neighbourhood graph under that order, nor of its minimum spanning tree.
+        let taut_m = range_m - gains.link_margin_m - way_round::TAUT_BAND_M;
+        let rank = |d_m: f64, weight_m: f64, a: u32, b: u32| way_round::rank(d_m >= taut_m, d_m, weight_m, a, b);
+        let linked: Vec<(Vector2<f64>, u32, f64)> = (neighbours.iter().chain(lately))
+            .map(|n| (n.pose.position_m, n.tag, way_round::error_m(n)))
+            .collect();
+        let distance_m: Vec<f64> = linked.iter().map(|(p, _, _)| (p - me_m).norm()).collect();
+        let ranks: Vec<Rank> = (linked.iter().zip(&distance_m))
+            .map(|(&(_, k, e_k), &d_ik)| rank(d_ik, own_error_m + e_k, me, k))
+            .collect();
+        let bypassed = (linked.iter().zip(&ranks))
+            .map(|(&(pj, j, e_j), &r_ij)| {
+                (linked.iter().zip(&distance_m).zip(&ranks)).any(|((&(pk, k, e_k), &d_ik), &r_ik)| {
+                    d_ik <= range_m && r_ik < r_ij && {
+                        let d_kj = (pk - pj).norm();
+                        d_kj <= range_m && rank(d_kj, e_k + e_j, k, j) < r_ij
+                    }
+                })
             })
             .collect();
         Self {
             neighbours,
             lately,
             distance_m,
+            ranks,
             bypassed,
             released: &[],
             held: None,
@@ -140,6 +162,12 @@ impl<'a> Links<'a> {
     /// How far neighbour `k` (an index into [`Self::neighbours`]) is from the robot, m.
     pub fn distance_m(&self, k: usize) -> f64 {
         self.distance_m[k]
+    }
+
+    /// The rank of the link to neighbour `k` (an index into [`Self::neighbours`]) in the
+    /// order links are let open by (`way_round::rank`).
+    pub fn rank(&self, k: usize) -> Rank {
+        self.ranks[k]
     }
 }
 
@@ -266,7 +294,7 @@ mod tests {
         released: &[u32],
         gains: &Gains,
     ) -> f64 {
-        let links = Links::new(me.position_m, neighbours, lately, gains).released(released);
+        let links = Links::new(99, me.position_m, 0.0, neighbours, lately, gains).released(released);
         limit_speed(me, v_mps, w_radps, drift_mps, &links, gains, 0.1)
     }
 
@@ -345,7 +373,7 @@ mod tests {
         let (a, b) = (Vector2::new(0.0, 0.0), Vector2::new(-2.85, 0.0));
         let opening = |me: Vector2<f64>, other: Vector2<f64>, drift: Vector2<f64>| {
             let link = [Neighbour::new(Pose::new(other.x, other.y, 0.0), Vector2::zeros())];
-            let links = Links::new(me, &link, &[], &g);
+            let links = Links::new(99, me, 0.0, &link, &[], &g);
             let links: Vec<_> = needed_links(me, drift, &links, &g, 0.1).collect();
             links[0].opening_max_mps
         };

@@ -136,11 +136,20 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         gains.formed_window_hops,
     );
     state.extent = Some(estimate);
+    // How far this robot is from its slot, by the reference of its last tick.
+    let own_error_m = (state.formation_reference).map_or(0.0, |r| (virtual_me.position_m - r.point_m).norm());
     // The links to keep on a radio of limited range, worked out once for the tick.
-    let links = Links::new(me.position_m, input.neighbours, input.lately, gains);
+    let links = Links::new(
+        input.tag,
+        me.position_m,
+        own_error_m,
+        input.neighbours,
+        input.lately,
+        gains,
+    );
     state
         .way_round
-        .update(input.tag, &links, input.way_round, gains, input.t_s);
+        .update(input.tag, own_error_m, &links, input.way_round, gains, input.t_s);
     let links = links.released(state.way_round.released()).held(input.held);
     let extent = estimate.extent;
     // How old the news of the fleet's farthest robots is: a hop a tick.

@@ -1,4 +1,4 @@
-//! Links that a way round of shorter links makes redundant, freed by probes: **beyond
+//! Links that a way round of other links makes redundant, freed by probes: **beyond
 //! the paper and [`super::connectivity`]**, for fleets on short radios.
 //!
 //! [`super::connectivity`] keeps every link of the relative neighbourhood graph, which
@@ -6,21 +6,30 @@
 //! cycles, and a cycle whose links are all pulled taut can freeze a fleet: two robots
 //! inside a ring, each with its slot beyond the other, pull their link open from both
 //! ends, and the ring already joins them (docs/control-law.md, "Short radios"). The
-//! longest link of a cycle is in no minimum spanning tree, but neither end can tell
-//! that from its neighbours' positions. So each robot asks:
+//! highest link of a cycle, in any order of the links, is in no minimum spanning tree
+//! of that order, but neither end can tell that from its neighbours' positions. So each
+//! robot asks, with links in the order [`rank`] gives:
 //!
 //! ```text
 //! for each kept link (i, j) within TAUT_BAND_M of range − margin:
-//!     i sends a probe (origin i, target j, below d_ij − TIE_M, age 0)
-//! a robot relays each probe it hears over a kept link shorter than its bound (never
-//!     the probed link itself), aging it by the state's age, up to PROBE_AGE_MAX_S
-//! the link (i, j) is released at i when j's probe reaches i, and neither end has it
-//!     locked
+//!     i sends a probe (origin i, target j, the link's length d_ij and weight w_ij, age 0)
+//! a robot relays each probe it hears over a kept link of lower rank (never the probed
+//!     link itself), aging it by the state's age, up to PROBE_AGE_MAX_S
+//! i is ready to let (i, j) open when j's probe reaches i and neither end has it
+//!     locked; it says so in its state
+//! the link (i, j) is released at i when i is ready and j says it is ready too
 //! ```
 //!
-//! A probe that reaches its target went round by links each shorter than the probed
-//! one, so the probed link is the longest of a cycle and the fleet stays connected
-//! without it, as long as the way round stays. Robots decide from states a tick or more
+//! Slack links rank below taut ones. Taut links rank by their **weight**, the summed
+//! distances of their two ends from their slots, in bins of [`WEIGHT_BIN_M`], then by
+//! length, then by their ends' tags. All taut links are about as long, so ranking by
+//! length alone lets open whichever link of a taut cycle happens to be a millimetre
+//! longer: in a ring forming on a short radio with a file of robots across it, as often
+//! a link of the ring (its robots at their slots) as one of the file (its robots metres
+//! from theirs). By weight, the link that opens is one whose robots are far from where
+//! they belong, and they can go there. A probe that reaches its target went round by
+//! links each of lower rank than the probed one, so the probed link is the highest of a
+//! cycle and the fleet stays connected without it, as long as the way round stays. Robots decide from states a tick or more
 //! old, so a link of the way round might itself be freed by another probe at the same
 //! time. So every link a probe crosses is **locked** at both ends for
 //! [`LOCK_HOLD_S`]: the sender locks the links over which it sends a probe the other
@@ -39,14 +48,17 @@
 //! the argument above.
 
 use super::connectivity::Links;
+use super::consensus::virtual_position;
 use super::gains::Gains;
+use super::types::Neighbour;
 use std::sync::Arc;
 
 /// How far short of `range − margin` a link counts as taut and is probed, m.
 pub const TAUT_BAND_M: f64 = 0.02;
-/// How much shorter than the probed link every link of a way round must be, m: a tie
-/// would let two links of one cycle free each other.
-pub const TIE_M: f64 = 0.001;
+/// The bins in which a taut link's weight (its ends' summed distances from their
+/// slots) ranks it, m: coarse, so that robots judging the weight from states of
+/// different ages rank the link alike.
+pub const WEIGHT_BIN_M: f64 = 1.0;
 /// The oldest probe a robot takes, s: bounds how far round a way may go (30 ticks of
 /// 0.1 s).
 pub const PROBE_AGE_MAX_S: f64 = 3.0;
@@ -59,16 +71,19 @@ pub const LINKS_MAX: usize = 16;
 /// Slack on comparing ages summed tick by tick, s.
 const AGE_TOLERANCE_S: f64 = 1e-6;
 
-/// A probe: is there a way from `origin` round to `target` whose every link is shorter
-/// than `below_m`?
+/// A probe: is there a way from `origin` round to `target` whose every link ranks below
+/// the probed link ([`rank`])?
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Probe {
     /// The tag of the robot that sent it: one end of the probed link.
     pub origin: u32,
     /// The tag of the other end.
     pub target: u32,
-    /// Every link it crosses is shorter than this, m.
-    pub below_m: f64,
+    /// The probed link's length as its origin measured it, m.
+    pub length_m: f64,
+    /// The probed link's weight as its origin judged it: its two ends' summed distances
+    /// from their slots, m.
+    pub weight_m: f64,
     /// How long ago its origin sent it, s, summed over the states that carried it.
     pub age_s: f64,
 }
@@ -78,6 +93,30 @@ impl Probe {
     fn probes(&self, a: u32, b: u32) -> bool {
         (self.origin == a && self.target == b) || (self.origin == b && self.target == a)
     }
+
+    /// Whether a link of rank `link` may carry it: below the probed link, which is taut.
+    fn carried_by(&self, link: Rank) -> bool {
+        link < rank(true, self.length_m, self.weight_m, self.origin, self.target)
+    }
+}
+
+/// A link's place in the order links are let open by, lowest first: whether it is
+/// taut, its weight's bin (0 when slack), its length, its ends' tags.
+pub type Rank = (bool, f64, f64, u32, u32);
+
+/// The rank of the link between `a` and `b`, `d_m` long and of weight `weight_m`: slack
+/// links by length, below every taut link; taut links by their weight's bin
+/// ([`WEIGHT_BIN_M`]), then by length; then by the ends' tags, so that no two links tie.
+pub fn rank(taut: bool, d_m: f64, weight_m: f64, a: u32, b: u32) -> Rank {
+    let bin = if taut { (weight_m / WEIGHT_BIN_M).floor() } else { 0.0 };
+    (taut, bin, d_m, a.min(b), a.max(b))
+}
+
+/// How far a neighbour is from its slot by its state, m: its virtual position's distance
+/// from the formation reference it said (0 when it said none).
+pub fn error_m(n: &Neighbour) -> f64 {
+    n.formation_reference_m
+        .map_or(0.0, |c| (virtual_position(n.pose.position_m, n.offset_m) - c).norm())
 }
 
 /// At most `N` values in place (nothing allocated a tick); a push beyond `N` is dropped.
@@ -122,22 +161,30 @@ impl<T: Copy + Default, const N: usize> Bounded<T, N> {
     }
 }
 
-/// What a robot tells its neighbours: the probes it sends and relays, and the links it
-/// holds locked (by its neighbours' tags).
+/// What a robot tells its neighbours: the probes it sends and relays, the links it
+/// holds locked, and the links it is ready to let open (by its neighbours' tags).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct WayRoundNews {
     probes: Bounded<Probe, PROBES_MAX>,
     locked: Bounded<u32, LINKS_MAX>,
+    ready: Bounded<u32, LINKS_MAX>,
 }
 
 impl WayRoundNews {
-    /// News of `probes` (the first [`PROBES_MAX`]) and `locked` links (the first
-    /// [`LINKS_MAX`]).
-    pub fn new(probes: &[Probe], locked: &[u32]) -> Self {
+    /// News of `probes` (the first [`PROBES_MAX`]), `locked` links and links `ready` to
+    /// open (the first [`LINKS_MAX`] of each).
+    pub fn new(probes: &[Probe], locked: &[u32], ready: &[u32]) -> Self {
         Self {
             probes: Bounded::of(probes),
             locked: Bounded::of(locked),
+            ready: Bounded::of(ready),
         }
+    }
+
+    /// The tags of the neighbours whose links it is ready to let open: each heard the
+    /// other's probe come round, and neither end holds the link locked.
+    pub fn ready(&self) -> &[u32] {
+        self.ready.as_slice()
     }
 
     /// The probes it carries.
@@ -197,11 +244,19 @@ impl WayRound {
         self.part.as_ref().and_then(|p| p.news.as_ref())
     }
 
-    /// One tick of robot `tag`, at `t_s` on its clock, with its `links` (to its
-    /// neighbours and the peers it lost lately) and the news each neighbour's state
-    /// carried (`said`, in the neighbours' order). Takes no part (and releases nothing)
-    /// without a link range or with more than [`LINKS_MAX`] neighbours.
-    pub fn update(&mut self, tag: u32, links: &Links<'_>, said: &[Option<Arc<WayRoundNews>>], gains: &Gains, t_s: f64) {
+    /// One tick of robot `tag`, `own_error_m` from its slot, at `t_s` on its clock, with
+    /// its `links` (to its neighbours and the peers it lost lately) and the news each
+    /// neighbour's state carried (`said`, in the neighbours' order). Takes no part (and
+    /// releases nothing) without a link range or with more than [`LINKS_MAX`] neighbours.
+    pub fn update(
+        &mut self,
+        tag: u32,
+        own_error_m: f64,
+        links: &Links<'_>,
+        said: &[Option<Arc<WayRoundNews>>],
+        gains: &Gains,
+        t_s: f64,
+    ) {
         let (neighbours, lately) = (links.neighbours(), links.lately());
         let news_of = |k: usize| said.get(k).and_then(|n| n.as_deref());
         let Some(range_m) = gains.link_range_m.filter(|_| neighbours.len() <= LINKS_MAX) else {
@@ -215,13 +270,15 @@ impl WayRound {
         };
         let last = self.part.get_or_insert_default();
         let taut_m = range_m - gains.link_margin_m - TAUT_BAND_M;
+        let taut = |k: usize| links.distance_m(k) >= taut_m;
         let mut out = WayRoundNews::default();
         for (k, n) in neighbours.iter().enumerate() {
-            if links.kept(k) && links.distance_m(k) >= taut_m {
+            if links.kept(k) && taut(k) {
                 out.offer(Probe {
                     origin: tag,
                     target: n.tag,
-                    below_m: links.distance_m(k) - TIE_M,
+                    length_m: links.distance_m(k),
+                    weight_m: own_error_m + error_m(n),
                     age_s: 0.0,
                 });
             }
@@ -237,8 +294,7 @@ impl WayRound {
             }
             for p in news.probes() {
                 let age_s = p.age_s + n.age_s;
-                if p.probes(tag, n.tag) || links.distance_m(k) >= p.below_m || age_s > PROBE_AGE_MAX_S + AGE_TOLERANCE_S
-                {
+                if p.probes(tag, n.tag) || !p.carried_by(links.rank(k)) || age_s > PROBE_AGE_MAX_S + AGE_TOLERANCE_S {
                     continue;
                 }
                 carrying[k] = true;
@@ -254,7 +310,7 @@ impl WayRound {
         // The links over which this robot sends a probe the other end may take on.
         for p in out.probes() {
             for (k, n) in neighbours.iter().enumerate() {
-                if links.kept(k) && links.distance_m(k) < p.below_m && !p.probes(tag, n.tag) {
+                if links.kept(k) && p.carried_by(links.rank(k)) && !p.probes(tag, n.tag) {
                     carrying[k] = true;
                 }
             }
@@ -277,10 +333,15 @@ impl WayRound {
         }
         let mut released = Bounded::<u32, LINKS_MAX>::default();
         for (k, n) in neighbours.iter().enumerate() {
-            let came_round = links.distance_m(k) >= taut_m && round_from[k];
+            let came_round = taut(k) && round_from[k];
             let locked_there = news_of(k).is_none_or(|news| news.locked().contains(&tag));
             if came_round && !out.locked().contains(&n.tag) && !locked_there {
-                released.push(n.tag);
+                out.ready.push(n.tag);
+                // Both ends let it open, or neither: one end alone cannot hold a link
+                // the other drives away from.
+                if news_of(k).is_some_and(|news| news.ready().contains(&tag)) {
+                    released.push(n.tag);
+                }
             }
         }
         // A released link that has broken stays released while the peer is remembered.
@@ -313,10 +374,10 @@ mod tests {
         }
     }
 
-    /// Robots standing at `at` (tags 1, 2, ...), each tick hearing the last tick's
-    /// news of those in range; what each has released after `ticks`, by tag, and
-    /// whether any robot released a link no cycle made redundant on the way.
-    fn run(at: &[Vector2<f64>], ticks: usize, mute: Option<u32>) -> Vec<Vec<u32>> {
+    /// Robots standing at `at` (tags 1, 2, ...), `errors_m` from their slots, each tick
+    /// hearing the last tick's news of those in range; what each has released after
+    /// `ticks`, by tag.
+    fn run(at: &[Vector2<f64>], errors_m: &[f64], ticks: usize, mute: Option<u32>) -> Vec<Vec<u32>> {
         let gains = ranged();
         let mut robots = vec![WayRound::default(); at.len()];
         for tick in 0..ticks {
@@ -327,12 +388,7 @@ mod tests {
                     .collect();
                 let neighbours: Vec<_> = heard
                     .iter()
-                    .map(|&j| {
-                        let mut n = Neighbour::new(Pose::new(at[j].x, at[j].y, 0.0), Vector2::zeros());
-                        n.tag = j as u32 + 1;
-                        n.age_s = 0.1;
-                        n
-                    })
+                    .map(|&j| neighbour(at[j], j as u32 + 1, errors_m[j]))
                     .collect();
                 let said: Vec<_> = heard
                     .iter()
@@ -344,11 +400,21 @@ mod tests {
                         }
                     })
                     .collect();
-                let links = Links::new(at[i], &neighbours, &[], &gains);
-                robot.update(i as u32 + 1, &links, &said, &gains, tick as f64 * 0.1);
+                let links = Links::new(i as u32 + 1, at[i], errors_m[i], &neighbours, &[], &gains);
+                robot.update(i as u32 + 1, errors_m[i], &links, &said, &gains, tick as f64 * 0.1);
             }
         }
         robots.iter().map(|r| r.released().to_vec()).collect()
+    }
+
+    /// A neighbour tagged `tag` at `at`, heard 0.1 s ago, that says it is `error_m` from
+    /// its slot.
+    fn neighbour(at: Vector2<f64>, tag: u32, error_m: f64) -> Neighbour {
+        let mut n = Neighbour::new(Pose::new(at.x, at.y, 0.0), Vector2::zeros());
+        n.tag = tag;
+        n.age_s = 0.1;
+        n.formation_reference_m = Some(at - Vector2::new(error_m, 0.0));
+        n
     }
 
     /// Four robots on a ring of taut links, 1.600, 1.595, 1.590 and 1.585 m from 1-2 on,
@@ -372,8 +438,16 @@ mod tests {
     fn the_longest_link_of_a_taut_ring_is_released_at_both_ends_and_no_other() {
         let ring = taut_ring();
         assert!((ring[2] - ring[3]).norm() > 1.589 && (ring[2] - ring[3]).norm() < 1.591);
-        let released = run(&ring, 10, None);
+        let released = run(&ring, &[0.0; 4], 10, None);
         assert_eq!(released, vec![vec![2], vec![1], vec![], vec![]]);
+    }
+
+    #[test]
+    fn of_a_taut_ring_the_link_whose_robots_are_farthest_from_their_slots_is_released() {
+        // Robots 3 and 4 three metres from their slots: their link, the ring's shortest
+        // but one, weighs 6 m, the links 2-3 and 4-1 3 m, the link 1-2 nothing.
+        let released = run(&taut_ring(), &[0.0, 0.0, 3.0, 3.0], 10, None);
+        assert_eq!(released, vec![vec![], vec![], vec![4], vec![3]]);
     }
 
     #[test]
@@ -382,42 +456,57 @@ mod tests {
         let mut path = taut_ring();
         path[3] += Vector2::new(-0.3, 0.0);
         assert!((path[3] - path[2]).norm() > 1.7 && (path[3] - path[0]).norm() < 1.7);
-        assert_eq!(run(&path, 40, None), vec![Vec::<u32>::new(); 4]);
+        assert_eq!(run(&path, &[0.0; 4], 40, None), vec![Vec::<u32>::new(); 4]);
     }
 
     #[test]
     fn no_link_to_a_robot_that_sends_no_news_is_released() {
-        let released = run(&taut_ring(), 10, Some(2));
-        assert_eq!(released, vec![vec![], vec![1], vec![], vec![]]);
+        // Robot 2 hears robot 1's probe come round, but robot 1 cannot hear that robot 2
+        // is ready: neither end lets the link open.
+        let released = run(&taut_ring(), &[0.0; 4], 10, Some(2));
+        assert_eq!(released, vec![Vec::<u32>::new(); 4]);
+        assert_eq!(run(&taut_ring(), &[0.0; 4], 10, None)[1], vec![1]);
     }
 
     #[test]
-    fn a_link_the_other_end_holds_locked_stays() {
+    fn a_link_opens_when_both_ends_are_ready_and_neither_holds_it_locked() {
         let gains = ranged();
         let ring = taut_ring();
-        // Robot 2 hears robot 1's probe come round through 3, but robot 1 says it holds
-        // its link to 2 locked.
+        // Robot 2 hears robot 1's probe come round through 3; robot 1 says it holds their
+        // link locked, or that it is ready to let it open, or neither.
         let probe = Probe {
             origin: 1,
             target: 2,
-            below_m: 1.599,
+            length_m: 1.6,
+            weight_m: 0.0,
             age_s: 0.2,
         };
-        let neighbour = |j: usize| {
-            let mut n = Neighbour::new(Pose::new(ring[j].x, ring[j].y, 0.0), Vector2::zeros());
-            n.tag = j as u32 + 1;
-            n.age_s = 0.1;
-            n
-        };
-        for (locked, released) in [(vec![], vec![1]), (vec![2], vec![])] {
-            let neighbours = [neighbour(0), neighbour(2)];
+        let cases = [
+            (vec![], vec![2], vec![1], vec![1]),
+            (vec![], vec![], vec![1], vec![]),
+            (vec![2], vec![], vec![], vec![]),
+        ];
+        for (locked, ready, says_ready, released) in cases {
+            let neighbours = [neighbour(ring[0], 1, 0.0), neighbour(ring[2], 3, 0.0)];
             let said = [
-                Some(Arc::new(WayRoundNews::new(&[], &locked))),
-                Some(Arc::new(WayRoundNews::new(&[probe], &[]))),
+                Some(Arc::new(WayRoundNews::new(&[], &locked, &ready))),
+                Some(Arc::new(WayRoundNews::new(&[probe], &[], &[]))),
             ];
             let mut robot = WayRound::default();
-            robot.update(2, &Links::new(ring[1], &neighbours, &[], &gains), &said, &gains, 1.0);
-            assert_eq!(robot.released(), released.as_slice(), "robot 1 locks {locked:?}");
+            robot.update(
+                2,
+                0.0,
+                &Links::new(2, ring[1], 0.0, &neighbours, &[], &gains),
+                &said,
+                &gains,
+                1.0,
+            );
+            let told = robot.news().map(|n| n.ready().to_vec());
+            assert_eq!(
+                (robot.released(), told),
+                (released.as_slice(), Some(says_ready)),
+                "robot 1 locks {locked:?}, is ready for {ready:?}"
+            );
         }
     }
 
@@ -426,8 +515,8 @@ mod tests {
         let mut robot = WayRound::default();
         let n = Neighbour::new(Pose::new(1.59, 0.0, 0.0), Vector2::zeros());
         let neighbours = [n];
-        let links = Links::new(Vector2::zeros(), &neighbours, &[], &Gains::default());
-        robot.update(1, &links, &[], &Gains::default(), 0.0);
+        let links = Links::new(1, Vector2::zeros(), 0.0, &neighbours, &[], &Gains::default());
+        robot.update(1, 0.0, &links, &[], &Gains::default(), 0.0);
         assert_eq!((robot.released(), robot.news()), (&[][..], None));
     }
 
@@ -438,7 +527,8 @@ mod tests {
             news.offer(Probe {
                 origin: k,
                 target: 0,
-                below_m: 1.0,
+                length_m: 1.0,
+                weight_m: 0.0,
                 age_s: f64::from((k * 7) % 20),
             });
         }

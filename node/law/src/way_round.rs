@@ -29,9 +29,15 @@
 //! from theirs). By weight, the link that opens is one whose robots are far from where
 //! they belong, and they can go there. A probe that reaches its target went round by
 //! links each of lower rank than the probed one, so the probed link is the highest of a
-//! cycle and the fleet stays connected without it, as long as the way round stays. Robots decide from states a tick or more
-//! old, so a link of the way round might itself be freed by another probe at the same
-//! time. So every link a probe crosses is **locked** at both ends for
+//! cycle and the fleet stays connected without it, as long as the way round stays.
+//! The relative neighbourhood test ([`super::connectivity`]) ranks links the same way,
+//! so the links it drops and the links the probes free are each the highest of a cycle
+//! in one order. A link opens only when both its ends are ready
+//! ([`WayRoundNews::ready`]): one end alone cannot hold a link the other drives away
+//! from, and the two ends judge a weight from states of different ages, so they need
+//! not rank a link alike. Robots decide from states a tick or more old, so a link of
+//! the way round might itself be freed by another probe at the same time. So every
+//! link a probe crosses is **locked** at both ends for
 //! [`LOCK_HOLD_S`]: the sender locks the links over which it sends a probe the other
 //! end may take on, the receiver the link over which it took one. Neither end releases
 //! a locked link, and each end's state lists the links it holds locked
@@ -44,8 +50,8 @@
 //! (an older client, a robot not regulating to a formation), takes no part: it releases
 //! none of those links, relays nothing, and its neighbours release no link to it.
 //! Measured on the sweep's radio class (docs/robustness.md), not proved: states a tick
-//! apart, and links that a third robot bypasses while a probe is on its way, are outside
-//! the argument above.
+//! apart, ranks that change as robots move, and links that a third robot bypasses while
+//! a probe is on its way, are outside the argument above.
 
 use super::connectivity::Links;
 use super::consensus::virtual_position;

@@ -4,7 +4,7 @@
 
 use crate::base::integrate_unicycle_from;
 use crate::control::lineage::Lineage;
-use crate::control::way_round::WayRoundNews;
+use crate::control::way_round::{self, WayRoundNews};
 use crate::control::{
     Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
     connectivity, consensus, heading_reference, safety, smoothing, wheels,
@@ -586,10 +586,10 @@ impl Controller {
         c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
         // As far from its slot as the law judged it on this tick.
-        let own_error_m = match (self.law_state.formation_reference, self.held_offset_m()) {
-            (Some(r), Some(o)) => (consensus::virtual_position(pose.position_m, o) - r.point_m).norm(),
-            _ => 0.0,
-        };
+        let reference_m = self.law_state.formation_reference.map(|r| r.point_m);
+        let own_error_m = (self.held_offset_m()).map_or(0.0, |o| {
+            way_round::slot_error_m(consensus::virtual_position(pose.position_m, o), reference_m)
+        });
         let links = connectivity::Links::new(
             self.tag,
             pose.position_m,

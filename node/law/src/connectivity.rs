@@ -164,6 +164,12 @@ impl<'a> Links<'a> {
         self.distance_m[k]
     }
 
+    /// Whether the link to neighbour `k` (an index into [`Self::neighbours`]) is taut:
+    /// within `TAUT_BAND_M` of `range − margin`.
+    pub fn taut(&self, k: usize) -> bool {
+        self.ranks[k].0
+    }
+
     /// The rank of the link to neighbour `k` (an index into [`Self::neighbours`]) in the
     /// order links are let open by (`way_round::rank`).
     pub fn rank(&self, k: usize) -> Rank {

@@ -15,7 +15,7 @@ use super::safety::limit_speed;
 use super::spread;
 use super::state::LawState;
 use super::types::{Command, Mode, Neighbour, Objective, Obstacle, Pose};
-use super::way_round::WayRoundNews;
+use super::way_round::{self, WayRoundNews};
 use nalgebra::Vector2;
 use std::sync::Arc;
 
@@ -137,7 +137,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     );
     state.extent = Some(estimate);
     // How far this robot is from its slot, by the reference of its last tick.
-    let own_error_m = (state.formation_reference).map_or(0.0, |r| (virtual_me.position_m - r.point_m).norm());
+    let own_error_m = way_round::slot_error_m(virtual_me.position_m, state.formation_reference.map(|r| r.point_m));
     // The links to keep on a radio of limited range, worked out once for the tick.
     let links = Links::new(
         input.tag,

@@ -57,6 +57,7 @@ use super::connectivity::Links;
 use super::consensus::virtual_position;
 use super::gains::Gains;
 use super::types::Neighbour;
+use nalgebra::Vector2;
 use std::sync::Arc;
 
 /// How far short of `range − margin` a link counts as taut and is probed, m.
@@ -121,8 +122,13 @@ pub fn rank(taut: bool, d_m: f64, weight_m: f64, a: u32, b: u32) -> Rank {
 /// How far a neighbour is from its slot by its state, m: its virtual position's distance
 /// from the formation reference it said (0 when it said none).
 pub fn error_m(n: &Neighbour) -> f64 {
-    n.formation_reference_m
-        .map_or(0.0, |c| (virtual_position(n.pose.position_m, n.offset_m) - c).norm())
+    slot_error_m(virtual_position(n.pose.position_m, n.offset_m), n.formation_reference_m)
+}
+
+/// How far a robot of virtual position `virtual_m` is from its slot, m: that position's
+/// distance from its formation reference `reference_m` (0 without one).
+pub fn slot_error_m(virtual_m: Vector2<f64>, reference_m: Option<Vector2<f64>>) -> f64 {
+    reference_m.map_or(0.0, |c| (virtual_m - c).norm())
 }
 
 /// At most `N` values in place (nothing allocated a tick); a push beyond `N` is dropped.
@@ -265,7 +271,7 @@ impl WayRound {
     ) {
         let (neighbours, lately) = (links.neighbours(), links.lately());
         let news_of = |k: usize| said.get(k).and_then(|n| n.as_deref());
-        let Some(range_m) = gains.link_range_m.filter(|_| neighbours.len() <= LINKS_MAX) else {
+        if gains.link_range_m.is_none() || neighbours.len() > LINKS_MAX {
             // Taking no part; cleared only when it took part (most robots never do).
             if let Some(part) = self.part.as_deref_mut()
                 && (part.news.is_some() || !part.released.as_slice().is_empty())
@@ -273,10 +279,9 @@ impl WayRound {
                 *part = Part::default();
             }
             return;
-        };
+        }
         let last = self.part.get_or_insert_default();
-        let taut_m = range_m - gains.link_margin_m - TAUT_BAND_M;
-        let taut = |k: usize| links.distance_m(k) >= taut_m;
+        let taut = |k: usize| links.taut(k);
         let mut out = WayRoundNews::default();
         for (k, n) in neighbours.iter().enumerate() {
             if links.kept(k) && taut(k) {

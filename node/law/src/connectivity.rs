@@ -71,16 +71,29 @@ use nalgebra::Vector2;
 pub struct Links<'a> {
     neighbours: &'a [Neighbour],
     lately: &'a [Neighbour],
-    /// How far each linked robot is, m, the neighbours first, then the peers lost
-    /// lately.
-    distance_m: Vec<f64>,
-    /// Each link's rank (`way_round::rank`), in the same order.
-    ranks: Vec<Rank>,
-    /// Whether a third robot bypasses each link, in the same order.
-    bypassed: Vec<bool>,
+    /// What each link is, the neighbours first, then the peers lost lately.
+    linked: Vec<Link>,
+    /// How far the robot is from its slot, m.
+    own_error_m: f64,
     released: &'a [u32],
     /// A robot whose link is kept whatever the relative neighbourhood graph says.
     held: Option<u32>,
+}
+
+/// One link of [`Links`].
+#[derive(Debug, Clone, Copy)]
+struct Link {
+    /// Where the linked robot is (its last pose carried forward).
+    position_m: Vector2<f64>,
+    tag: u32,
+    /// How far the linked robot is from its slot by its state, m (`way_round::error_m`).
+    error_m: f64,
+    /// How far it is from this robot, m.
+    distance_m: f64,
+    /// The link's rank (`way_round::rank`).
+    rank: Rank,
+    /// Whether a third robot bypasses the link.
+    bypassed: bool,
 }
 
 impl<'a> Links<'a> {
@@ -103,29 +116,33 @@ impl<'a> Links<'a> {
         // neighbourhood graph under that order, nor of its minimum spanning tree.
         let taut_m = range_m - gains.link_margin_m - way_round::TAUT_BAND_M;
         let rank = |d_m: f64, weight_m: f64, a: u32, b: u32| way_round::rank(d_m >= taut_m, d_m, weight_m, a, b);
-        let linked: Vec<(Vector2<f64>, u32, f64)> = (neighbours.iter().chain(lately))
-            .map(|n| (n.pose.position_m, n.tag, way_round::error_m(n)))
-            .collect();
-        let distance_m: Vec<f64> = linked.iter().map(|(p, _, _)| (p - me_m).norm()).collect();
-        let ranks: Vec<Rank> = (linked.iter().zip(&distance_m))
-            .map(|(&(_, k, e_k), &d_ik)| rank(d_ik, own_error_m + e_k, me, k))
-            .collect();
-        let bypassed = (linked.iter().zip(&ranks))
-            .map(|(&(pj, j, e_j), &r_ij)| {
-                (linked.iter().zip(&distance_m).zip(&ranks)).any(|((&(pk, k, e_k), &d_ik), &r_ik)| {
-                    d_ik <= range_m && r_ik < r_ij && {
-                        let d_kj = (pk - pj).norm();
-                        d_kj <= range_m && rank(d_kj, e_k + e_j, k, j) < r_ij
-                    }
-                })
+        let mut linked: Vec<Link> = (neighbours.iter().chain(lately))
+            .map(|n| {
+                let (error_m, distance_m) = (way_round::error_m(n), (n.pose.position_m - me_m).norm());
+                Link {
+                    position_m: n.pose.position_m,
+                    tag: n.tag,
+                    error_m,
+                    distance_m,
+                    rank: rank(distance_m, own_error_m + error_m, me, n.tag),
+                    bypassed: false,
+                }
             })
             .collect();
+        for j in 0..linked.len() {
+            let l_j = linked[j];
+            linked[j].bypassed = linked.iter().any(|l_k| {
+                l_k.distance_m <= range_m && l_k.rank < l_j.rank && {
+                    let d_kj = (l_k.position_m - l_j.position_m).norm();
+                    d_kj <= range_m && rank(d_kj, l_k.error_m + l_j.error_m, l_k.tag, l_j.tag) < l_j.rank
+                }
+            });
+        }
         Self {
             neighbours,
             lately,
-            distance_m,
-            ranks,
-            bypassed,
+            linked,
+            own_error_m,
             released: &[],
             held: None,
         }
@@ -156,24 +173,30 @@ impl<'a> Links<'a> {
     /// Whether the link to neighbour `k` (an index into [`Self::neighbours`]) is an edge
     /// of the relative neighbourhood graph, no third robot closer than it to both ends.
     pub fn kept(&self, k: usize) -> bool {
-        self.bypassed.get(k) == Some(&false)
+        self.linked.get(k).is_some_and(|l| !l.bypassed)
     }
 
     /// How far neighbour `k` (an index into [`Self::neighbours`]) is from the robot, m.
     pub fn distance_m(&self, k: usize) -> f64 {
-        self.distance_m[k]
+        self.linked[k].distance_m
+    }
+
+    /// The weight of the link to neighbour `k` (an index into [`Self::neighbours`]):
+    /// its two ends' summed distances from their slots, m.
+    pub fn weight_m(&self, k: usize) -> f64 {
+        self.own_error_m + self.linked[k].error_m
     }
 
     /// Whether the link to neighbour `k` (an index into [`Self::neighbours`]) is taut:
     /// within `TAUT_BAND_M` of `range − margin`.
     pub fn taut(&self, k: usize) -> bool {
-        self.ranks[k].0
+        self.linked[k].rank.taut()
     }
 
     /// The rank of the link to neighbour `k` (an index into [`Self::neighbours`]) in the
     /// order links are let open by (`way_round::rank`).
     pub fn rank(&self, k: usize) -> Rank {
-        self.ranks[k]
+        self.linked[k].rank
     }
 }
 
@@ -198,8 +221,8 @@ pub fn needed_links<'a>(
     let range_m = gains.link_range_m.unwrap_or(f64::INFINITY);
     let keep_m = range_m - gains.link_margin_m;
     let linked = links.neighbours.iter().chain(links.lately);
-    linked.zip(&links.bypassed).filter_map(move |(n, &bypassed)| {
-        if (bypassed || links.released.contains(&n.tag)) && links.held != Some(n.tag) {
+    linked.zip(&links.linked).filter_map(move |(n, l)| {
+        if (l.bypassed || links.released.contains(&n.tag)) && links.held != Some(n.tag) {
             return None;
         }
         // From the farther of where the neighbour would be now and where it would be

@@ -149,7 +149,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     );
     state
         .way_round
-        .update(input.tag, own_error_m, &links, input.way_round, gains, input.t_s);
+        .update(input.tag, &links, input.way_round, gains, input.t_s);
     let links = links.released(state.way_round.released()).held(input.held);
     let extent = estimate.extent;
     // How old the news of the fleet's farthest robots is: a hop a tick.

@@ -101,22 +101,51 @@ impl Probe {
         (self.origin == a && self.target == b) || (self.origin == b && self.target == a)
     }
 
-    /// Whether a link of rank `link` may carry it: below the probed link, which is taut.
-    fn carried_by(&self, link: Rank) -> bool {
-        link < rank(true, self.length_m, self.weight_m, self.origin, self.target)
+    /// The probed link's rank: a link may carry the probe if it ranks below it.
+    fn rank(&self) -> Rank {
+        rank(true, self.length_m, self.weight_m, self.origin, self.target)
     }
 }
 
 /// A link's place in the order links are let open by, lowest first: whether it is
-/// taut, its weight's bin (0 when slack), its length, its ends' tags.
-pub type Rank = (bool, f64, f64, u32, u32);
+/// taut, its weight's bin (0 when slack), its length, its ends' tags. Kept as integers
+/// that compare in that order (a length's bits order as the length does, lengths being
+/// finite and not negative), since links are compared for every pair of neighbours.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, PartialOrd, Ord)]
+pub struct Rank {
+    /// Whether the link is taut (the top bit), and its weight's bin.
+    taut_bin: u64,
+    /// The bits of its length, m.
+    length_bits: u64,
+    /// Its ends' tags, the lower first.
+    tags: u64,
+}
 
-/// The rank of the link between `a` and `b`, `d_m` long and of weight `weight_m`: slack
-/// links by length, below every taut link; taut links by their weight's bin
-/// ([`WEIGHT_BIN_M`]), then by length; then by the ends' tags, so that no two links tie.
+impl Rank {
+    /// Whether the link is taut.
+    pub fn taut(&self) -> bool {
+        self.taut_bin >> 63 == 1
+    }
+}
+
+/// The rank of the link between `a` and `b`, `d_m` long (finite, not negative) and of
+/// weight `weight_m` (not negative): slack links by length, below every taut link; taut
+/// links by their weight's bin ([`WEIGHT_BIN_M`]), then by length; then by the ends'
+/// tags, so that no two links tie.
 pub fn rank(taut: bool, d_m: f64, weight_m: f64, a: u32, b: u32) -> Rank {
-    let bin = if taut { (weight_m / WEIGHT_BIN_M).floor() } else { 0.0 };
-    (taut, bin, d_m, a.min(b), a.max(b))
+    // The bin, `floor(weight_m / WEIGHT_BIN_M)` for a weight not negative (saturating
+    // at 2³² bins, 4·10⁹ m).
+    let bin = if taut {
+        u64::from((weight_m / WEIGHT_BIN_M) as u32)
+    } else {
+        0
+    };
+    Rank {
+        taut_bin: (u64::from(taut) << 63) | bin,
+        // `+ 0.0` makes a length of −0 the same as 0.
+        length_bits: (d_m + 0.0).to_bits(),
+        tags: (u64::from(a.min(b)) << 32) | u64::from(a.max(b)),
+    }
 }
 
 /// How far a neighbour is from its slot by its state, m: its virtual position's distance
@@ -256,19 +285,11 @@ impl WayRound {
         self.part.as_ref().and_then(|p| p.news.as_ref())
     }
 
-    /// One tick of robot `tag`, `own_error_m` from its slot, at `t_s` on its clock, with
-    /// its `links` (to its neighbours and the peers it lost lately) and the news each
+    /// One tick of robot `tag` at `t_s` on its clock, with its `links` (to its neighbours
+    /// and the peers it lost lately, ranked with its own distance from its slot) and the news each
     /// neighbour's state carried (`said`, in the neighbours' order). Takes no part (and
     /// releases nothing) without a link range or with more than [`LINKS_MAX`] neighbours.
-    pub fn update(
-        &mut self,
-        tag: u32,
-        own_error_m: f64,
-        links: &Links<'_>,
-        said: &[Option<Arc<WayRoundNews>>],
-        gains: &Gains,
-        t_s: f64,
-    ) {
+    pub fn update(&mut self, tag: u32, links: &Links<'_>, said: &[Option<Arc<WayRoundNews>>], gains: &Gains, t_s: f64) {
         let (neighbours, lately) = (links.neighbours(), links.lately());
         let news_of = |k: usize| said.get(k).and_then(|n| n.as_deref());
         if gains.link_range_m.is_none() || neighbours.len() > LINKS_MAX {
@@ -280,16 +301,19 @@ impl WayRound {
             }
             return;
         }
-        let last = self.part.get_or_insert_default();
+        // The news is written in place (it is about 0.8 kB); the locks and releases of
+        // the last tick are read as this tick's are worked out.
+        let part: &mut Part = self.part.get_or_insert_default();
+        let (last_locks, last_released) = (part.locks, part.released);
+        let out = part.news.insert(WayRoundNews::default());
         let taut = |k: usize| links.taut(k);
-        let mut out = WayRoundNews::default();
         for (k, n) in neighbours.iter().enumerate() {
             if links.kept(k) && taut(k) {
                 out.offer(Probe {
                     origin: tag,
                     target: n.tag,
                     length_m: links.distance_m(k),
-                    weight_m: own_error_m + error_m(n),
+                    weight_m: links.weight_m(k),
                     age_s: 0.0,
                 });
             }
@@ -305,7 +329,7 @@ impl WayRound {
             }
             for p in news.probes() {
                 let age_s = p.age_s + n.age_s;
-                if p.probes(tag, n.tag) || !p.carried_by(links.rank(k)) || age_s > PROBE_AGE_MAX_S + AGE_TOLERANCE_S {
+                if p.probes(tag, n.tag) || links.rank(k) >= p.rank() || age_s > PROBE_AGE_MAX_S + AGE_TOLERANCE_S {
                     continue;
                 }
                 carrying[k] = true;
@@ -320,8 +344,9 @@ impl WayRound {
         }
         // The links over which this robot sends a probe the other end may take on.
         for p in out.probes() {
+            let probed = p.rank();
             for (k, n) in neighbours.iter().enumerate() {
-                if links.kept(k) && p.carried_by(links.rank(k)) && !p.probes(tag, n.tag) {
+                if links.kept(k) && links.rank(k) < probed && !p.probes(tag, n.tag) {
                     carrying[k] = true;
                 }
             }
@@ -331,7 +356,7 @@ impl WayRound {
             let since_s = if carrying[k] {
                 Some(t_s)
             } else {
-                last.locks
+                last_locks
                     .as_slice()
                     .iter()
                     .find(|&&(x, at_s)| x == n.tag && t_s - at_s < LOCK_HOLD_S)
@@ -357,15 +382,11 @@ impl WayRound {
         }
         // A released link that has broken stays released while the peer is remembered.
         for n in lately {
-            if last.released.as_slice().contains(&n.tag) {
+            if last_released.as_slice().contains(&n.tag) {
                 released.push(n.tag);
             }
         }
-        **last = Part {
-            news: Some(out),
-            released,
-            locks,
-        };
+        (part.released, part.locks) = (released, locks);
     }
 }
 
@@ -412,7 +433,7 @@ mod tests {
                     })
                     .collect();
                 let links = Links::new(i as u32 + 1, at[i], errors_m[i], &neighbours, &[], &gains);
-                robot.update(i as u32 + 1, errors_m[i], &links, &said, &gains, tick as f64 * 0.1);
+                robot.update(i as u32 + 1, &links, &said, &gains, tick as f64 * 0.1);
             }
         }
         robots.iter().map(|r| r.released().to_vec()).collect()
@@ -506,7 +527,6 @@ mod tests {
             let mut robot = WayRound::default();
             robot.update(
                 2,
-                0.0,
                 &Links::new(2, ring[1], 0.0, &neighbours, &[], &gains),
                 &said,
                 &gains,
@@ -527,7 +547,7 @@ mod tests {
         let n = Neighbour::new(Pose::new(1.59, 0.0, 0.0), Vector2::zeros());
         let neighbours = [n];
         let links = Links::new(1, Vector2::zeros(), 0.0, &neighbours, &[], &Gains::default());
-        robot.update(1, 0.0, &links, &[], &Gains::default(), 0.0);
+        robot.update(1, &links, &[], &Gains::default(), 0.0);
         assert_eq!((robot.released(), robot.news()), (&[][..], None));
     }
 

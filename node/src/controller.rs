@@ -600,7 +600,8 @@ impl Controller {
         )
         .released(self.law_state.way_round.released())
         .held(self.trading_with());
-        c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, drift_mps, &links, gains, period_s);
+        let needed = connectivity::needed_links(pose.position_m, drift_mps, &links, gains, period_s);
+        c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, &needed, gains, period_s);
         c
     }
 }

@@ -54,7 +54,7 @@
 //! The [`super::safety`] layer still limits the linear speed afterwards.
 
 use super::angle::wrap;
-use super::connectivity::{self, Links};
+use super::connectivity::{self, NeededLink};
 use super::gains::Gains;
 use super::orca::{self, Line, Other};
 use super::types::{Obstacle, ObstacleKind, Pose};
@@ -86,9 +86,8 @@ pub struct AvoidanceState {
 pub fn lines(
     me: &Pose,
     velocity_mps: Vector2<f64>,
-    drift_mps: Vector2<f64>,
     obstacles: &[Obstacle],
-    links: &Links<'_>,
+    needed: &[NeededLink],
     gains: &Gains,
     period_s: f64,
     stuck: bool,
@@ -119,8 +118,8 @@ pub fn lines(
         )
     };
     // At most one line per link and one per obstacle: allocated once.
-    let mut lines: Vec<Line> = Vec::with_capacity(links.neighbours().len() + links.lately().len() + obstacles.len());
-    lines.extend(connectivity::lines(me.position_m, drift_mps, links, gains, period_s));
+    let mut lines: Vec<Line> = Vec::with_capacity(needed.len() + obstacles.len());
+    lines.extend(connectivity::lines(needed));
     lines.extend(
         obstacles
             .iter()
@@ -169,13 +168,14 @@ pub enum Decision {
 }
 
 /// Decides between the formation command, driving at `command_speed_mps` along the
-/// heading, and avoidance, for a robot with `neighbours` among `obstacles`; `wish_mps`
+/// heading, and avoidance, for a robot with its `needed` links
+/// ([`connectivity::needed_links`]) among `obstacles`; `wish_mps`
 /// is where the formation wants the robot and `drift_mps` the fleet's drift (world
 /// velocities), `speed_mps` its speed now, `max_speed_mps` the fastest it may go.
 #[allow(clippy::too_many_arguments)]
 pub fn decide(
     me: &Pose,
-    links: &Links<'_>,
+    needed: &[NeededLink],
     speed_mps: f64,
     command_speed_mps: f64,
     wish_mps: Vector2<f64>,
@@ -194,16 +194,7 @@ pub fn decide(
     }
     let heading = me.heading_unit();
     let stuck = state.slow_since_s.is_some_and(|since| t_s - since >= STUCK_AFTER_S);
-    let (lines, hard) = lines(
-        me,
-        heading * speed_mps,
-        drift_mps,
-        obstacles,
-        links,
-        gains,
-        period_s,
-        stuck,
-    );
+    let (lines, hard) = lines(me, heading * speed_mps, obstacles, needed, gains, period_s, stuck);
     let tolerance_mps = if state.avoiding {
         -gains.kappa_mps
     } else {
@@ -256,7 +247,7 @@ mod tests {
     ) -> Decision {
         decide(
             me,
-            &Links::default(),
+            &[],
             command,
             command,
             wish,
@@ -309,16 +300,7 @@ mod tests {
         let pair = [0.41, -0.41].map(|y| Obstacle::robot(Vector2::new(0.0, y), Vector2::zeros()));
         let through = Vector2::new(0.2, 0.0);
         let keeps_to_all = |stuck: bool| {
-            let (lines, _) = lines(
-                &me,
-                through,
-                Vector2::zeros(),
-                &pair,
-                &Links::default(),
-                &Gains::default(),
-                0.1,
-                stuck,
-            );
+            let (lines, _) = lines(&me, through, &pair, &[], &Gains::default(), 0.1, stuck);
             lines.iter().all(|l| orca::allows(l, through, 0.0))
         };
         assert!(!keeps_to_all(false), "the avoidance's margin closes the gap");
@@ -346,20 +328,7 @@ mod tests {
         let g = Gains::default();
         let slow_since = |wish: Vector2<f64>| {
             let mut s = AvoidanceState::default();
-            let d = decide(
-                &me,
-                &Links::default(),
-                0.1,
-                0.3,
-                wish,
-                drift,
-                0.5,
-                &around,
-                &mut s,
-                &g,
-                0.0,
-                0.1,
-            );
+            let d = decide(&me, &[], 0.1, 0.3, wish, drift, 0.5, &around, &mut s, &g, 0.0, 0.1);
             let Decision::Avoid(u) = d else {
                 panic!("must avoid: {d:?}")
             };
@@ -392,7 +361,7 @@ mod tests {
             let t_s = STUCK_AFTER_S + 0.1 * tick as f64;
             let Decision::Avoid(u) = decide(
                 &me,
-                &Links::default(),
+                &[],
                 0.0,
                 0.3,
                 wish,
@@ -428,7 +397,7 @@ mod tests {
             };
             let d = decide(
                 &me,
-                &Links::default(),
+                &[],
                 0.2,
                 0.5,
                 wish,
@@ -478,10 +447,10 @@ mod tests {
         let me = Pose::new(0.0, 0.0, (80.0f64).to_radians());
         let wish = Vector2::new(0.0, 0.5);
         let mut s = AvoidanceState::default();
-        let links = Links::new(99, me.position_m, 0.0, &link, &[], &g);
+        let links = connectivity::Links::new(99, me.position_m, 0.0, &link, &[], &g);
         let d = decide(
             &me,
-            &links,
+            &connectivity::needed_links(me.position_m, Vector2::zeros(), &links, &g, 0.1),
             0.3,
             0.3,
             wish,
@@ -504,8 +473,9 @@ mod tests {
         // plan on the boundary itself stopped it there).
         let heading = u.y.atan2(u.x) - (1.0f64).to_radians();
         let tracking = Pose::new(0.0, 0.0, heading);
-        let links = Links::new(99, tracking.position_m, 0.0, &link, &[], &g);
-        let v = connectivity::limit_speed(&tracking, u.norm(), 0.0, Vector2::zeros(), &links, &g, 0.1);
+        let links = connectivity::Links::new(99, tracking.position_m, 0.0, &link, &[], &g);
+        let needed = connectivity::needed_links(tracking.position_m, Vector2::zeros(), &links, &g, 0.1);
+        let v = connectivity::limit_speed(&tracking, u.norm(), 0.0, &needed, &g, 0.1);
         assert!(v > 0.4, "{v}");
     }
 }

@@ -58,7 +58,7 @@
 
 use super::gains::Gains;
 use super::orca::Line;
-use super::safety::{allowed_closing_mps, worst_angle_rad};
+use super::safety::allowed_closing_mps;
 use super::types::{Neighbour, Pose};
 use super::way_round::{self, Rank};
 use nalgebra::Vector2;
@@ -211,17 +211,22 @@ pub struct NeededLink {
 
 /// The `links` of a robot at `me_m` that it must keep, with how fast each may open in
 /// a fleet drifting at `drift_mps` (world frame): those neither bypassed nor released.
-pub fn needed_links<'a>(
+/// Worked out once a tick, for avoidance's half-planes ([`lines`]) and the speed limit
+/// ([`limit_speed`]); none without a link range.
+pub fn needed_links(
     me_m: Vector2<f64>,
     drift_mps: Vector2<f64>,
-    links: &'a Links<'a>,
-    gains: &'a Gains,
+    links: &Links<'_>,
+    gains: &Gains,
     period_s: f64,
-) -> impl Iterator<Item = NeededLink> + 'a {
+) -> Vec<NeededLink> {
+    if links.linked.is_empty() {
+        return Vec::new();
+    }
     let range_m = gains.link_range_m.unwrap_or(f64::INFINITY);
     let keep_m = range_m - gains.link_margin_m;
     let linked = links.neighbours.iter().chain(links.lately);
-    linked.zip(&links.linked).filter_map(move |(n, l)| {
+    (linked.zip(&links.linked).filter_map(|(n, l)| {
         if (l.bypassed || links.released.contains(&n.tag)) && links.held != Some(n.tag) {
             return None;
         }
@@ -243,7 +248,8 @@ pub fn needed_links<'a>(
             away,
             opening_max_mps: share_mps + drift_mps.dot(&away).clamp(-share_mps, share_mps),
         })
-    })
+    }))
+    .collect()
 }
 
 /// How far inside each needed link's half-plane avoidance plans, m/s. A unicycle drives
@@ -255,34 +261,19 @@ pub fn needed_links<'a>(
 /// drive's 0.74 m/s).
 pub const PLAN_MARGIN_MPS: f64 = 0.02;
 
-/// The half-planes of velocities that keep every needed link of `links` in a fleet
-/// drifting at `drift_mps`, [`PLAN_MARGIN_MPS`] inside, in the form of
-/// [`super::orca::Line`], for avoidance to choose within.
-pub fn lines<'a>(
-    me_m: Vector2<f64>,
-    drift_mps: Vector2<f64>,
-    links: &'a Links<'a>,
-    gains: &'a Gains,
-    period_s: f64,
-) -> impl Iterator<Item = Line> + 'a {
-    needed_links(me_m, drift_mps, links, gains, period_s).map(|l| Line {
+/// The half-planes of velocities that keep every `needed` link ([`needed_links`]),
+/// [`PLAN_MARGIN_MPS`] inside, in the form of [`super::orca::Line`], for avoidance to
+/// choose within.
+pub fn lines(needed: &[NeededLink]) -> impl Iterator<Item = Line> + '_ {
+    needed.iter().map(|l| Line {
         point: l.away * (l.opening_max_mps - PLAN_MARGIN_MPS),
         direction: Vector2::new(-l.away.y, l.away.x),
     })
 }
 
-/// Limits `v_mps` so that no needed link of `links` ([`needed_links`]) opens beyond
-/// `range − margin` in a fleet drifting at `drift_mps`; `v_mps` unchanged without a
-/// link range.
-pub fn limit_speed(
-    me: &Pose,
-    v_mps: f64,
-    w_radps: f64,
-    drift_mps: Vector2<f64>,
-    links: &Links<'_>,
-    gains: &Gains,
-    period_s: f64,
-) -> f64 {
+/// Limits `v_mps` so that no `needed` link ([`needed_links`]) opens beyond
+/// `range − margin`; `v_mps` unchanged without a link range.
+pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, needed: &[NeededLink], gains: &Gains, period_s: f64) -> f64 {
     if gains.link_range_m.is_none() {
         return v_mps;
     }
@@ -291,15 +282,49 @@ pub fn limit_speed(
     }
     let travel = me.heading_unit() * v_mps.signum();
     let turn_rad = w_radps * period_s;
+    let mut turn = None;
     let mut speed = v_mps.abs();
-    for link in needed_links(me.position_m, drift_mps, links, gains, period_s) {
-        let worst_angle = worst_angle_rad(travel, link.away, turn_rad);
-        if worst_angle >= std::f64::consts::FRAC_PI_2 {
+    for link in needed {
+        let turn = *turn.get_or_insert_with(|| Turn::of(turn_rad));
+        // Square to the link, to within rounding, or driving nearer: it does not open.
+        let cos_worst = turn.cos_worst_angle(travel, link.away);
+        if cos_worst <= f64::EPSILON {
             continue;
         }
-        speed = speed.min(link.opening_max_mps / worst_angle.cos().max(1e-9));
+        speed = speed.min(link.opening_max_mps / cos_worst.max(1e-9));
     }
     speed * v_mps.signum()
+}
+
+/// A heading's turn over a period, for the cosine of [`super::safety::worst_angle_rad`]
+/// without its `atan2` and `cos` per link.
+#[derive(Debug, Clone, Copy)]
+struct Turn {
+    rad: f64,
+    /// The cosine and sine of its magnitude, at most π.
+    cos: f64,
+    sin: f64,
+}
+
+impl Turn {
+    fn of(rad: f64) -> Self {
+        let (sin, cos) = rad.abs().min(std::f64::consts::PI).sin_cos();
+        Self { rad, cos, sin }
+    }
+
+    /// The cosine of the smallest angle between the unit vectors `travel` (the direction
+    /// of travel) and `towards` over the turn: of the angle now, or of the angle less
+    /// the turn when the robot turns towards `towards` (1 if it turns that far).
+    fn cos_worst_angle(&self, travel: Vector2<f64>, towards: Vector2<f64>) -> f64 {
+        let (along, across) = (travel.dot(&towards), travel.perp(&towards));
+        if across * self.rad <= 0.0 {
+            along
+        } else if along >= self.cos {
+            1.0
+        } else {
+            along * self.cos + across.abs() * self.sin
+        }
+    }
 }
 
 #[cfg(test)]
@@ -324,13 +349,33 @@ mod tests {
         gains: &Gains,
     ) -> f64 {
         let links = Links::new(99, me.position_m, 0.0, neighbours, lately, gains).released(released);
-        limit_speed(me, v_mps, w_radps, drift_mps, &links, gains, 0.1)
+        let needed = needed_links(me.position_m, drift_mps, &links, gains, 0.1);
+        limit_speed(me, v_mps, w_radps, &needed, gains, 0.1)
     }
 
     fn ranged() -> Gains {
         Gains {
             link_range_m: Some(3.0),
             ..Gains::default()
+        }
+    }
+
+    #[test]
+    fn the_worst_angle_s_cosine_is_that_of_the_safety_layer_s_worst_angle() {
+        use crate::safety::worst_angle_rad;
+        let unit = |a: f64| Vector2::new(a.cos(), a.sin());
+        for i in 0..72 {
+            for j in 0..72 {
+                for turn_rad in [-3.5, -0.3, -0.01, 0.0, 0.01, 0.3, 1.2, 3.5] {
+                    let (travel, towards) = (unit(0.3 + f64::from(i) * 0.0873), unit(f64::from(j) * 0.0873));
+                    let expected = worst_angle_rad(travel, towards, turn_rad).cos();
+                    let got = Turn::of(turn_rad).cos_worst_angle(travel, towards);
+                    assert!(
+                        (got - expected).abs() < 1e-12,
+                        "{i} {j} {turn_rad}: {got} against {expected}"
+                    );
+                }
+            }
         }
     }
 
@@ -403,7 +448,7 @@ mod tests {
         let opening = |me: Vector2<f64>, other: Vector2<f64>, drift: Vector2<f64>| {
             let link = [Neighbour::new(Pose::new(other.x, other.y, 0.0), Vector2::zeros())];
             let links = Links::new(99, me, 0.0, &link, &[], &g);
-            let links: Vec<_> = needed_links(me, drift, &links, &g, 0.1).collect();
+            let links = needed_links(me, drift, &links, &g, 0.1);
             links[0].opening_max_mps
         };
         let share = opening(a, b, Vector2::zeros());

@@ -3,7 +3,7 @@
 
 use super::angle::wrap;
 use super::avoidance::{self, Decision};
-use super::connectivity::{self, Links};
+use super::connectivity::{self, Links, NeededLink};
 use super::consensus::virtual_position;
 use super::feed_forward::{BumpStart, Progress};
 use super::formation_reference;
@@ -271,9 +271,11 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
             regulate(&pose_error(&virtual_me, p, heading_rad), v_d, gains)
         }
     });
+    // The links the robot must keep, worked out once for avoidance and the speed limit.
+    let needed = connectivity::needed_links(me.position_m, reference_drift_mps, &links, gains, input.period_s);
     let decision = avoidance::decide(
         me,
-        &links,
+        &needed,
         input.speed_mps,
         formation_command.map_or(0.0, |(v, _)| v),
         wish_mps,
@@ -290,7 +292,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         (Decision::Keep, Some(command)) => (command, Mode::Formation),
         (Decision::Keep, None) => return Command::still(Mode::Hold),
     };
-    let v_mps = speed_limit(me, v, w_radps, reference_drift_mps, input, &links, gains);
+    let v_mps = speed_limit(me, v, w_radps, input, &needed, gains);
     Command { v_mps, w_radps, mode }
 }
 
@@ -305,19 +307,10 @@ fn neighbour_starts(neighbours: &[Neighbour]) -> impl Iterator<Item = BumpStart>
 }
 
 /// `v_mps` limited by the [`super::safety`] layer for `input`'s obstacles and by
-/// [`connectivity`] for its `links` in a fleet drifting at `drift_mps`: what the robot
-/// may drive at with `w_radps`.
-fn speed_limit(
-    me: &Pose,
-    v_mps: f64,
-    w_radps: f64,
-    drift_mps: Vector2<f64>,
-    input: &LawInput<'_>,
-    links: &Links<'_>,
-    gains: &Gains,
-) -> f64 {
+/// [`connectivity`] for its `needed` links: what the robot may drive at with `w_radps`.
+fn speed_limit(me: &Pose, v_mps: f64, w_radps: f64, input: &LawInput<'_>, needed: &[NeededLink], gains: &Gains) -> f64 {
     let safe_mps = limit_speed(me, v_mps, w_radps, input.obstacles, gains, input.period_s);
-    connectivity::limit_speed(me, safe_mps, w_radps, drift_mps, links, gains, input.period_s)
+    connectivity::limit_speed(me, safe_mps, w_radps, needed, gains, input.period_s)
 }
 
 #[cfg(test)]

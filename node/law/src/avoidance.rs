@@ -123,16 +123,16 @@ pub fn lines(
     lines.extend(
         obstacles
             .iter()
-            .filter(near)
             .filter(|o| o.kind == ObstacleKind::Static)
+            .filter(near)
             .map(orca_line),
     );
     let hard = lines.len();
     lines.extend(
         obstacles
             .iter()
-            .filter(near)
             .filter(|o| o.kind == ObstacleKind::Robot)
+            .filter(near)
             .map(orca_line),
     );
     (lines, hard)

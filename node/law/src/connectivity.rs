@@ -300,6 +300,7 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, needed: &[NeededLink], g
 /// without its `atan2` and `cos` per link.
 #[derive(Debug, Clone, Copy)]
 struct Turn {
+    /// The turn, rad (positive counterclockwise).
     rad: f64,
     /// The cosine and sine of its magnitude, at most π.
     cos: f64,

@@ -516,6 +516,7 @@ impl Controller {
                                 id,
                                 position_m: pose_now.position_m,
                                 news: heard.slots.copied().unwrap_or_default(),
+                                error_m: way_round::error_m(&n),
                             });
                         }
                         neighbours.push(n);
@@ -537,6 +538,10 @@ impl Controller {
                 id: self.id,
                 position_m: pose.position_m,
                 reach_m: gains.link_range_m.map_or(f64::INFINITY, |r| r - gains.link_margin_m),
+                error_m: self.held_offset_m().map_or(0.0, |o| {
+                    let reference_m = self.law_state.formation_reference.map(|r| r.point_m);
+                    way_round::slot_error_m(consensus::virtual_position(pose.position_m, o), reference_m)
+                }),
             };
             let formation = &self.formation;
             (self.slots.get_or_insert_default()).step(me, traders, |slot| formation.offset_m(&slot), now_s);

@@ -18,6 +18,18 @@
 //! whose two robots lose each other for good in those ticks leaves a slot held twice
 //! (docs/control-law.md, known limits).
 //!
+//! Pairwise trades that each shorten the distances can leave a robot **left out**: on
+//! a short radio a ring of robots closes round all but one, which hangs inside it from
+//! one robot of the ring and holds the one free slot, across the ring. Handing that
+//! slot along the ring to the gap would shorten the distances by far, but its first
+//! trade, between the robot left out and the one it hangs from, lengthens them, so it
+//! is never made. So a robot beyond its reach of its slot that has come no nearer to it
+//! for [`LEFT_OUT_S`], with one neighbour alone within reach that holds its own slot
+//! (within [`HOLDING_M`] of it), offers that neighbour its slot **handed down** (`hand`
+//! on the wire): the neighbour takes it whatever it gains. The trades on from there
+//! shorten the distances as any other. The robot that handed a slot down takes no
+//! trade that gives it back for [`HOLD_BACK_S`].
+//!
 //! [`Gains::trade_slots`]: crate::control::Gains::trade_slots
 
 use crate::RobotId;
@@ -29,6 +41,16 @@ pub const OFFER_S: f64 = 1.0;
 /// slots by, m²: below it a trade is not worth the disturbance of the consensus, whose
 /// virtual positions move with the slots.
 pub const GAIN_MIN_M2: f64 = 0.05;
+/// How long a robot beyond its reach of its slot may come no nearer to it before it
+/// counts as left out and hands its slot down to the one robot it hangs from, s.
+pub const LEFT_OUT_S: f64 = 10.0;
+/// How much nearer to its slot a robot must come to count as coming nearer, m.
+pub const PROGRESS_M: f64 = 0.1;
+/// How near its slot a robot must be to take a slot handed down, m: one that holds its
+/// own place in the formation, not one still on its way.
+pub const HOLDING_M: f64 = 0.5;
+/// How long a robot that handed its slot down takes no trade that gives it back, s.
+pub const HOLD_BACK_S: f64 = 20.0;
 
 /// An offer of the offerer's slot for the slot of the robot tagged `to`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -39,6 +61,8 @@ pub struct Offer {
     pub give: RobotId,
     /// The slot asked for (the other robot's).
     pub take: RobotId,
+    /// Handed down by a robot left out: taken whatever it gains.
+    pub handed_down: bool,
 }
 
 /// An offer taken: the robot now holds the offerer's slot and left `left`.
@@ -79,6 +103,8 @@ pub struct Peer {
     pub position_m: Vector2<f64>,
     /// What its last state said of its slot.
     pub news: SlotNews,
+    /// How far it is from the slot it holds by its state, m (`way_round::error_m`).
+    pub error_m: f64,
 }
 
 impl Peer {
@@ -99,6 +125,8 @@ pub struct Me {
     /// How far a neighbour may be to trade with, m: on a radio of limited range, the
     /// distance within which the link to it is kept while they trade (`range − margin`).
     pub reach_m: f64,
+    /// How far it is from the slot it holds, m (by its formation reference).
+    pub error_m: f64,
 }
 
 /// A robot's slot and the trade it is in.
@@ -110,6 +138,10 @@ pub struct Slots {
     /// The tag of the robot its last offer went to, until that robot is heard no longer
     /// saying it took it: till then this robot's slot stays as that robot will judge it.
     settling: Option<u32>,
+    /// The slot it last handed down, and when: not taken back for [`HOLD_BACK_S`].
+    handed: Option<(RobotId, f64)>,
+    /// The slot it holds, the nearest it came to it, m, and when, s.
+    progress: Option<(RobotId, f64, f64)>,
 }
 
 impl Slots {
@@ -142,6 +174,13 @@ impl Slots {
     /// `offset_of`.
     pub fn step(&mut self, me: Me, peers: &[Peer], offset_of: impl Fn(RobotId) -> Option<Vector2<f64>>, t_s: f64) {
         let mine = self.slot(me.id);
+        self.progress = match self.progress {
+            Some((slot, nearest_m, at_s)) if slot == mine && me.error_m > nearest_m - PROGRESS_M => {
+                Some((slot, nearest_m, at_s))
+            }
+            _ => Some((mine, me.error_m, t_s)),
+        };
+        let left_out = me.error_m > me.reach_m && self.progress.is_some_and(|(_, _, at_s)| t_s - at_s >= LEFT_OUT_S);
         let find = |tag: u32| peers.iter().find(|p| p.tag == tag);
         if let Some(took) = self.news.took {
             if let Some(p) = find(took.from) {
@@ -164,6 +203,9 @@ impl Slots {
                         })
             });
             if taken {
+                if offer.handed_down {
+                    self.handed = Some((offer.give, t_s));
+                }
                 self.hold(me.id, offer.take);
                 self.news.offer = None;
                 self.settling = Some(offer.to);
@@ -186,6 +228,10 @@ impl Slots {
             Some(2.0 * (me.position_m - p_m).dot(&(o_them - o_me)))
         };
         let within = |p: &Peer| (p.position_m - me.position_m).norm() <= me.reach_m;
+        let handed_back = |slot: RobotId| {
+            self.handed
+                .is_some_and(|(h, at_s)| h == slot && t_s - at_s < HOLD_BACK_S)
+        };
         let offered = peers
             .iter()
             .filter(|p| within(p))
@@ -197,7 +243,8 @@ impl Slots {
             })
             .min_by_key(|(p, _)| p.tag);
         if let Some((p, offer)) = offered
-            && gain(p.position_m, offer.give).is_some_and(|g| g > 0.0)
+            && (offer.handed_down || gain(p.position_m, offer.give).is_some_and(|g| g > 0.0))
+            && !handed_back(offer.give)
         {
             self.hold(me.id, offer.give);
             self.news.took = Some(Took {
@@ -209,14 +256,32 @@ impl Slots {
         let best = peers
             .iter()
             .filter(|p| p.tag > me.tag && within(p) && p.news.offer.is_none() && p.news.took.is_none())
+            .filter(|p| !handed_back(p.slot()))
             .filter_map(|p| Some((p, gain(p.position_m, p.slot())?)))
             .filter(|&(_, g)| g >= GAIN_MIN_M2)
             .max_by(|a, b| a.1.total_cmp(&b.1));
-        if let Some((p, _)) = best {
+        // A robot left out that hangs from one robot alone hands its slot down to it:
+        // a trade that lengthens their distances, for the trades from there on to
+        // shorten them (a slot held across a ring of robots passes along the ring).
+        let mut reached = peers.iter().filter(|p| within(p));
+        let handed_to = match (best, reached.next(), reached.next()) {
+            (None, Some(p), None)
+                if left_out
+                    && p.error_m <= HOLDING_M
+                    && !handed_back(p.slot())
+                    && p.news.offer.is_none()
+                    && p.news.took.is_none() =>
+            {
+                Some(p)
+            }
+            _ => None,
+        };
+        if let Some((p, handed_down)) = best.map(|(p, _)| (p, false)).or(handed_to.map(|p| (p, true))) {
             self.news.offer = Some(Offer {
                 to: p.tag,
                 give: mine,
                 take: p.slot(),
+                handed_down,
             });
             self.offered_at_s = t_s;
         }
@@ -249,6 +314,7 @@ mod tests {
                 id: id(name),
                 position_m: Vector2::new(x, 0.0),
                 reach_m: f64::INFINITY,
+                error_m: 0.0,
             };
             Self {
                 robots: [(me(1, "a", 1.0), Slots::default()), (me(2, "b", 0.0), Slots::default())],
@@ -265,6 +331,7 @@ mod tests {
                 id: me.id,
                 position_m: me.position_m,
                 news: slots.news().unwrap_or_default(),
+                error_m: 0.0,
             });
             for ((k, (me, slots)), hears) in self.robots.iter_mut().enumerate().zip(heard) {
                 let peers: &[Peer] = if hears { &said[1 - k..2 - k] } else { &[] };
@@ -327,5 +394,62 @@ mod tests {
             assert!(pair.idle(), "pattern {pattern:b}");
             assert_ne!(a, b, "pattern {pattern:b}: one slot held twice");
         }
+    }
+
+    #[test]
+    fn a_robot_left_out_hands_its_slot_down_to_the_robot_it_hangs_from_and_does_not_take_it_back() {
+        // `a` (tag 1) at the origin holds a slot 10 m off to the left, beyond its
+        // reach; `b` (tag 2), 1 m to its right, is at its own slot. Trading lengthens
+        // their summed squared distances (by 22 m²), so no trade is made for a gain.
+        let offset_of = |slot: RobotId| Some(Vector2::new(if slot == id("a") { -10.0 } else { 1.0 }, 0.0));
+        let me = |tag, name, x| Me {
+            tag,
+            id: id(name),
+            position_m: Vector2::new(x, 0.0),
+            reach_m: 1.5,
+            error_m: 0.0,
+        };
+        let (a, b) = (me(1, "a", 0.0), me(2, "b", 1.0));
+        // Where they stand, the formation's reference at the origin.
+        let error_m = |me: &Me, slots: &Slots| (me.position_m - offset_of(slots.slot(me.id)).unwrap()).norm();
+        let slots_at = |until_s: f64, robots: &mut [(Me, Slots); 2]| {
+            let mut t_s = 0.0;
+            while t_s < until_s {
+                let said = robots.map(|(me, slots)| Peer {
+                    tag: me.tag,
+                    id: me.id,
+                    position_m: me.position_m,
+                    news: slots.news().unwrap_or_default(),
+                    error_m: error_m(&me, &slots),
+                });
+                for (k, (me, slots)) in robots.iter_mut().enumerate() {
+                    let me = Me {
+                        error_m: error_m(me, slots),
+                        ..*me
+                    };
+                    slots.step(me, &said[1 - k..2 - k], offset_of, t_s);
+                }
+                t_s += 0.1;
+            }
+            [robots[0].1.slot(id("a")), robots[1].1.slot(id("b"))]
+        };
+        let mut robots = [(a, Slots::default()), (b, Slots::default())];
+        assert_eq!(
+            slots_at(LEFT_OUT_S - 1.0, &mut robots),
+            [id("a"), id("b")],
+            "not yet left out"
+        );
+        let mut robots = [(a, Slots::default()), (b, Slots::default())];
+        assert_eq!(
+            slots_at(LEFT_OUT_S + 1.0, &mut robots),
+            [id("b"), id("a")],
+            "handed down"
+        );
+        let mut robots = [(a, Slots::default()), (b, Slots::default())];
+        assert_eq!(
+            slots_at(LEFT_OUT_S + HOLD_BACK_S - 1.0, &mut robots),
+            [id("b"), id("a")],
+            "not taken back"
+        );
     }
 }

@@ -317,6 +317,8 @@ struct StateWire<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     offer: Option<(u32, &'a str, &'a str)>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    hand: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     took: Option<(u32, &'a str)>,
     #[serde(skip_serializing_if = "Option::is_none")]
     sess: Option<u64>,
@@ -410,6 +412,7 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         }),
         slot: m.slots.as_ref().and_then(|n| n.slot.as_ref()).map(RobotId::as_str),
         offer: (m.slots.as_ref().and_then(|n| n.offer.as_ref())).map(|o| (o.to, o.give.as_str(), o.take.as_str())),
+        hand: (m.slots.as_ref().and_then(|n| n.offer.as_ref())).and_then(|o| o.handed_down.then_some(true)),
         took: (m.slots.as_ref().and_then(|n| n.took.as_ref())).map(|t| (t.from, t.left.as_str())),
         sess: m.session,
         halt: m.halt.map(|h| (h.epoch, h.stopped)),
@@ -754,6 +757,7 @@ fn offer(fields: &Fields, name: &str) -> Result<Offer, Reject> {
             to: small_integer(&items[0], name)?,
             give: slot_id(&items[1], name)?,
             take: slot_id(&items[2], name)?,
+            handed_down: false,
         }),
         _ => Err(reject(
             RejectReason::WrongType,
@@ -862,7 +866,15 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         way_round: f.optional("way", way_round)?.map(Arc::new),
         slots: Some(Box::new(SlotNews {
             slot: f.optional("slot", |f, name| slot_id(f.get(name)?, name))?,
-            offer: f.optional("offer", offer)?,
+            offer: f
+                .optional("offer", offer)?
+                .map(|o| -> Result<Offer, Reject> {
+                    Ok(Offer {
+                        handed_down: f.optional("hand", Fields::bool)?.unwrap_or(false),
+                        ..o
+                    })
+                })
+                .transpose()?,
             took: f.optional("took", took)?,
         }))
         .filter(|n| **n != SlotNews::default()),
@@ -1109,6 +1121,7 @@ mod tests {
                     to: 77,
                     give: RobotId::new("r9").unwrap(),
                     take: RobotId::new("r1").unwrap(),
+                    handed_down: true,
                 }),
                 took: Some(Took {
                     from: u32::MAX,
@@ -1207,7 +1220,8 @@ mod tests {
             Some(Offer {
                 to: 5,
                 give: RobotId::new("r1").unwrap(),
-                take: RobotId::new("r2").unwrap()
+                take: RobotId::new("r2").unwrap(),
+                handed_down: false,
             })
         );
         let short = Value::Array(vec![Value::Integer(5), text("r1")]);

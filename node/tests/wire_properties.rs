@@ -303,7 +303,7 @@ proptest! {
                 ))),
                 slots: Some(Box::new(SlotNews {
                     slot: Some(RobotId::new("r2").unwrap()),
-                    offer: Some(Offer { to: 5, give: RobotId::new("r2").unwrap(), take: RobotId::new("r7").unwrap() }),
+                    offer: Some(Offer { to: 5, give: RobotId::new("r2").unwrap(), take: RobotId::new("r7").unwrap(), handed_down: false }),
                     took: Some(Took { from: 6, left: RobotId::new("r1").unwrap() }),
                 })),
                 session: Some(77),
@@ -424,7 +424,7 @@ proptest! {
         let slot = RobotId::new(&id).unwrap();
         let slots = Some(Box::new(SlotNews {
             slot: (seq % 3 == 0).then_some(slot),
-            offer: (seq % 5 == 0).then_some(Offer { to: rev as u32, give: slot, take: slot }),
+            offer: (seq % 5 == 0).then_some(Offer { to: rev as u32, give: slot, take: slot, handed_down: seq % 2 == 1 }),
             took: (seq % 7 == 0).then_some(Took { from: seq as u32, left: slot }),
         }))
         .filter(|n| **n != SlotNews::default());

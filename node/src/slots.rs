@@ -16,7 +16,10 @@
 //! moves between the two robots of a trade and comes back to the one that left it: two
 //! robots hold one slot for the ticks between a taking and its being heard. A trade
 //! whose two robots lose each other for good in those ticks leaves a slot held twice
-//! (docs/control-law.md, known limits).
+//! (docs/control-law.md, known limits). An offerer trades again only once it hears the
+//! other no longer say it took; after an offer that ended untaken, also once the other
+//! is no longer its neighbour (it still holds the slot it offered, so the other, if it
+//! took and comes back, hears it no longer offer and takes its own back).
 //!
 //! Pairwise trades that each shorten the distances can leave a robot **left out**: on
 //! a short radio a ring of robots closes round all but one, which hangs inside it from
@@ -138,6 +141,8 @@ pub struct Slots {
     /// The tag of the robot its last offer went to, until that robot is heard no longer
     /// saying it took it: till then this robot's slot stays as that robot will judge it.
     settling: Option<u32>,
+    /// Whether that offer was taken (this robot holds the slot it asked for).
+    settled_taken: bool,
     /// The slot it last handed down, and when: not taken back for [`HOLD_BACK_S`].
     handed: Option<(RobotId, f64)>,
     /// The slot it holds, the nearest it came to it, m, and when, s.
@@ -208,16 +213,22 @@ impl Slots {
                 }
                 self.hold(me.id, offer.take);
                 self.news.offer = None;
-                self.settling = Some(offer.to);
+                (self.settling, self.settled_taken) = (Some(offer.to), true);
             } else if t_s - self.offered_at_s >= OFFER_S {
                 self.news.offer = None;
-                self.settling = Some(offer.to);
+                (self.settling, self.settled_taken) = (Some(offer.to), false);
             }
             return;
         }
         if let Some(to) = self.settling {
             match find(to) {
                 Some(p) if p.news.took.is_none_or(|t| t.from != me.tag) => self.settling = None,
+                // Gone (no longer a neighbour) after an offer that ended untaken: this
+                // robot still holds the slot it offered, so whatever it trades now, the
+                // other, if it took and comes back, hears it no longer offer and takes
+                // its own slot back. After a taken offer it waits: trading on the slot
+                // taken would make the other, back, take its own again.
+                None if !self.settled_taken => self.settling = None,
                 _ => return,
             }
         }
@@ -451,5 +462,19 @@ mod tests {
             [id("b"), id("a")],
             "not taken back"
         );
+    }
+
+    #[test]
+    fn an_offerer_whose_offer_ended_untaken_waits_for_no_robot_gone() {
+        let mut pair = Pair::new();
+        pair.tick(0.0, [true, true]); // a offers
+        // b never hears the offer, and a hears b no more.
+        let mut t_s = 0.1;
+        while t_s < OFFER_S + 0.3 {
+            pair.tick(t_s, [false, false]);
+            t_s += 0.1;
+        }
+        assert_eq!(pair.robots[0].1.partner(), None, "a waits for no one");
+        assert_eq!(pair.slots(), [id("a"), id("b")]);
     }
 }

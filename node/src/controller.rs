@@ -363,6 +363,15 @@ impl Controller {
         self.slots.as_ref().and_then(|s| s.news()).map(Box::new)
     }
 
+    /// How far a robot at `position_m` is from the slot this one holds, m, by its
+    /// formation reference (0 without a slot or a reference).
+    fn slot_error_m(&self, position_m: Vector2<f64>) -> f64 {
+        let reference_m = self.law_state.formation_reference.map(|r| r.point_m);
+        self.held_offset_m().map_or(0.0, |o| {
+            way_round::slot_error_m(consensus::virtual_position(position_m, o), reference_m)
+        })
+    }
+
     /// The offset this robot regulates to: that of the slot it holds (`None`: not in the
     /// formation held).
     pub fn held_offset_m(&self) -> Option<Vector2<f64>> {
@@ -538,10 +547,7 @@ impl Controller {
                 id: self.id,
                 position_m: pose.position_m,
                 reach_m: gains.link_range_m.map_or(f64::INFINITY, |r| r - gains.link_margin_m),
-                error_m: self.held_offset_m().map_or(0.0, |o| {
-                    let reference_m = self.law_state.formation_reference.map(|r| r.point_m);
-                    way_round::slot_error_m(consensus::virtual_position(pose.position_m, o), reference_m)
-                }),
+                error_m: self.slot_error_m(pose.position_m),
             };
             let formation = &self.formation;
             (self.slots.get_or_insert_default()).step(me, traders, |slot| formation.offset_m(&slot), now_s);
@@ -591,10 +597,7 @@ impl Controller {
         c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
         // As far from its slot as the law judged it on this tick.
-        let reference_m = self.law_state.formation_reference.map(|r| r.point_m);
-        let own_error_m = (self.held_offset_m()).map_or(0.0, |o| {
-            way_round::slot_error_m(consensus::virtual_position(pose.position_m, o), reference_m)
-        });
+        let own_error_m = self.slot_error_m(pose.position_m);
         let links = connectivity::Links::new(
             self.tag,
             pose.position_m,

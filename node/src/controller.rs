@@ -596,7 +596,7 @@ impl Controller {
         let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
         c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
-        // As far from its slot as the law judged it on this tick.
+        // How far it is from its slot, by the reference the law left on this tick.
         let own_error_m = self.slot_error_m(pose.position_m);
         let links = connectivity::Links::new(
             self.tag,

@@ -140,9 +140,8 @@ pub struct Slots {
     offered_at_s: f64,
     /// The tag of the robot its last offer went to, until that robot is heard no longer
     /// saying it took it: till then this robot's slot stays as that robot will judge it.
-    settling: Option<u32>,
-    /// Whether that offer was taken (this robot holds the slot it asked for).
-    settled_taken: bool,
+    /// With whether that offer was taken (this robot holds the slot it asked for).
+    settling: Option<(u32, bool)>,
     /// The slot it last handed down, and when: not taken back for [`HOLD_BACK_S`].
     handed: Option<(RobotId, f64)>,
     /// The slot it holds, the nearest it came to it, m, and when, s.
@@ -171,7 +170,7 @@ impl Slots {
     pub fn partner(&self) -> Option<u32> {
         (self.news.offer.map(|o| o.to))
             .or(self.news.took.map(|t| t.from))
-            .or(self.settling)
+            .or(self.settling.map(|(to, _)| to))
     }
 
     /// One tick at `t_s`: the trade under way moves on, or a new one is taken or offered
@@ -213,14 +212,14 @@ impl Slots {
                 }
                 self.hold(me.id, offer.take);
                 self.news.offer = None;
-                (self.settling, self.settled_taken) = (Some(offer.to), true);
+                self.settling = Some((offer.to, true));
             } else if t_s - self.offered_at_s >= OFFER_S {
                 self.news.offer = None;
-                (self.settling, self.settled_taken) = (Some(offer.to), false);
+                self.settling = Some((offer.to, false));
             }
             return;
         }
-        if let Some(to) = self.settling {
+        if let Some((to, taken)) = self.settling {
             match find(to) {
                 Some(p) if p.news.took.is_none_or(|t| t.from != me.tag) => self.settling = None,
                 // Gone (no longer a neighbour) after an offer that ended untaken: this
@@ -228,7 +227,7 @@ impl Slots {
                 // other, if it took and comes back, hears it no longer offer and takes
                 // its own slot back. After a taken offer it waits: trading on the slot
                 // taken would make the other, back, take its own again.
-                None if !self.settled_taken => self.settling = None,
+                None if !taken => self.settling = None,
                 _ => return,
             }
         }

@@ -171,7 +171,8 @@ impl<'a> Links<'a> {
     }
 
     /// Whether the link to neighbour `k` (an index into [`Self::neighbours`]) is an edge
-    /// of the relative neighbourhood graph, no third robot closer than it to both ends.
+    /// of the relative neighbourhood graph: no third robot in range of both ends is
+    /// linked to both by links of lower rank.
     pub fn kept(&self, k: usize) -> bool {
         self.linked.get(k).is_some_and(|l| !l.bypassed)
     }

@@ -306,9 +306,8 @@ impl WayRound {
         let part: &mut Part = self.part.get_or_insert_default();
         let (last_locks, last_released) = (part.locks, part.released);
         let out = part.news.insert(WayRoundNews::default());
-        let taut = |k: usize| links.taut(k);
         for (k, n) in neighbours.iter().enumerate() {
-            if links.kept(k) && taut(k) {
+            if links.kept(k) && links.taut(k) {
                 out.offer(Probe {
                     origin: tag,
                     target: n.tag,
@@ -369,7 +368,7 @@ impl WayRound {
         }
         let mut released = Bounded::<u32, LINKS_MAX>::default();
         for (k, n) in neighbours.iter().enumerate() {
-            let came_round = taut(k) && round_from[k];
+            let came_round = links.taut(k) && round_from[k];
             let locked_there = news_of(k).is_none_or(|news| news.locked().contains(&tag));
             if came_round && !out.locked().contains(&n.tag) && !locked_there {
                 out.ready.push(n.tag);

@@ -433,8 +433,9 @@ impl Controller {
             .take(if gains.link_range_m.is_some() { usize::MAX } else { 0 });
         let sensing_m = gains.sensing_radius_m;
         // One pass over the heard peers: each is a body to avoid when in sensing range
-        // and, when a neighbour, one to carry forward, both from one `sin_cos` of its
-        // heading. Peers lost lately come after, as neighbours only.
+        // and, when a neighbour, one to carry forward, both from its heading's unit
+        // vector, worked out when its state was taken in. Peers lost lately come after,
+        // as neighbours only.
         for (seen, heard) in self
             .table
             .heard_and_whether_neighbour(now_s, pose.position_m)
@@ -448,7 +449,7 @@ impl Controller {
                 // Neither a body in range nor a neighbour: its heading is not needed.
                 continue;
             }
-            let heading_unit = s.pose.heading_unit();
+            let heading_unit = s.heading_unit;
             if sensed {
                 obstacles.push(
                     Obstacle::robot(s.pose.position_m, heading_unit * s.commanded_speed_mps)

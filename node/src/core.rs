@@ -30,6 +30,7 @@ use crate::keys::Fleet;
 use crate::mesh::Incoming;
 use crate::neighbours::{PeerState, Standing};
 use crate::wire::{self, DigestEntry, DigestMsg, Halt, StateMsg, StopMsg};
+use nalgebra::Vector2;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::Arc;
 
@@ -156,6 +157,29 @@ pub struct NodeStatus {
 /// Decides whether a received state gets through (the simulator's radio: range and
 /// loss at the receiving node's boundary).
 pub type StateFilter = Box<dyn FnMut(&StateMsg) -> bool + Send>;
+
+/// A state as a simulated transport hands it to the cores that hear it
+/// ([`NodeCore::handle_state`]): already decoded, with the unit vector of its heading
+/// worked out once, by the sender, for all of them (every robot hearing it needs that
+/// vector, for the peer's body and for carrying its pose forward).
+#[derive(Debug, Clone)]
+pub struct TypedState {
+    msg: StateMsg,
+    heading_unit: Vector2<f64>,
+}
+
+impl TypedState {
+    /// The state `msg`, with its heading's unit vector.
+    pub fn new(msg: StateMsg) -> Self {
+        let heading_unit = msg.pose.heading_unit();
+        Self { msg, heading_unit }
+    }
+
+    /// The message.
+    pub fn msg(&self) -> &StateMsg {
+        &self.msg
+    }
+}
 
 /// What the core asks its driver to do.
 #[derive(Debug, Clone, PartialEq)]
@@ -356,7 +380,7 @@ impl NodeCore {
     pub fn handle(&mut self, now_s: f64, incoming: Incoming) {
         match incoming {
             Incoming::State { key_id, bytes } => match self.inbox.state(&key_id, &bytes, now_s) {
-                Ok(m) => self.take_state(now_s, &m),
+                Ok(m) => self.take_state(now_s, &m, m.pose.heading_unit()),
                 Err(r) => self.rejected(now_s, r),
             },
             Incoming::Alive { key_id, present } => {
@@ -398,8 +422,8 @@ impl NodeCore {
     /// passes typed messages and cannot replay or reorder them. (What comes off the wire
     /// goes through [`NodeCore::handle`], whose inbox decodes it and checks its session
     /// and sequence number.)
-    pub fn handle_state(&mut self, now_s: f64, m: &StateMsg) {
-        self.take_state(now_s, m);
+    pub fn handle_state(&mut self, now_s: f64, m: &TypedState) {
+        self.take_state(now_s, &m.msg, m.heading_unit);
     }
 
     /// A liveliness token of `id` appeared or went. Tokens are counted per id: the
@@ -420,7 +444,8 @@ impl NodeCore {
         self.controller.table_mut().set_reachable(id, reachable);
     }
 
-    fn take_state(&mut self, now_s: f64, m: &StateMsg) {
+    /// Takes `m`, whose heading's unit vector is `heading_unit`.
+    fn take_state(&mut self, now_s: f64, m: &StateMsg, heading_unit: Vector2<f64>) {
         if m.id == self.options.id {
             return;
         }
@@ -432,6 +457,7 @@ impl NodeCore {
         }
         let state = PeerState {
             pose: m.pose,
+            heading_unit,
             commanded_speed_mps: m.cmd_v_mps,
             commanded_turn_radps: m.cmd_w_radps,
             mode: m.mode,

@@ -20,6 +20,9 @@ use std::sync::Arc;
 pub struct PeerState {
     /// The peer's pose, world frame.
     pub pose: Pose,
+    /// The unit vector of its heading, `(cos θ, sin θ)` of `pose`, worked out once
+    /// where the state was taken in.
+    pub heading_unit: Vector2<f64>,
     /// Its last commanded linear speed, m/s.
     pub commanded_speed_mps: f64,
     /// Its last commanded angular speed, rad/s.
@@ -333,6 +336,7 @@ impl PeerState {
     pub(crate) fn standing_at(x_m: f64) -> Self {
         Self {
             pose: Pose::new(x_m, 0.0, 0.0),
+            heading_unit: Vector2::x(),
             commanded_speed_mps: 0.0,
             commanded_turn_radps: 0.0,
             mode: Mode::Formation,

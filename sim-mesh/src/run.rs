@@ -34,12 +34,11 @@ use crate::workers::Workers;
 use mesh_node::base::integrate_unicycle as integrate;
 use mesh_node::control::{Command, Mode, Obstacle};
 use mesh_node::controller::{ControllerConfig, Formation, SharedFormation};
-use mesh_node::core::{NodeCore, NodeOptions, Output};
+use mesh_node::core::{NodeCore, NodeOptions, Output, TypedState};
 use mesh_node::fleet::FormationView;
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::Incoming;
 use mesh_node::spatial::Grid;
-use mesh_node::wire::StateMsg;
 use mesh_node::{Pose, RobotId};
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
@@ -111,7 +110,7 @@ impl Default for RunOptions {
 #[derive(Clone)]
 struct Outbox {
     command: Command,
-    state: Option<StateMsg>,
+    state: Option<TypedState>,
     encoded: Vec<u8>,
     /// The core asked for a formation on its tick.
     asking: bool,
@@ -170,7 +169,7 @@ impl TickInputs<'_> {
                     if self.delivery == Delivery::Encoded {
                         out.encoded = mesh_node::wire::encode_state(&m);
                     }
-                    out.state = Some(*m);
+                    out.state = Some(TypedState::new(*m));
                 }
                 Output::QueryFormation => out.asking = true,
                 // No operator stops in a scenario, no one reads digests.

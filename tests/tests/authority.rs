@@ -10,7 +10,7 @@ use mesh_node::RobotId;
 use mesh_node::authority::{Authority, CommandKind, Signer};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
-use mesh_node::core::{NodeCore, NodeOptions, Output};
+use mesh_node::core::{NodeCore, NodeOptions, Output, TypedState};
 use mesh_node::keys::Fleet;
 use mesh_node::mesh::Incoming;
 use mesh_node::tls::TlsIdentity;
@@ -141,7 +141,7 @@ fn a_signed_stop_crosses_the_chain_verbatim_and_nothing_forged_does() {
     // A neighbour's state announcing a halt is not a command either.
     cores[0].handle_state(
         0.0,
-        &state(
+        &TypedState::new(state(
             "r1",
             1,
             Halt {
@@ -149,7 +149,7 @@ fn a_signed_stop_crosses_the_chain_verbatim_and_nothing_forged_does() {
                 stopped: true,
             },
             0,
-        ),
+        )),
     );
     assert_eq!(settle(&mut cores, 0.0), 0, "a forgery was passed on");
     assert_eq!(cores[0].halt(), Halt::default(), "r0 took a forged stop");
@@ -192,8 +192,8 @@ fn a_signed_stop_crosses_the_chain_verbatim_and_nothing_forged_does() {
     // A robot that missed it (r3 restarted) announces an older epoch: its neighbour puts
     // the signed stop again, once per repeat period, and r3 takes it.
     cores[3] = chain(&certs).swap_remove(3);
-    cores[2].handle_state(1.2, &state("r3", 1, Halt::default(), 0));
-    cores[2].handle_state(1.3, &state("r3", 2, Halt::default(), 0));
+    cores[2].handle_state(1.2, &TypedState::new(state("r3", 1, Halt::default(), 0)));
+    cores[2].handle_state(1.3, &TypedState::new(state("r3", 2, Halt::default(), 0)));
     let repeats: Vec<Vec<u8>> = std::iter::from_fn(|| cores[2].poll_output())
         .filter_map(|o| match o {
             Output::RelayStop(bytes) => Some(bytes),

@@ -6,8 +6,8 @@ use crate::base::integrate_unicycle_from;
 use crate::control::lineage::Lineage;
 use crate::control::way_round::{self, WayRoundNews};
 use crate::control::{
-    Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
-    connectivity, consensus, heading_reference, safety, smoothing, wheels,
+    Command, DriveLimits, Extent, Facing, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose,
+    command, connectivity, consensus, heading_reference, safety, smoothing, wheels,
 };
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
@@ -595,7 +595,8 @@ impl Controller {
     fn smooth(&self, pose: Pose, target: Command, buffers: &LawBuffers) -> Command {
         let (drive, gains, period_s) = (&self.config.drive, &self.config.gains, self.config.period_s);
         let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
-        c.v_mps = safety::limit_speed(&pose, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
+        let facing = Facing::new(pose);
+        c.v_mps = safety::limit_speed(&facing, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
         let drift_mps = self.law_state.drift_mps();
         // How far it is from its slot, by the reference the law left on this tick.
         let own_error_m = self.slot_error_m(pose.position_m);
@@ -610,7 +611,7 @@ impl Controller {
         .released(self.law_state.way_round.released())
         .held(self.trading_with());
         let needed = connectivity::needed_links(pose.position_m, drift_mps, &links, gains, period_s);
-        c.v_mps = connectivity::limit_speed(&pose, c.v_mps, c.w_radps, &needed, gains, period_s);
+        c.v_mps = connectivity::limit_speed(&facing, c.v_mps, c.w_radps, &needed, gains, period_s);
         c
     }
 }

@@ -57,7 +57,7 @@ use super::angle::wrap;
 use super::connectivity::{self, NeededLink};
 use super::gains::Gains;
 use super::orca::{self, Line, Other};
-use super::types::{Obstacle, ObstacleKind, Pose};
+use super::types::{Facing, Obstacle, ObstacleKind, Pose};
 use nalgebra::Vector2;
 
 /// How fast the heading turns towards the velocity being tracked, per second of
@@ -174,7 +174,7 @@ pub enum Decision {
 /// velocities), `speed_mps` its speed now, `max_speed_mps` the fastest it may go.
 #[allow(clippy::too_many_arguments)]
 pub fn decide(
-    me: &Pose,
+    me: &Facing,
     needed: &[NeededLink],
     speed_mps: f64,
     command_speed_mps: f64,
@@ -192,7 +192,7 @@ pub fn decide(
         *state = AvoidanceState::default();
         return Decision::Keep;
     }
-    let heading = me.heading_unit();
+    let (heading, me) = (me.heading_unit, &me.pose);
     let stuck = state.slow_since_s.is_some_and(|since| t_s - since >= STUCK_AFTER_S);
     let (lines, hard) = lines(me, heading * speed_mps, obstacles, needed, gains, period_s, stuck);
     let tolerance_mps = if state.avoiding {
@@ -246,7 +246,7 @@ mod tests {
         state: &mut AvoidanceState,
     ) -> Decision {
         decide(
-            me,
+            &Facing::new(*me),
             &[],
             command,
             command,
@@ -328,7 +328,20 @@ mod tests {
         let g = Gains::default();
         let slow_since = |wish: Vector2<f64>| {
             let mut s = AvoidanceState::default();
-            let d = decide(&me, &[], 0.1, 0.3, wish, drift, 0.5, &around, &mut s, &g, 0.0, 0.1);
+            let d = decide(
+                &Facing::new(me),
+                &[],
+                0.1,
+                0.3,
+                wish,
+                drift,
+                0.5,
+                &around,
+                &mut s,
+                &g,
+                0.0,
+                0.1,
+            );
             let Decision::Avoid(u) = d else {
                 panic!("must avoid: {d:?}")
             };
@@ -360,7 +373,7 @@ mod tests {
         for tick in 0..20 {
             let t_s = STUCK_AFTER_S + 0.1 * tick as f64;
             let Decision::Avoid(u) = decide(
-                &me,
+                &Facing::new(me),
                 &[],
                 0.0,
                 0.3,
@@ -396,7 +409,7 @@ mod tests {
                 slow_since_s: Some(0.0),
             };
             let d = decide(
-                &me,
+                &Facing::new(me),
                 &[],
                 0.2,
                 0.5,
@@ -449,7 +462,7 @@ mod tests {
         let mut s = AvoidanceState::default();
         let links = connectivity::Links::new(99, me.position_m, 0.0, &link, &[], &g);
         let d = decide(
-            &me,
+            &Facing::new(me),
             &connectivity::needed_links(me.position_m, Vector2::zeros(), &links, &g, 0.1),
             0.3,
             0.3,
@@ -475,7 +488,7 @@ mod tests {
         let tracking = Pose::new(0.0, 0.0, heading);
         let links = connectivity::Links::new(99, tracking.position_m, 0.0, &link, &[], &g);
         let needed = connectivity::needed_links(tracking.position_m, Vector2::zeros(), &links, &g, 0.1);
-        let v = connectivity::limit_speed(&tracking, u.norm(), 0.0, &needed, &g, 0.1);
+        let v = connectivity::limit_speed(&Facing::new(tracking), u.norm(), 0.0, &needed, &g, 0.1);
         assert!(v > 0.4, "{v}");
     }
 }

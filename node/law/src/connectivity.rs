@@ -59,7 +59,7 @@
 use super::gains::Gains;
 use super::orca::Line;
 use super::safety::allowed_closing_mps;
-use super::types::{Neighbour, Pose};
+use super::types::{Facing, Neighbour};
 use super::way_round::{self, Rank};
 use nalgebra::Vector2;
 
@@ -274,14 +274,14 @@ pub fn lines(needed: &[NeededLink]) -> impl Iterator<Item = Line> + '_ {
 
 /// Limits `v_mps` so that no `needed` link ([`needed_links`]) opens beyond
 /// `range − margin`; `v_mps` unchanged without a link range.
-pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, needed: &[NeededLink], gains: &Gains, period_s: f64) -> f64 {
+pub fn limit_speed(me: &Facing, v_mps: f64, w_radps: f64, needed: &[NeededLink], gains: &Gains, period_s: f64) -> f64 {
     if gains.link_range_m.is_none() {
         return v_mps;
     }
     if v_mps == 0.0 || !v_mps.is_finite() {
         return 0.0;
     }
-    let travel = me.heading_unit() * v_mps.signum();
+    let travel = me.heading_unit * v_mps.signum();
     let turn_rad = w_radps * period_s;
     let mut turn = None;
     let mut speed = v_mps.abs();
@@ -332,6 +332,7 @@ impl Turn {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::types::Pose;
 
     fn at(x: f64, y: f64) -> Neighbour {
         Neighbour::new(Pose::new(x, y, 0.0), Vector2::zeros())
@@ -352,7 +353,7 @@ mod tests {
     ) -> f64 {
         let links = Links::new(99, me.position_m, 0.0, neighbours, lately, gains).released(released);
         let needed = needed_links(me.position_m, drift_mps, &links, gains, 0.1);
-        limit_speed(me, v_mps, w_radps, &needed, gains, 0.1)
+        limit_speed(&Facing::new(*me), v_mps, w_radps, &needed, gains, 0.1)
     }
 
     fn ranged() -> Gains {

@@ -14,7 +14,7 @@ use super::regulation::{pose_error, regulate};
 use super::safety::limit_speed;
 use super::spread;
 use super::state::LawState;
-use super::types::{Command, Mode, Neighbour, Objective, Obstacle, Pose};
+use super::types::{Command, Facing, Mode, Neighbour, Objective, Obstacle, Pose};
 use super::way_round::{self, WayRoundNews};
 use nalgebra::Vector2;
 use std::sync::Arc;
@@ -123,6 +123,8 @@ pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Com
 fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState, gains: &Gains) -> Command {
     let me = &input.pose;
     let heading_unit = heading_reference::heading_unit(reference, me.heading_rad);
+    // The robot's own heading's unit vector, once for the tick.
+    let facing = Facing::new(*me);
     let virtual_me = Pose {
         position_m: virtual_position(me.position_m, input.offset_m),
         ..*me
@@ -268,13 +270,17 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         } else {
             // The heading's angle only here: near the slot (30) regulates to it.
             let heading_rad = heading_reference::heading_rad(reference, me.heading_rad);
-            regulate(&pose_error(&virtual_me, p, heading_rad), v_d, gains)
+            let virtual_facing = Facing {
+                pose: virtual_me,
+                ..facing
+            };
+            regulate(&pose_error(&virtual_facing, p, heading_rad), v_d, gains)
         }
     });
     // The links the robot must keep, worked out once for avoidance and the speed limit.
     let needed = connectivity::needed_links(me.position_m, reference_drift_mps, &links, gains, input.period_s);
     let decision = avoidance::decide(
-        me,
+        &facing,
         &needed,
         input.speed_mps,
         formation_command.map_or(0.0, |(v, _)| v),
@@ -292,7 +298,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         (Decision::Keep, Some(command)) => (command, Mode::Formation),
         (Decision::Keep, None) => return Command::still(Mode::Hold),
     };
-    let v_mps = speed_limit(me, v, w_radps, input, &needed, gains);
+    let v_mps = speed_limit(&facing, v, w_radps, input, &needed, gains);
     Command { v_mps, w_radps, mode }
 }
 
@@ -308,7 +314,14 @@ fn neighbour_starts(neighbours: &[Neighbour]) -> impl Iterator<Item = BumpStart>
 
 /// `v_mps` limited by the [`super::safety`] layer for `input`'s obstacles and by
 /// [`connectivity`] for its `needed` links: what the robot may drive at with `w_radps`.
-fn speed_limit(me: &Pose, v_mps: f64, w_radps: f64, input: &LawInput<'_>, needed: &[NeededLink], gains: &Gains) -> f64 {
+fn speed_limit(
+    me: &Facing,
+    v_mps: f64,
+    w_radps: f64,
+    input: &LawInput<'_>,
+    needed: &[NeededLink],
+    gains: &Gains,
+) -> f64 {
     let safe_mps = limit_speed(me, v_mps, w_radps, input.obstacles, gains, input.period_s);
     connectivity::limit_speed(me, safe_mps, w_radps, needed, gains, input.period_s)
 }

@@ -47,5 +47,5 @@ pub use gains::{DriveLimits, Gains, GainsError};
 pub use law::{LawInput, command};
 pub use spread::Extent;
 pub use state::LawState;
-pub use types::{Command, Mode, Neighbour, Objective, Obstacle, ObstacleKind, Pose};
+pub use types::{Command, Facing, Mode, Neighbour, Objective, Obstacle, ObstacleKind, Pose};
 pub use wheels::WheelSpeeds;

@@ -2,7 +2,7 @@
 
 use super::angle::{sinc, wrap};
 use super::gains::Gains;
-use super::types::Pose;
+use super::types::Facing;
 use nalgebra::Vector2;
 
 /// The pose error in the robot's frame, (28): `ε = R(θ)(q_goal − q)`.
@@ -17,9 +17,9 @@ pub struct PoseError {
 }
 
 /// The error of `from` (position and heading) against a goal, in `from`'s frame.
-pub fn pose_error(from: &Pose, goal_position_m: Vector2<f64>, goal_heading_rad: f64) -> PoseError {
+pub fn pose_error(from: &Facing, goal_position_m: Vector2<f64>, goal_heading_rad: f64) -> PoseError {
+    let (from, (c, s)) = (&from.pose, (from.heading_unit.x, from.heading_unit.y));
     let d = goal_position_m - from.position_m;
-    let (s, c) = from.heading_rad.sin_cos();
     PoseError {
         along_m: c * d.x + s * d.y,
         left_m: -s * d.x + c * d.y,
@@ -45,11 +45,12 @@ pub fn regulate(e: &PoseError, feed_forward_mps: f64, gains: &Gains) -> (f64, f6
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::types::Pose;
     use std::f64::consts::FRAC_PI_2;
 
     #[test]
     fn error_is_in_the_robot_frame() {
-        let me = Pose::new(1.0, 1.0, FRAC_PI_2);
+        let me = Facing::new(Pose::new(1.0, 1.0, FRAC_PI_2));
         let e = pose_error(&me, Vector2::new(1.0, 3.0), 0.0);
         assert!((e.along_m - 2.0).abs() < 1e-12);
         assert!(e.left_m.abs() < 1e-12);

@@ -21,7 +21,7 @@
 //!   turn away.
 
 use super::gains::Gains;
-use super::types::{Obstacle, ObstacleKind, Pose};
+use super::types::{Facing, Obstacle, ObstacleKind};
 use nalgebra::Vector2;
 
 /// How far from square to the obstacle travel may point and still not count as
@@ -52,7 +52,8 @@ pub fn worst_angle_rad(travel: Vector2<f64>, towards: Vector2<f64>, turn_rad: f6
 
 /// Limits `v_mps` for the obstacles around `me`; returns the limited speed (same sign,
 /// never larger in magnitude).
-pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], gains: &Gains, period_s: f64) -> f64 {
+pub fn limit_speed(me: &Facing, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], gains: &Gains, period_s: f64) -> f64 {
+    let (heading, me) = (me.heading_unit, &me.pose);
     if v_mps == 0.0 || !v_mps.is_finite() {
         return 0.0;
     }
@@ -81,7 +82,7 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], 
         if allowed_mps >= speed {
             continue;
         }
-        let travel = *travel.get_or_insert_with(|| me.heading_unit() * v_mps.signum());
+        let travel = *travel.get_or_insert_with(|| heading * v_mps.signum());
         let worst_angle = worst_angle_rad(travel, to_obstacle, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 - TANGENT_DEADBAND_RAD {
             continue;
@@ -94,11 +95,12 @@ pub fn limit_speed(me: &Pose, v_mps: f64, w_radps: f64, obstacles: &[Obstacle], 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::types::Pose;
 
     #[test]
     fn slows_down_in_front_of_a_robot_and_stops_at_the_clearance() {
         let g = Gains::default();
-        let me = Pose::new(0.0, 0.0, 0.0);
+        let me = Facing::new(Pose::new(0.0, 0.0, 0.0));
         let far = [Obstacle::robot(Vector2::new(5.0, 0.0), Vector2::zeros())];
         assert_eq!(limit_speed(&me, 0.3, 0.0, &far, &g, 0.1), 0.3);
         let near = [Obstacle::robot(Vector2::new(0.45, 0.0), Vector2::zeros())];
@@ -116,7 +118,7 @@ mod tests {
     #[test]
     fn the_limit_bounds_the_closing_speed_at_any_angle() {
         let g = Gains::default();
-        let me = Pose::new(0.0, 0.0, 0.0);
+        let me = Facing::new(Pose::new(0.0, 0.0, 0.0));
         for deg in [0.0f64, 30.0, 60.0, 80.0] {
             let a = deg.to_radians();
             let d = 0.4;
@@ -138,7 +140,7 @@ mod tests {
     #[test]
     fn never_limits_motion_away_or_turning() {
         let g = Gains::default();
-        let me = Pose::new(0.0, 0.0, 0.0);
+        let me = Facing::new(Pose::new(0.0, 0.0, 0.0));
         let behind = [Obstacle::robot(Vector2::new(-0.36, 0.0), Vector2::zeros())];
         assert_eq!(limit_speed(&me, 0.4, 0.0, &behind, &g, 0.1), 0.4);
         assert_eq!(limit_speed(&me, 0.0, 2.0, &behind, &g, 0.1), 0.0);
@@ -147,7 +149,7 @@ mod tests {
     #[test]
     fn a_turn_toward_the_obstacle_counts() {
         let g = Gains::default();
-        let me = Pose::new(0.0, 0.0, 0.0);
+        let me = Facing::new(Pose::new(0.0, 0.0, 0.0));
         let side = [Obstacle::robot(Vector2::new(0.0, 0.38), Vector2::zeros())];
         assert_eq!(
             limit_speed(&me, 0.3, 0.0, &side, &g, 0.1),

@@ -34,6 +34,26 @@ impl Pose {
     }
 }
 
+/// A robot's own pose with the unit vector of its heading, worked out once a tick for
+/// the parts of the law that need both (avoidance, the regulation, the speed limits).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Facing {
+    /// The pose.
+    pub pose: Pose,
+    /// `(cos θ, sin θ)` of its heading.
+    pub heading_unit: Vector2<f64>,
+}
+
+impl Facing {
+    /// `pose`, its heading's unit vector worked out.
+    pub fn new(pose: Pose) -> Self {
+        Self {
+            pose,
+            heading_unit: pose.heading_unit(),
+        }
+    }
+}
+
 /// What the group is asked to do.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

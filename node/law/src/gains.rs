@@ -57,8 +57,8 @@ pub struct Gains {
     pub bump_sync_s: f64,
     /// How long after a robot finds the fleet formed its bump starts, s: the robots
     /// find it on different ticks, and agree on the latest start (the max-consensus of
-    /// [`super::feed_forward`]) before any of them slows down. Default 3 s, what a
-    /// state takes to cross 30 hops at 10 Hz; longer when the news of the fleet's
+    /// [`super::feed_forward`]) before any of them slows down. Default 3 s, what news
+    /// takes to go 15 hops and back at 10 Hz; longer when the news of the fleet's
     /// farthest robots took longer to arrive (a hop a tick, [`super::spread`]).
     pub bump_delay_s: f64,
     /// Over how many hops the fleet's spread is relayed ([`super::spread`]): it must

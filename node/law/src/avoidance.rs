@@ -320,7 +320,7 @@ mod tests {
 
     #[test]
     fn carried_along_by_a_drifting_fleet_away_from_its_slot_is_slow() {
-        let me = Pose::new(0.0, 0.0, 0.0);
+        let me = Facing::new(Pose::new(0.0, 0.0, 0.0));
         let drift = Vector2::new(0.1, 0.0);
         // Hemmed in by robots that drive on with the fleet: beside it on both sides and
         // ahead.
@@ -328,20 +328,7 @@ mod tests {
         let g = Gains::default();
         let slow_since = |wish: Vector2<f64>| {
             let mut s = AvoidanceState::default();
-            let d = decide(
-                &Facing::new(me),
-                &[],
-                0.1,
-                0.3,
-                wish,
-                drift,
-                0.5,
-                &around,
-                &mut s,
-                &g,
-                0.0,
-                0.1,
-            );
+            let d = decide(&me, &[], 0.1, 0.3, wish, drift, 0.5, &around, &mut s, &g, 0.0, 0.1);
             let Decision::Avoid(u) = d else {
                 panic!("must avoid: {d:?}")
             };
@@ -362,7 +349,7 @@ mod tests {
 
     #[test]
     fn a_robot_stuck_long_enough_turns_its_wish_right() {
-        let me = Pose::new(0.0, 0.0, 0.0);
+        let me = Facing::new(Pose::new(0.0, 0.0, 0.0));
         let wall = [Obstacle::circle(Vector2::new(0.9, 0.0), 0.3)];
         let g = Gains::default();
         let mut s = AvoidanceState {
@@ -373,7 +360,7 @@ mod tests {
         for tick in 0..20 {
             let t_s = STUCK_AFTER_S + 0.1 * tick as f64;
             let Decision::Avoid(u) = decide(
-                &Facing::new(me),
+                &me,
                 &[],
                 0.0,
                 0.3,
@@ -399,7 +386,7 @@ mod tests {
         // the robot's slot beyond), there is no one to give way to; coming at it, or
         // avoiding too (two robots holding each other off), the robot gives way to its
         // right.
-        let me = Pose::new(0.0, 0.0, 0.0);
+        let me = Facing::new(Pose::new(0.0, 0.0, 0.0));
         let g = Gains::default();
         let ahead = |vx: f64| [Obstacle::robot(Vector2::new(0.8, 0.0), Vector2::new(vx, 0.0))];
         let wish = Vector2::new(0.5, 0.0);
@@ -409,7 +396,7 @@ mod tests {
                 slow_since_s: Some(0.0),
             };
             let d = decide(
-                &Facing::new(me),
+                &me,
                 &[],
                 0.2,
                 0.5,

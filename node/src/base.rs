@@ -24,7 +24,8 @@ pub fn integrate_unicycle(pose: &mut Pose, v_mps: f64, w_radps: f64, dt_s: f64) 
 }
 
 /// [`integrate_unicycle`] for a pose whose heading's unit vector `(cos θ, sin θ)` is
-/// known already (a tick works it out once for each peer it hears, for the peer's body
+/// known already (a peer's is worked out once, when its state is taken in or, in
+/// lockstep, by its sender, `crate::core::TypedState`, and serves for the peer's body
 /// as an obstacle too).
 pub fn integrate_unicycle_from(pose: &mut Pose, heading_unit: Vector2<f64>, v_mps: f64, w_radps: f64, dt_s: f64) {
     let th = pose.heading_rad;

@@ -434,8 +434,8 @@ impl Controller {
         let sensing_m = gains.sensing_radius_m;
         // One pass over the heard peers: each is a body to avoid when in sensing range
         // and, when a neighbour, one to carry forward, both from its heading's unit
-        // vector, worked out when its state was taken in. Peers lost lately come after,
-        // as neighbours only.
+        // vector, worked out once for its state (`PeerState::heading_unit`). Peers lost
+        // lately come after, as neighbours only.
         for (seen, heard) in self
             .table
             .heard_and_whether_neighbour(now_s, pose.position_m)

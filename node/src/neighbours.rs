@@ -20,8 +20,9 @@ use std::sync::Arc;
 pub struct PeerState {
     /// The peer's pose, world frame.
     pub pose: Pose,
-    /// The unit vector of its heading, `(cos θ, sin θ)` of `pose`, worked out once
-    /// where the state was taken in.
+    /// The unit vector of its heading, `(cos θ, sin θ)` of `pose`, worked out once:
+    /// when the state was taken in off the wire, or by its sender in lockstep
+    /// (`crate::core::TypedState`).
     pub heading_unit: Vector2<f64>,
     /// Its last commanded linear speed, m/s.
     pub commanded_speed_mps: f64,

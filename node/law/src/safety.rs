@@ -57,7 +57,7 @@ pub fn limit_speed(me: &Facing, v_mps: f64, w_radps: f64, obstacles: &[Obstacle]
     if v_mps == 0.0 || !v_mps.is_finite() {
         return 0.0;
     }
-    // The direction of travel, worked out only for an obstacle close enough to need it.
+    // The direction of travel, only for an obstacle close enough to need it.
     let mut travel = None;
     let turn_rad = w_radps * period_s;
     let mut speed = v_mps.abs();

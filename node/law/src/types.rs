@@ -34,8 +34,9 @@ impl Pose {
     }
 }
 
-/// A robot's own pose with the unit vector of its heading, worked out once a tick for
-/// the parts of the law that need both (avoidance, the regulation, the speed limits).
+/// A robot's own pose with the unit vector of its heading, worked out once for the
+/// parts of a tick that need both: once in the law (avoidance, the regulation, the
+/// speed limits) and once for the controller's second check of the speed limits.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Facing {
     /// The pose.

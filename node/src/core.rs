@@ -174,11 +174,6 @@ impl TypedState {
         let heading_unit = msg.pose.heading_unit();
         Self { msg, heading_unit }
     }
-
-    /// The message.
-    pub fn msg(&self) -> &StateMsg {
-        &self.msg
-    }
 }
 
 /// What the core asks its driver to do.

@@ -750,14 +750,14 @@ fn slot_id(v: &Value, name: &str) -> Result<RobotId, Reject> {
     }
 }
 
-/// `offer`: `[to, give, take]`, a tag and two slots.
+/// `offer`: `[to, give, take]`, a tag and two slots, handed down if the state says `hand`.
 fn offer(fields: &Fields, name: &str) -> Result<Offer, Reject> {
     match fields.get(name)? {
         Value::Array(items) if items.len() == 3 => Ok(Offer {
             to: small_integer(&items[0], name)?,
             give: slot_id(&items[1], name)?,
             take: slot_id(&items[2], name)?,
-            handed_down: false,
+            handed_down: fields.optional("hand", Fields::bool)?.unwrap_or(false),
         }),
         _ => Err(reject(
             RejectReason::WrongType,
@@ -866,15 +866,7 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
         way_round: f.optional("way", way_round)?.map(Arc::new),
         slots: Some(Box::new(SlotNews {
             slot: f.optional("slot", |f, name| slot_id(f.get(name)?, name))?,
-            offer: f
-                .optional("offer", offer)?
-                .map(|o| -> Result<Offer, Reject> {
-                    Ok(Offer {
-                        handed_down: f.optional("hand", Fields::bool)?.unwrap_or(false),
-                        ..o
-                    })
-                })
-                .transpose()?,
+            offer: f.optional("offer", offer)?,
             took: f.optional("took", took)?,
         }))
         .filter(|n| **n != SlotNews::default()),

@@ -57,8 +57,7 @@ pub fn limit_speed(me: &Facing, v_mps: f64, w_radps: f64, obstacles: &[Obstacle]
     if v_mps == 0.0 || !v_mps.is_finite() {
         return 0.0;
     }
-    // The direction of travel, only for an obstacle close enough to need it.
-    let mut travel = None;
+    let travel = heading * v_mps.signum();
     let turn_rad = w_radps * period_s;
     let mut speed = v_mps.abs();
     for o in obstacles {
@@ -82,7 +81,6 @@ pub fn limit_speed(me: &Facing, v_mps: f64, w_radps: f64, obstacles: &[Obstacle]
         if allowed_mps >= speed {
             continue;
         }
-        let travel = *travel.get_or_insert_with(|| heading * v_mps.signum());
         let worst_angle = worst_angle_rad(travel, to_obstacle, turn_rad);
         if worst_angle >= std::f64::consts::FRAC_PI_2 - TANGENT_DEADBAND_RAD {
             continue;

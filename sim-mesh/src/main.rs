@@ -170,6 +170,18 @@ enum Cmd {
     /// lockstep with default gains; prints success, convergence time, collisions, graph
     /// splits and turn-rate reversals by class and fleet size.
     Sweep(SweepArgs),
+    /// Compare two sets of sweep results (`sweep --json`) scenario by scenario, matched
+    /// by name and seed: failures, success rate, collisions, splits, reversals and
+    /// median convergence of each side, the cells whose failures changed, and every
+    /// scenario that succeeded on one side only (docs/robustness.md, "Judging a change").
+    Compare {
+        /// Sweep results before the change (one or more `sweep --json` files).
+        #[arg(long, num_args = 1.., required = true, value_name = "FILE.json")]
+        before: Vec<PathBuf>,
+        /// Sweep results after the change, of the same sweeps.
+        #[arg(long, num_args = 1.., required = true, value_name = "FILE.json")]
+        after: Vec<PathBuf>,
+    },
     /// Run real zenoh nodes for a long time under churn (robots leave and come back,
     /// formations switch), recorded in segments, and check that nothing fails and that
     /// memory stays flat. Exits 1 when it does not pass.
@@ -404,6 +416,12 @@ fn main() -> anyhow::Result<ExitCode> {
     match Cli::parse().command {
         Cmd::Run(args) => run_scenario(args),
         Cmd::Sweep(args) => run_sweep(args),
+        Cmd::Compare { before, after } => {
+            let before = sim_mesh::sweep::compare::load(&before)?;
+            let after = sim_mesh::sweep::compare::load(&after)?;
+            print!("{}", sim_mesh::sweep::Comparison::new(before, after)?);
+            Ok(ExitCode::SUCCESS)
+        }
         Cmd::Soak {
             robots,
             minutes,

@@ -1,12 +1,14 @@
 //! The stress sweep at its smallest: five robots, one scenario of every class, a
 //! full 300 s run each. It must run every class, give the same JSON on one thread and
-//! on two, have no collision, and dump scenario files that load back as the very
-//! scenarios it ran.
+//! on two, have no collision, dump scenario files that load back as the very
+//! scenarios it ran, and write JSON that `sim-mesh compare` reads back.
 
 #![allow(clippy::unwrap_used)] // test code: a failed unwrap is a failed test
 
 use sim_mesh::Scenario;
-use sim_mesh::sweep::{ScenarioClass, SweepOptions, SweepReport, dump_all, scenario, scenario_file, sweep};
+use sim_mesh::sweep::{
+    Comparison, ScenarioClass, SweepOptions, SweepReport, compare, dump_all, scenario, scenario_file, sweep,
+};
 
 fn smallest(threads: usize) -> SweepOptions {
     SweepOptions {
@@ -56,6 +58,35 @@ fn the_smallest_sweep_is_deterministic_and_collision_free() {
     assert_eq!(one.totals.collisions, 0);
     assert_eq!(one.totals.success_rate, 1.0, "{}", one.failures());
     println!("{}", one.table());
+    compared_with_itself_and_with_one_scenario_failed(&one);
+}
+
+/// `one`'s JSON, read back as `sim-mesh compare` reads it: against itself nothing
+/// changes; against a copy in which its first scenario failed, that one is listed.
+fn compared_with_itself_and_with_one_scenario_failed(one: &SweepReport) {
+    let dir = std::env::temp_dir().join(format!("sim-mesh-compare-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (same, failed) = (dir.join("same.json"), dir.join("failed.json"));
+    std::fs::write(&same, json(one)).unwrap();
+    let mut worse = one.clone();
+    worse.scenarios[0].success = false;
+    worse.scenarios[0].failure = Some("collided".to_owned());
+    std::fs::write(&failed, json(&worse)).unwrap();
+
+    let load = |path: &std::path::Path| compare::load(&[path.to_owned()]).unwrap();
+    let itself = Comparison::new(load(&same), load(&same)).unwrap();
+    assert_eq!(itself.pairs.len(), ScenarioClass::ALL.len());
+    assert_eq!(itself.lost().count() + itself.gained().count(), 0);
+    assert!(itself.changed_cells().is_empty());
+    assert!(itself.pairs.iter().all(|p| p.sweep_seed == 11 && p.before == p.after));
+
+    let c = Comparison::new(load(&same), load(&failed)).unwrap();
+    let lost: Vec<&str> = c.lost().map(|p| p.after.name.as_str()).collect();
+    assert_eq!(lost, [one.scenarios[0].name.as_str()]);
+    assert_eq!(c.changed_cells(), vec![(one.scenarios[0].class, 5, 0, 1)]);
+    let text = c.to_string();
+    assert!(text.contains("collided") && text.contains("of seed 11"), "{text}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]

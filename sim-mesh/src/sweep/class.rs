@@ -1,11 +1,11 @@
 //! The scenario classes of the sweep, and which scenarios a sweep runs: one [`Draw`]
 //! per class, fleet size and index, each with its own seed derived from the sweep's.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// A family of generated scenarios, each stressing one thing.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum ScenarioClass {
     /// Robots evenly on a circle, each facing outward, on the fixed ring graph: the

@@ -7,9 +7,11 @@
 //! counts graph splits and turn-rate reversals; the report and the watch give one
 //! [`Outcome`]. Scenarios run on several threads but the results are ordered by their
 //! place in the plan, so a sweep's JSON is the same for any thread count. Generated
-//! scenarios can be dumped as scenario files ([`dump`]) and rerun with `sim-mesh run`.
+//! scenarios can be dumped as scenario files ([`dump`]) and rerun with `sim-mesh run`;
+//! two sets of results are set side by side, scenario by scenario, by [`compare`].
 
 pub mod class;
+pub mod compare;
 pub mod dump;
 pub mod generators;
 pub mod graphs;
@@ -20,6 +22,7 @@ pub mod summary;
 pub mod watch;
 
 pub use class::{Draw, ScenarioClass};
+pub use compare::Comparison;
 pub use outcome::Outcome;
 pub use summary::{Cell, Failures, Table};
 

@@ -4,10 +4,10 @@
 use super::class::{Draw, ScenarioClass};
 use super::watch::Watched;
 use crate::report::Report;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
-/// What one generated scenario did.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// What one generated scenario did (read back by [`super::compare`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Outcome {
     /// Scenario name, also the stem of its dump file.
     pub name: String,

@@ -26,6 +26,7 @@ use mesh_node::control::spread::{Extent, Extreme};
 use mesh_node::control::way_round::{LINKS_MAX, PROBES_MAX, Probe, WayRoundNews};
 use mesh_node::control::{Mode, Objective, Pose};
 use mesh_node::controller::Formation;
+use mesh_node::route::{self, Hops};
 use mesh_node::slots::{Offer, SlotNews, Took};
 use mesh_node::wire::{self, PoseInMsg, StateMsg, StopMsg};
 use nalgebra::Vector2;
@@ -140,6 +141,7 @@ fn state(mode: Mode) -> StateMsg {
                 left: id("r1"),
             }),
         })),
+        hops: Some(Hops::from(&[0u8, 1, 2, 3][..])),
         session: Some(3),
         halt: Some(wire::Halt {
             epoch: 2,
@@ -273,6 +275,7 @@ fn wire_seeds() -> Seeds {
         formation_lineage: None,
         way_round: None,
         slots: None,
+        hops: None,
         session: None,
         halt: None,
         dropped: None,
@@ -326,6 +329,7 @@ fn wire_seeds() -> Seeds {
                 left: id(&LONG_ID.repeat(8)),
             }),
         })),
+        hops: Some(Hops::from(vec![route::UNKNOWN; route::SLOTS_MAX])),
         session: Some(u64::MAX),
         halt: Some(wire::Halt {
             epoch: u64::MAX,

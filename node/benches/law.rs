@@ -96,6 +96,7 @@ fn bench(c: &mut Criterion) {
                 t_s: 10.0,
                 period_s: 0.1,
                 held: None,
+                route_m: None,
             };
             group.bench_with_input(BenchmarkId::new(label, n), &input, |b, input| {
                 let mut state = LawState::default();

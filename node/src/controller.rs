@@ -11,6 +11,9 @@ use crate::control::{
 };
 use crate::id::RobotId;
 use crate::neighbours::NeighbourTable;
+#[cfg(test)]
+use crate::neighbours::Relayed;
+use crate::route::{self, Hops};
 use crate::slots::{Me, Peer, SlotNews, Slots};
 use foldhash::HashMap as FastMap;
 use nalgebra::Vector2;
@@ -129,6 +132,9 @@ pub struct Controller {
     /// The formation slot this robot holds and the trade it is in (`crate::slots`),
     /// boxed once it has traded: most robots never do, and it is about 170 bytes.
     slots: Option<Box<Slots>>,
+    /// This robot's routes along the fleet (`crate::route`), while its formation is
+    /// routed (boxed: most formations are not).
+    routes: Option<Box<Routes>>,
     table: NeighbourTable,
     law_state: LawState,
     last: Command,
@@ -139,6 +145,38 @@ pub struct Controller {
     rejected_obstacles: u64,
     neighbour_count: usize,
     known: Vec<Known>,
+}
+
+/// A robot's routes along the fleet for the slot it holds (`crate::route`).
+#[derive(Debug, Clone)]
+struct Routes {
+    /// The formation's revision and the slot they are for.
+    rev: u64,
+    held: RobotId,
+    /// The slot's place in the formation's order, and the formation's number of slots.
+    index: usize,
+    slots: usize,
+    /// The places of the two slots nearest it.
+    targets: Vec<usize>,
+    /// This robot's hop counts, from its last tick.
+    hops: Hops,
+}
+
+impl Routes {
+    /// The routes for slot `held` of `formation` (`None`: not one of its slots), before
+    /// any count is heard.
+    fn new(formation: &Formation, held: RobotId) -> Option<Self> {
+        let index = formation.offsets_m.keys().position(|id| *id == held)?;
+        let offsets_m: Vec<Vector2<f64>> = formation.offsets_m.values().copied().collect();
+        Some(Self {
+            rev: formation.rev,
+            held,
+            index,
+            slots: offsets_m.len(),
+            targets: route::nearest_slots(&offsets_m, index),
+            hops: Hops::from(vec![route::UNKNOWN; offsets_m.len()]),
+        })
+    }
 }
 
 /// What a tick looks up of a neighbour by its id: its formation offset (`None`: not in
@@ -161,6 +199,9 @@ struct LawBuffers {
     neighbours: Vec<Neighbour>,
     /// What each of `neighbours` said of the links a way round frees, in their order.
     way_round: Vec<Option<Arc<WayRoundNews>>>,
+    /// The hop counts each of `neighbours` sent for this robot's formation, in their
+    /// order (`crate::route`).
+    hops: Vec<Option<Hops>>,
     /// Peers lost lately ([`NeighbourTable::lately_lost`]), for the links to keep.
     lately: Vec<Neighbour>,
     obstacles: Vec<Obstacle>,
@@ -187,6 +228,7 @@ impl Controller {
             formation: SharedFormation::default(),
             own_offset_m: None,
             slots: None,
+            routes: None,
             law_state: LawState::default(),
             last: Command::still(Mode::Hold),
             own_speeds: SpeedHistory::default(),
@@ -357,10 +399,61 @@ impl Controller {
             .flatten()
     }
 
+    /// The robot's hop counts to the holder of each slot (`crate::route`), for its
+    /// state's `hops` field: while it regulates to a routed formation.
+    pub fn hops(&self) -> Option<Hops> {
+        self.regulating()
+            .then(|| self.routes.as_ref().map(|r| r.hops.clone()))
+            .flatten()
+    }
+
     /// What the robot tells its neighbours of its formation slot (`crate::slots`):
     /// `None` while it holds its own and is in no trade.
     pub fn slot_news(&self) -> Option<Box<SlotNews>> {
         self.slots.as_ref().and_then(|s| s.news()).map(Box::new)
+    }
+
+    /// Whether the formation held is routed (`crate::route`): a formation of at most
+    /// `route::SLOTS_MAX` slots, on a radio of limited range.
+    fn routed(&self) -> bool {
+        let formation = self.formation.formation();
+        self.config.gains.link_range_m.is_some()
+            && formation.objective == Objective::Formation
+            && formation.offsets_m.len() <= route::SLOTS_MAX
+    }
+
+    /// This tick's routes, for a routed formation ([`Self::routed`]): the robot's hop
+    /// counts from its neighbours' (`heard`, in the order of `neighbours`), and, when
+    /// its slot lies farther than twice its reach, the neighbour it heads for.
+    fn route(
+        &mut self,
+        position_m: Vector2<f64>,
+        neighbours: &[Neighbour],
+        heard: &[Option<Hops>],
+    ) -> Option<Vector2<f64>> {
+        let gains = &self.config.gains;
+        let formation = self.formation.formation();
+        let range_m = gains.link_range_m?;
+        let held = self.slots.as_ref().and_then(|s| s.held()).unwrap_or(self.id);
+        let mut routes = match self.routes.take() {
+            Some(r) if r.rev == formation.rev && r.held == held => r,
+            _ => Box::new(Routes::new(formation, held)?),
+        };
+        routes.hops = route::update(routes.slots, routes.index, heard.iter().flatten().map(|h| &h[..]));
+        let reach_m = range_m - gains.link_margin_m;
+        let reference_m = self.law_state.formation_reference.map(|r| r.point_m);
+        let slot_m = reference_m.zip(self.held_offset_m()).map(|(r, o)| r + o);
+        let next_m = slot_m
+            .filter(|_| self.slot_error_m(position_m) > 2.0 * reach_m)
+            .and_then(|slot_m| {
+                let with_counts = neighbours
+                    .iter()
+                    .zip(heard)
+                    .filter_map(|(n, h)| Some((&h.as_ref()?[..], n.pose.position_m)));
+                route::next_hop(&routes.hops, &routes.targets, slot_m, with_counts)
+            });
+        self.routes = Some(routes);
+        next_m
     }
 
     /// How far a robot at `position_m` is from the slot this one holds, m, by its
@@ -412,6 +505,7 @@ impl Controller {
         let LawBuffers {
             neighbours,
             way_round,
+            hops,
             lately: lately_lost,
             obstacles,
             known,
@@ -419,11 +513,13 @@ impl Controller {
         } = buffers;
         neighbours.clear();
         way_round.clear();
+        hops.clear();
         lately_lost.clear();
         obstacles.clear();
         known.clear();
         traders.clear();
         let trading = gains.trade_slots && self.formation.formation().objective == Objective::Formation;
+        let routing = self.routed();
         let mut kept = self.known.iter().peekable();
         self.own_speeds.forget_before(now_s - self.config.neighbour_timeout_s);
         // Peers lost lately matter only to the links kept on a radio of limited range.
@@ -531,6 +627,10 @@ impl Controller {
                         }
                         neighbours.push(n);
                         way_round.push(heard.way_round.cloned());
+                        if routing {
+                            let same_formation = s.formation_rev == self.formation.formation().rev;
+                            hops.push(heard.hops.filter(|_| same_formation).cloned());
+                        }
                     }
                     true => lately_lost.push(n),
                 }
@@ -554,6 +654,13 @@ impl Controller {
             (self.slots.get_or_insert_default()).step(me, traders, |slot| formation.offset_m(&slot), now_s);
         }
         let own_offset_m = self.held_offset_m();
+        let route_m = if routing {
+            self.route(pose.position_m, neighbours, hops)
+        } else {
+            self.routes = None;
+            None
+        };
+        let gains = &self.config.gains;
         let buffers = &*buffers;
 
         let cmd = match (self.stopped, own_offset_m) {
@@ -576,6 +683,7 @@ impl Controller {
                     t_s: now_s,
                     period_s: self.config.period_s,
                     held: self.trading_with(),
+                    route_m,
                 };
                 let target = wheels::saturate(command(&input, &mut self.law_state, gains), &self.config.drive);
                 self.smooth(pose, target, buffers)
@@ -689,7 +797,7 @@ mod tests {
         let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));
         let peer = PeerState::standing_at(4.0);
-        c.table_mut().record(id("b"), peer, None, None, 0.0);
+        c.table_mut().record(id("b"), peer, Relayed::default(), 0.0);
         c.table_mut().set_reachable(id("b"), true);
         let cmd = c.step(0.0, Pose::new(0.0, 0.0, 0.0));
         assert_eq!(cmd.mode, Mode::Formation);
@@ -709,7 +817,7 @@ mod tests {
         let mut tick_with = |c: &mut Controller, peers: &[&str]| {
             for (k, p) in peers.iter().enumerate() {
                 c.table_mut()
-                    .record(id(p), PeerState::standing_at(2.0 + k as f64), None, None, t_s);
+                    .record(id(p), PeerState::standing_at(2.0 + k as f64), Relayed::default(), t_s);
             }
             c.table_mut()
                 .set_reachable_exactly(&peers.iter().map(|p| id(p)).collect::<Vec<_>>());
@@ -770,7 +878,7 @@ mod tests {
         let delay_s = c.config().gains.bump_delay_s;
         // Hears b's state at `heard_s`, steps, and says when its own bump started.
         let mut start_after = |bump_s, heard_s: f64| {
-            c.table_mut().record(id("b"), b(bump_s), None, None, heard_s);
+            c.table_mut().record(id("b"), b(bump_s), Relayed::default(), heard_s);
             c.step(heard_s, me);
             heard_s - c.bump_s(heard_s).unwrap()
         };

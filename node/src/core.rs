@@ -28,7 +28,7 @@ use crate::digest::{DIGEST_PERIOD_S, FleetTable};
 use crate::inbox::{Arrived, Counts, Inbox, Rejected};
 use crate::keys::Fleet;
 use crate::mesh::Incoming;
-use crate::neighbours::{PeerState, Standing};
+use crate::neighbours::{PeerState, Relayed, Standing};
 use crate::wire::{self, DigestEntry, DigestMsg, Halt, StateMsg, StopMsg};
 use nalgebra::Vector2;
 use std::collections::{BTreeMap, VecDeque};
@@ -470,9 +470,12 @@ impl NodeCore {
             .slots
             .as_deref()
             .filter(|_| self.controller.config().gains.trade_slots);
-        self.controller
-            .table_mut()
-            .record(m.id, state, m.way_round.clone(), slots, now_s);
+        let relayed = Relayed {
+            way_round: m.way_round.as_ref(),
+            slots,
+            hops: m.hops.as_ref(),
+        };
+        self.controller.table_mut().record(m.id, state, relayed, now_s);
         if self.options.digest {
             self.fleet.heard_state(m, now_s);
         }
@@ -632,6 +635,7 @@ impl NodeCore {
             formation_reference_m: self.controller.formation_reference_m(now_s),
             formation_lineage: self.controller.formation_lineage(),
             way_round: self.controller.way_round_news(),
+            hops: self.controller.hops(),
             slots: self.controller.slot_news(),
             session: Some(self.session),
             halt: Some(self.halt),

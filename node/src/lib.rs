@@ -34,6 +34,7 @@ pub mod neighbours;
 pub mod operator;
 pub mod process;
 pub mod ros2;
+pub mod route;
 pub mod runtime;
 pub mod slots;
 pub mod spatial;

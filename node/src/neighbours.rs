@@ -11,6 +11,7 @@ use crate::control::lineage::Lineage;
 use crate::control::way_round::WayRoundNews;
 use crate::control::{Extent, Mode, Pose};
 use crate::id::RobotId;
+use crate::route::Hops;
 use crate::slots::SlotNews;
 use nalgebra::Vector2;
 use std::sync::Arc;
@@ -83,8 +84,21 @@ struct Entry {
     /// What its last state said of its formation slot, when it said anything (boxed:
     /// most robots never trade, and it is about 150 bytes).
     slots: Option<Box<SlotNews>>,
+    /// Its last state's hop counts to the holder of each slot (`crate::route`).
+    hops: Option<Hops>,
     heard_at_s: f64,
     reachable: bool,
+}
+
+/// What a state says besides the peer's own state, which the table keeps beside it.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Relayed<'a> {
+    /// The links a way round frees (`mesh_node::control::way_round`).
+    pub way_round: Option<&'a Arc<WayRoundNews>>,
+    /// Its formation slot and the trade it is in (`crate::slots`).
+    pub slots: Option<&'a SlotNews>,
+    /// Its hop counts to the holder of each slot (`crate::route`).
+    pub hops: Option<&'a Hops>,
 }
 
 /// A peer's last state as the table gives it out.
@@ -99,6 +113,9 @@ pub struct Heard<'a> {
     pub way_round: Option<&'a Arc<WayRoundNews>>,
     /// What that state said of its formation slot (`crate::slots`), if anything.
     pub slots: Option<&'a SlotNews>,
+    /// That state's hop counts to the holder of each slot (`crate::route`), if it sent
+    /// them.
+    pub hops: Option<&'a Hops>,
     /// When it was heard, s.
     pub heard_at_s: f64,
 }
@@ -111,6 +128,7 @@ impl Entry {
             state: self.state.as_ref()?,
             way_round: self.way_round.as_ref(),
             slots: self.slots.as_deref(),
+            hops: self.hops.as_ref(),
             heard_at_s: self.heard_at_s,
         })
     }
@@ -146,6 +164,7 @@ impl NeighbourTable {
                         state: None,
                         way_round: None,
                         slots: None,
+                        hops: None,
                         heard_at_s: f64::NEG_INFINITY,
                         reachable: false,
                     },
@@ -156,18 +175,11 @@ impl NeighbourTable {
         &mut self.entries[at]
     }
 
-    /// Records a state heard at `heard_at_s`, with what it said of the links a way
-    /// round frees and of its formation slot (`crate::slots`). A state with a
-    /// non-finite number is refused (returns false) and never reaches the law.
+    /// Records a state heard at `heard_at_s`, with what else it said (`relayed`). A
+    /// state with a non-finite number is refused (returns false) and never reaches the
+    /// law.
     #[inline]
-    pub fn record(
-        &mut self,
-        id: RobotId,
-        state: PeerState,
-        way_round: Option<Arc<WayRoundNews>>,
-        slots: Option<&SlotNews>,
-        heard_at_s: f64,
-    ) -> bool {
+    pub fn record(&mut self, id: RobotId, state: PeerState, relayed: Relayed<'_>, heard_at_s: f64) -> bool {
         let finite = state.pose.is_finite()
             && state.commanded_speed_mps.is_finite()
             && state.commanded_turn_radps.is_finite()
@@ -175,8 +187,9 @@ impl NeighbourTable {
         if finite {
             let e = self.slot(id);
             e.state = Some(state);
-            e.way_round = way_round;
-            match (&mut e.slots, slots) {
+            e.way_round = relayed.way_round.cloned();
+            e.hops = relayed.hops.cloned();
+            match (&mut e.slots, relayed.slots) {
                 (held, None) => *held = None,
                 (Some(held), Some(news)) => **held = *news,
                 (held @ None, Some(news)) => *held = Some(Box::new(*news)),
@@ -364,7 +377,7 @@ mod tests {
     #[test]
     fn neighbour_needs_reachable_fresh_and_in_range() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("b"), PeerState::standing_at(1.0), None, None, 0.0);
+        t.record(id("b"), PeerState::standing_at(1.0), Relayed::default(), 0.0);
         assert_eq!(
             t.neighbours(0.0, Vector2::zeros()).count(),
             0,
@@ -374,10 +387,10 @@ mod tests {
         t.set_reachable(id("b"), true);
         assert_eq!(t.neighbours(0.1, Vector2::zeros()).count(), 1);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "stale");
-        t.record(id("b"), PeerState::standing_at(9.0), None, None, 0.5);
+        t.record(id("b"), PeerState::standing_at(9.0), Relayed::default(), 0.5);
         assert_eq!(t.neighbours(0.5, Vector2::zeros()).count(), 0, "out of range");
         assert_eq!(t.standing(&id("b"), 0.5, Vector2::zeros()), Standing::OutOfRange);
-        t.record(id("b"), PeerState::standing_at(1.0), None, None, 0.6);
+        t.record(id("b"), PeerState::standing_at(1.0), Relayed::default(), 0.6);
         assert_eq!(t.standing(&id("b"), 0.6, Vector2::zeros()), Standing::Neighbour);
         assert_eq!(t.standing(&id("b"), 1.0, Vector2::zeros()), Standing::Stale);
         t.set_reachable(id("b"), false);
@@ -389,7 +402,7 @@ mod tests {
     #[test]
     fn a_reachable_peer_past_the_timeout_is_lately_lost_for_the_memory() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("b"), PeerState::standing_at(1.0), None, None, 0.0);
+        t.record(id("b"), PeerState::standing_at(1.0), Relayed::default(), 0.0);
         t.set_reachable(id("b"), true);
         let lost = |t: &NeighbourTable, now_s| t.lately_lost(now_s, 1.0, Vector2::zeros()).count();
         assert_eq!((t.neighbours(0.2, Vector2::zeros()).count(), lost(&t, 0.2)), (1, 0));
@@ -403,7 +416,7 @@ mod tests {
     fn iterates_in_id_order_whatever_the_arrival_order() {
         let mut t = NeighbourTable::new(1.0, None);
         for name in ["r3", "r1", "r2"] {
-            t.record(id(name), PeerState::standing_at(0.0), None, None, 0.0);
+            t.record(id(name), PeerState::standing_at(0.0), Relayed::default(), 0.0);
         }
         t.set_reachable_exactly(&[id("r2"), id("r1"), id("r3")]);
         let order: Vec<String> = t.neighbours(0.0, Vector2::zeros()).map(|h| h.id.to_string()).collect();
@@ -415,10 +428,10 @@ mod tests {
     #[test]
     fn one_pass_gives_the_heard_and_which_of_them_are_neighbours() {
         let mut t = NeighbourTable::new(0.3, Some(5.0));
-        t.record(id("near"), PeerState::standing_at(1.0), None, None, 0.0);
-        t.record(id("far"), PeerState::standing_at(9.0), None, None, 0.0);
-        t.record(id("gone"), PeerState::standing_at(1.0), None, None, 0.0);
-        t.record(id("stale"), PeerState::standing_at(1.0), None, None, -1.0);
+        t.record(id("near"), PeerState::standing_at(1.0), Relayed::default(), 0.0);
+        t.record(id("far"), PeerState::standing_at(9.0), Relayed::default(), 0.0);
+        t.record(id("gone"), PeerState::standing_at(1.0), Relayed::default(), 0.0);
+        t.record(id("stale"), PeerState::standing_at(1.0), Relayed::default(), -1.0);
         t.set_reachable_exactly(&[id("near"), id("far"), id("stale")]);
         let both: Vec<(String, bool)> = t
             .heard_and_whether_neighbour(0.1, Vector2::zeros())
@@ -437,9 +450,9 @@ mod tests {
         let mut t = NeighbourTable::new(0.3, None);
         let mut bad = PeerState::standing_at(0.0);
         bad.pose.position_m.x = f64::NAN;
-        assert!(!t.record(id("x"), bad, None, None, 0.0));
+        assert!(!t.record(id("x"), bad, Relayed::default(), 0.0));
         assert!(t.is_empty());
-        t.record(id("y"), PeerState::standing_at(0.0), None, None, 0.0);
+        t.record(id("y"), PeerState::standing_at(0.0), Relayed::default(), 0.0);
         t.prune(1.0);
         assert!(t.is_empty());
     }

@@ -14,6 +14,7 @@ use crate::control::way_round::{LINKS_MAX, PROBES_MAX, Probe, WayRoundNews};
 use crate::control::{Mode, Objective, Pose};
 use crate::controller::Formation;
 use crate::id::RobotId;
+use crate::route::{self, Hops};
 use crate::slots::{Offer, SlotNews, Took};
 use cbor4ii::core::Value;
 use cbor4ii::core::dec::{Decode, Read};
@@ -170,6 +171,10 @@ pub struct StateMsg {
     /// when it says none of them (boxed: most robots never trade, and it is about 150
     /// bytes a state).
     pub slots: Option<Box<SlotNews>>,
+    /// The robot's hop counts to the holder of each formation slot, by the slot's place
+    /// in the formation's order (optional on the wire: `hops`; sent while it regulates
+    /// to the formation on a radio of limited range; `crate::route`).
+    pub hops: Option<Hops>,
     /// The sender's session epoch: a robot restarted takes a higher one, so its new
     /// states are not replays of the old session's (optional on the wire; absent
     /// counts as 0).
@@ -205,6 +210,7 @@ impl StateMsg {
             formation_lineage: None,
             way_round: None,
             slots: None,
+            hops: None,
             session: None,
             halt: None,
             dropped: None,
@@ -321,11 +327,22 @@ struct StateWire<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     took: Option<(u32, &'a str)>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    hops: Option<HopsWire<'a>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     sess: Option<u64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     halt: Option<(u64, bool)>,
     #[serde(skip_serializing_if = "Option::is_none")]
     dropped: Option<u64>,
+}
+
+/// `hops`: the counts as one CBOR byte string, not an array of integers.
+struct HopsWire<'a>(&'a [u8]);
+
+impl Serialize for HopsWire<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.serialize_bytes(self.0)
+    }
 }
 
 /// `way`: the probes `[origin, target, length_m, age_s, weight_m]`, the locked links' tags
@@ -414,6 +431,7 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         offer: (m.slots.as_ref().and_then(|n| n.offer.as_ref())).map(|o| (o.to, o.give.as_str(), o.take.as_str())),
         hand: (m.slots.as_ref().and_then(|n| n.offer.as_ref())).and_then(|o| o.handed_down.then_some(true)),
         took: (m.slots.as_ref().and_then(|n| n.took.as_ref())).map(|t| (t.from, t.left.as_str())),
+        hops: m.hops.as_deref().map(HopsWire),
         sess: m.session,
         halt: m.halt.map(|h| (h.epoch, h.stopped)),
         dropped: m.dropped,
@@ -741,7 +759,6 @@ fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
     Ok(WayRoundNews::new(&read, &tags(locked)?, &tags(ready)?))
 }
 
-/// `halt`: `[epoch, stopped]`.
 /// A formation slot: the id of the robot whose offset it is.
 fn slot_id(v: &Value, name: &str) -> Result<RobotId, Reject> {
     match v {
@@ -777,6 +794,22 @@ fn took(fields: &Fields, name: &str) -> Result<Took, Reject> {
     }
 }
 
+/// `hops`: a byte string of one to [`route::SLOTS_MAX`] hop counts.
+fn hops(fields: &Fields, name: &str) -> Result<Hops, Reject> {
+    match fields.get(name)? {
+        Value::Bytes(b) if !b.is_empty() && b.len() <= route::SLOTS_MAX => Ok(Hops::from(&b[..])),
+        Value::Bytes(b) => Err(reject(
+            RejectReason::OutOfRange,
+            format!("{name:?} holds {} counts, not 1 to {}", b.len(), route::SLOTS_MAX),
+        )),
+        _ => Err(reject(
+            RejectReason::WrongType,
+            format!("{name:?} is not a byte string"),
+        )),
+    }
+}
+
+/// `halt`: `[epoch, stopped]`.
 fn halt(fields: &Fields, name: &str) -> Result<Halt, Reject> {
     match fields.get(name)? {
         Value::Array(items) if items.len() == 2 => {
@@ -870,6 +903,7 @@ pub fn decode_state(bytes: &[u8], key_id: &str) -> Result<StateMsg, Reject> {
             took: f.optional("took", took)?,
         }))
         .filter(|n| **n != SlotNews::default()),
+        hops: f.optional("hops", hops)?,
         session: f.optional("sess", Fields::u64)?,
         halt: f.optional("halt", halt)?,
         dropped: f.optional("dropped", Fields::u64)?,
@@ -1120,6 +1154,7 @@ mod tests {
                     left: RobotId::new("r3").unwrap(),
                 }),
             })),
+            hops: Some(Hops::from(&[0, 1, 7, route::HOPS_MAX, route::UNKNOWN][..])),
             session: Some(1_765_000_000_123_456),
             halt: Some(Halt {
                 epoch: 42,
@@ -1289,6 +1324,43 @@ mod tests {
             ext(Value::Array(vec![Value::Float(0.1)])).unwrap_err().reason,
             RejectReason::WrongType
         );
+    }
+
+    #[test]
+    fn the_hop_counts_are_an_optional_bounded_byte_string() {
+        assert_eq!(decode_state(&state_value("", None), "r3").unwrap().hops, None);
+        let hops = |v: Value| decode_state(&state_value("", Some(("hops", v))), "r3");
+        let read = hops(Value::Bytes(vec![0, 3, route::UNKNOWN])).unwrap().hops.unwrap();
+        assert_eq!(&read[..], [0, 3, route::UNKNOWN]);
+        let longest = hops(Value::Bytes(vec![1; route::SLOTS_MAX])).unwrap().hops.unwrap();
+        assert_eq!(longest.len(), route::SLOTS_MAX);
+        for (bad, why) in [
+            (Value::Bytes(vec![]), RejectReason::OutOfRange),
+            (Value::Bytes(vec![1; route::SLOTS_MAX + 1]), RejectReason::OutOfRange),
+            (Value::Array(vec![Value::Integer(1)]), RejectReason::WrongType),
+        ] {
+            assert_eq!(hops(bad.clone()).unwrap_err().reason, why, "{bad:?}");
+        }
+        // On the wire a byte string, a byte a slot, not an array of integers.
+        let m = StateMsg {
+            hops: Some(Hops::from(&[2u8; 100][..])),
+            ..StateMsg::new(
+                RobotId::new("r3").unwrap(),
+                1,
+                0.0,
+                Pose::new(0.0, 0.0, 0.0),
+                Mode::Hold,
+            )
+        };
+        let bare = StateMsg {
+            hops: None,
+            ..m.clone()
+        };
+        assert_eq!(
+            encode_state(&m).len() - encode_state(&bare).len(),
+            "hops".len() + 1 + 2 + 100
+        );
+        assert_eq!(decode_state(&encode_state(&m), "r3").unwrap(), m);
     }
 
     #[test]

@@ -80,6 +80,7 @@ fn run(
         t_s,
         period_s: 0.1,
         held: None,
+        route_m: None,
     };
     command(&input, state, &Gains::default())
 }

@@ -306,6 +306,7 @@ proptest! {
                     offer: Some(Offer { to: 5, give: RobotId::new("r2").unwrap(), take: RobotId::new("r7").unwrap(), handed_down: false }),
                     took: Some(Took { from: 6, left: RobotId::new("r1").unwrap() }),
                 })),
+                hops: None,
                 session: Some(77),
                 halt: Some(Halt { epoch: 5, stopped: true }),
                 dropped: Some(2),
@@ -376,6 +377,7 @@ proptest! {
                 &[],
             ))),
             slots: Some(Box::new(SlotNews { slot: Some(RobotId::new("r4").unwrap()), offer: None, took: None })),
+            hops: None,
             session: Some(seq / 2),
             halt: None,
             dropped: None,
@@ -428,7 +430,7 @@ proptest! {
             took: (seq % 7 == 0).then_some(Took { from: seq as u32, left: slot }),
         }))
         .filter(|n| **n != SlotNews::default());
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, bump_origin: bump_s.map(|_| seq as u32), heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, way_round, slots, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, bump_origin: bump_s.map(|_| seq as u32), heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, way_round, slots, hops: None, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

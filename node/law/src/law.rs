@@ -53,6 +53,10 @@ pub struct LawInput<'a> {
     /// A neighbour whose link is kept whatever else the links to keep say
     /// ([`Links::held`]): the robot trading slots with this one.
     pub held: Option<u32>,
+    /// Where to head instead of straight at the slot while approaching it, world frame,
+    /// m: the neighbour one hop nearer, along the fleet, to the slot (the node's
+    /// routes, `mesh_node::route`; `None`: straight at the slot).
+    pub route_m: Option<Vector2<f64>>,
 }
 
 /// The command for one tick. `state` is this robot's memory between ticks (the bump
@@ -264,6 +268,11 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
             } else {
                 gains.approach_m
             };
+    // Routed, the robot heads for the neighbour on its way as fast as for the slot.
+    let wish_mps = match input.route_m.and_then(|r| (r - me.position_m).try_normalize(1e-9)) {
+        Some(way) if state.approaching => drift_mps + way * (distance_m * gains.k_x),
+        _ => wish_mps,
+    };
     let formation_command = target.map(|p| {
         if state.approaching {
             avoidance::track(me, wish_mps.cap_magnitude(max_speed_mps))
@@ -355,6 +364,7 @@ mod tests {
             t_s: 0.0,
             period_s: 0.1,
             held: None,
+            route_m: None,
         }
     }
 
@@ -391,6 +401,26 @@ mod tests {
         let held = state.formation_reference.unwrap();
         assert!((held.drift_mps - with.drift_mps).norm() < 1e-12, "{held:?} vs {with:?}");
         assert!((held.at(t_s) - with.at(t_s)).norm() < 1e-9, "{held:?} vs {with:?}");
+    }
+
+    #[test]
+    fn routed_while_approaching_its_slot_it_heads_for_the_route_point_instead() {
+        let g = Gains::default();
+        // Its slot lies ahead along +x, metres away: it approaches it.
+        let ns = [neighbour(6.0, 0.0, 0.0)];
+        let turn = |route_m| {
+            let i = LawInput {
+                route_m,
+                ..input(Pose::new(0.0, 0.0, 0.0), &ns, &[], Objective::Formation)
+            };
+            command(&i, &mut LawState::default(), &g).w_radps
+        };
+        assert!(turn(None).abs() < 1e-9, "straight at the slot: {}", turn(None));
+        assert!(
+            turn(Some(Vector2::new(0.0, 5.0))) > 0.5,
+            "a route to its left turns it left"
+        );
+        assert!(turn(Some(Vector2::new(0.0, -5.0))) < -0.5, "and to its right, right");
     }
 
     #[test]

@@ -1,0 +1,175 @@
+//! Routes along the fleet, **beyond the paper**: on a radio of limited range, a robot
+//! whose slot lies farther than twice its reach (`range − margin`) heads for the
+//! neighbour one hop nearer, over the radio's links, to the robots that hold the two
+//! slots nearest its own, instead of straight at its slot (the law's `route_m`).
+//!
+//! Straight at its slot, a robot whose slot lies across a gap the fleet does not span
+//! (a ring's empty middle, the far side of a crowd) pulls against the links it must
+//! keep, and robots hang in taut chains across the gap for the whole run
+//! (docs/robustness.md). Along the fleet, it goes the way its links can follow.
+//!
+//! Each robot keeps its hop count to the holder of every slot of the formation, by the
+//! slot's place in the formation's order ([`Hops`], a distance vector): 0 for the slot it
+//! holds, otherwise one more than the fewest any neighbour says, [`UNKNOWN`] when no
+//! neighbour knows; it sends them in its state (`hops`, docs/wire.md). A count learnt
+//! over a link that broke grows by one a tick until a better way is heard, or until it
+//! passes [`HOPS_MAX`] and is unknown. Formations of more than [`SLOTS_MAX`] slots are
+//! not routed (the counts would not fit a state).
+
+use nalgebra::Vector2;
+use std::sync::Arc;
+
+/// A hop count no neighbour knows.
+pub const UNKNOWN: u8 = u8::MAX;
+/// The largest hop count kept; one more is [`UNKNOWN`].
+pub const HOPS_MAX: u8 = u8::MAX - 1;
+/// The most slots a formation may have to be routed.
+pub const SLOTS_MAX: usize = 1024;
+
+/// A robot's hop counts to the holder of each slot, by the slot's place in the
+/// formation's order. Shared by every robot that heard the same state.
+pub type Hops = Arc<[u8]>;
+
+/// This robot's counts for a formation of `slots` slots, holding slot `held`, from the
+/// counts its neighbours sent (those of another length, another formation's, are
+/// left out).
+pub fn update<'a>(slots: usize, held: usize, heard: impl Iterator<Item = &'a [u8]>) -> Hops {
+    // Slot by slot the fewest of the neighbours', a whole count at a time (the loops
+    // over bytes run in vector registers), then one hop more.
+    let mut fewest = vec![UNKNOWN; slots];
+    for h in heard.filter(|h| h.len() == slots) {
+        for (f, &n) in fewest.iter_mut().zip(h) {
+            *f = (*f).min(n);
+        }
+    }
+    for f in &mut fewest {
+        *f = if *f >= HOPS_MAX { UNKNOWN } else { *f + 1 };
+    }
+    if let Some(own) = fewest.get_mut(held) {
+        *own = 0;
+    }
+    fewest.into()
+}
+
+/// The two slots nearest slot `of` among `offsets_m` (the formation's offsets in its
+/// order): the ones whose holders a robot holding `of` is routed towards.
+pub fn nearest_slots(offsets_m: &[Vector2<f64>], of: usize) -> Vec<usize> {
+    let Some(own) = offsets_m.get(of) else {
+        return Vec::new();
+    };
+    let mut others: Vec<(f64, usize)> = (offsets_m.iter().enumerate())
+        .filter(|&(k, _)| k != of)
+        .map(|(k, o)| ((o - own).norm(), k))
+        .collect();
+    others.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    others.into_iter().take(2).map(|(_, k)| k).collect()
+}
+
+/// The fewest hops `hops` says to any of `targets`.
+fn fewest(hops: &[u8], targets: &[usize]) -> u8 {
+    targets
+        .iter()
+        .filter_map(|&k| hops.get(k))
+        .copied()
+        .min()
+        .unwrap_or(UNKNOWN)
+}
+
+/// Which of `neighbours` (their counts, of this formation's length, and where they are)
+/// is one hop nearer to `targets` than this robot (`own`): the nearest to them by hops,
+/// of those the one nearest `slot_m`; `None` when this robot is within a hop of them or
+/// no neighbour is nearer.
+pub fn next_hop<'a>(
+    own: &[u8],
+    targets: &[usize],
+    slot_m: Vector2<f64>,
+    neighbours: impl Iterator<Item = (&'a [u8], Vector2<f64>)>,
+) -> Option<Vector2<f64>> {
+    let mine = fewest(own, targets);
+    if mine < 2 || mine == UNKNOWN {
+        return None;
+    }
+    neighbours
+        .filter(|(h, _)| h.len() == own.len())
+        .map(|(h, at_m)| (fewest(h, targets), (at_m - slot_m).norm(), at_m))
+        .filter(|&(hops, _, _)| hops < mine)
+        .min_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)))
+        .map(|(_, _, at_m)| at_m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Counts along a path of `n` robots, robot `i` holding slot `i`, after `ticks`
+    /// ticks of each robot updating from its path neighbours' last counts.
+    fn path(n: usize, ticks: usize) -> Vec<Hops> {
+        let mut hops: Vec<Hops> = (0..n).map(|_| Hops::from(vec![UNKNOWN; n])).collect();
+        for _ in 0..ticks {
+            hops = (0..n)
+                .map(|i| {
+                    let heard: Vec<&[u8]> = [i.wrapping_sub(1), i + 1]
+                        .into_iter()
+                        .filter(|&j| j < n)
+                        .map(|j| &hops[j][..])
+                        .collect();
+                    update(n, i, heard.into_iter())
+                })
+                .collect();
+        }
+        hops
+    }
+
+    #[test]
+    fn counts_flood_a_hop_a_tick_and_end_as_the_path_lengths() {
+        // A robot knows its own slot after one tick, its neighbour's after two.
+        let after_three = path(5, 3);
+        assert_eq!(&after_three[0][..], [0, 1, 2, UNKNOWN, UNKNOWN]);
+        let settled = path(5, 5);
+        for (i, h) in settled.iter().enumerate() {
+            let expected: Vec<u8> = (0..5).map(|k| i.abs_diff(k) as u8).collect();
+            assert_eq!(&h[..], &expected[..], "robot {i}");
+        }
+    }
+
+    #[test]
+    fn counts_of_another_formation_are_left_out_and_a_count_past_the_last_is_unknown() {
+        let other: &[u8] = &[0, 0, 0, 0];
+        assert_eq!(&update(3, 1, [other].into_iter())[..], [UNKNOWN, 0, UNKNOWN]);
+        let far: &[u8] = &[HOPS_MAX - 1, HOPS_MAX, UNKNOWN];
+        assert_eq!(&update(3, 1, [far].into_iter())[..], [HOPS_MAX, 0, UNKNOWN]);
+    }
+
+    #[test]
+    fn the_next_hop_is_the_neighbour_nearer_the_slots_nearest_ones_by_hops_then_by_place() {
+        // A ring's slots, 1 m apart on a line for the test: slot 4's nearest are 3 and 5.
+        let offsets: Vec<Vector2<f64>> = (0..8).map(|k| Vector2::new(f64::from(k), 0.0)).collect();
+        assert_eq!(nearest_slots(&offsets, 4), [3, 5]);
+        assert_eq!(nearest_slots(&offsets, 0), [1, 2]);
+        let targets = nearest_slots(&offsets, 4);
+        let slot_m = Vector2::new(10.0, 0.0);
+        let own: Vec<u8> = vec![9, 9, 9, 4, 9, 5, 9, 9];
+        let far: Vec<u8> = vec![9, 9, 9, 5, 9, 6, 9, 9];
+        let nearer: Vec<u8> = vec![9, 9, 9, 3, 9, 3, 9, 9];
+        let as_near_nearer_the_slot: Vec<u8> = vec![9, 9, 9, 7, 9, 3, 9, 9];
+        let short: Vec<u8> = vec![0, 0];
+        let (a, b, c) = (Vector2::new(0.0, 0.0), Vector2::new(1.0, 0.0), Vector2::new(2.0, 0.0));
+        let neighbours = || {
+            [
+                (&far[..], a),
+                (&nearer[..], a),
+                (&as_near_nearer_the_slot[..], b),
+                (&short[..], c),
+            ]
+            .into_iter()
+        };
+        assert_eq!(next_hop(&own, &targets, slot_m, neighbours()), Some(b));
+        // Within a hop of the slot's nearest holders, or with no one nearer: straight on.
+        let close: Vec<u8> = vec![9, 9, 9, 1, 9, 5, 9, 9];
+        assert_eq!(next_hop(&close, &targets, slot_m, neighbours()), None);
+        let lost = vec![UNKNOWN; 8];
+        assert_eq!(next_hop(&lost, &targets, slot_m, neighbours()), None);
+        let nearest: Vec<u8> = vec![9, 9, 9, 2, 9, 3, 9, 9];
+        assert_eq!(next_hop(&nearest, &targets, slot_m, neighbours()), None);
+    }
+}

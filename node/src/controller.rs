@@ -793,6 +793,63 @@ mod tests {
     }
 
     #[test]
+    fn far_from_its_slot_on_a_short_radio_it_heads_for_the_neighbour_nearer_its_slots_holders() {
+        // `a`'s slot lies metres ahead along +x; `b` stands ahead to its left and `c` to
+        // its right, within the radio's 3 m but beyond the 2 m it senses bodies in (no
+        // avoidance). `d` and `e` hold the two slots nearest `a`'s.
+        let offsets_m = [
+            ("a", Vector2::new(20.0, 0.0)),
+            ("b", Vector2::new(1.5, 1.5)),
+            ("c", Vector2::new(1.5, -1.5)),
+            ("d", Vector2::new(19.0, 0.0)),
+            ("e", Vector2::new(19.0, 1.0)),
+        ];
+        let turn = |b_hops: [u8; 5], c_hops: [u8; 5], link_range_m: Option<f64>| {
+            let mut config = ControllerConfig::with_period(0.1);
+            config.gains.link_range_m = link_range_m;
+            let mut c = Controller::new(id("a"), config);
+            c.apply_formation(Formation {
+                rev: 1,
+                objective: Objective::Formation,
+                offsets_m: offsets_m.iter().map(|(n, o)| (id(n), *o)).collect(),
+            });
+            let mut w_radps = 0.0;
+            for k in 0..2 {
+                let t_s = f64::from(k) * 0.1;
+                for (name, y_m, hops) in [("b", 1.5, b_hops), ("c", -1.5, c_hops)] {
+                    let peer = PeerState {
+                        pose: Pose::new(1.5, y_m, 0.0),
+                        ..PeerState::standing_at(1.5)
+                    };
+                    let hops = Hops::from(&hops[..]);
+                    let relayed = Relayed {
+                        hops: Some(&hops),
+                        ..Relayed::default()
+                    };
+                    c.table_mut().record(id(name), peer, relayed, t_s);
+                }
+                c.table_mut().set_reachable_exactly(&[id("b"), id("c")]);
+                w_radps = c.step(t_s, Pose::new(0.0, 0.0, 0.0)).w_radps;
+            }
+            (w_radps, c.hops())
+        };
+        // In the formation's order (a, b, c, d, e): `b` is 3 hops from `d`, `c` 5.
+        let (b_nearer, c_nearer) = ([1, 0, 1, 3, 4], [1, 1, 0, 5, 6]);
+        let (w_radps, hops) = turn(b_nearer, c_nearer, Some(3.0));
+        assert!(w_radps > 0.1, "to `b`, on its left: {w_radps}");
+        assert_eq!(
+            hops.as_deref(),
+            Some(&[0, 1, 1, 4, 5][..]),
+            "one more than the fewest heard"
+        );
+        let (w_radps, _) = turn(c_nearer, b_nearer, Some(3.0));
+        assert!(w_radps < -0.1, "to `c`, on its right: {w_radps}");
+        // Without a link range nothing is routed: straight ahead at the slot.
+        let (w_radps, hops) = turn(b_nearer, c_nearer, None);
+        assert!(w_radps.abs() < 1e-9 && hops.is_none(), "{w_radps} {hops:?}");
+    }
+
+    #[test]
     fn drives_with_a_neighbour_and_stops_on_command() {
         let mut c = Controller::new(id("a"), ControllerConfig::with_period(0.1));
         c.apply_formation(formation(1));

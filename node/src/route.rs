@@ -13,15 +13,17 @@
 //! holds, otherwise one more than the fewest any neighbour says, [`UNKNOWN`] when no
 //! neighbour knows; it sends them in its state (`hops`, docs/wire.md). A count learnt
 //! over a link that broke grows by one a tick until a better way is heard, or until it
-//! passes [`HOPS_MAX`] and is unknown. Formations of more than [`SLOTS_MAX`] slots are
-//! not routed (the counts would not fit a state).
+//! is more than a way through every other slot's holder could be (the formation's slots
+//! less one, at most [`HOPS_MAX`]) and is unknown: a holder gone is forgotten within
+//! as many ticks as the formation has slots. Formations of more than [`SLOTS_MAX`]
+//! slots are not routed (the counts would not fit a state).
 
 use nalgebra::Vector2;
 use std::sync::Arc;
 
 /// A hop count no neighbour knows.
 pub const UNKNOWN: u8 = u8::MAX;
-/// The largest hop count kept; one more is [`UNKNOWN`].
+/// The largest hop count kept in any formation; one more is [`UNKNOWN`].
 pub const HOPS_MAX: u8 = u8::MAX - 1;
 /// The most slots a formation may have to be routed.
 pub const SLOTS_MAX: usize = 1024;
@@ -35,7 +37,9 @@ pub type Hops = Arc<[u8]>;
 /// left out).
 pub fn update<'a>(slots: usize, held: usize, heard: impl Iterator<Item = &'a [u8]>) -> Hops {
     // Slot by slot the fewest of the neighbours', a whole count at a time (the loops
-    // over bytes run in vector registers), then one hop more.
+    // over bytes run in vector registers), then one hop more, up to the most a way
+    // through the formation's robots can have.
+    let longest = u8::try_from(slots.saturating_sub(1)).map_or(HOPS_MAX, |l| l.min(HOPS_MAX));
     let mut fewest = vec![UNKNOWN; slots];
     for h in heard.filter(|h| h.len() == slots) {
         for (f, &n) in fewest.iter_mut().zip(h) {
@@ -43,7 +47,7 @@ pub fn update<'a>(slots: usize, held: usize, heard: impl Iterator<Item = &'a [u8
         }
     }
     for f in &mut fewest {
-        *f = if *f >= HOPS_MAX { UNKNOWN } else { *f + 1 };
+        *f = if *f >= longest { UNKNOWN } else { *f + 1 };
     }
     if let Some(own) = fewest.get_mut(held) {
         *own = 0;
@@ -133,11 +137,19 @@ mod tests {
     }
 
     #[test]
-    fn counts_of_another_formation_are_left_out_and_a_count_past_the_last_is_unknown() {
+    fn counts_of_another_formation_are_left_out_and_one_past_any_way_is_unknown() {
         let other: &[u8] = &[0, 0, 0, 0];
         assert_eq!(&update(3, 1, [other].into_iter())[..], [UNKNOWN, 0, UNKNOWN]);
-        let far: &[u8] = &[HOPS_MAX - 1, HOPS_MAX, UNKNOWN];
-        assert_eq!(&update(3, 1, [far].into_iter())[..], [HOPS_MAX, 0, UNKNOWN]);
+        // Of 4 slots, no way has more than 3 hops: a neighbour's 2 is 3 here, its 3 is
+        // a way that is gone (a holder left, its count growing a hop a tick).
+        let stale: &[u8] = &[2, 3, UNKNOWN, 0];
+        assert_eq!(&update(4, 2, [stale].into_iter())[..], [3, UNKNOWN, 0, 1]);
+        // In a formation of more than 255 slots, the byte's own limit.
+        let mut big = vec![0u8; 300];
+        big[0] = HOPS_MAX - 1;
+        big[1] = HOPS_MAX;
+        let counts = update(300, 2, [&big[..]].into_iter());
+        assert_eq!((counts[0], counts[1], counts[2]), (HOPS_MAX, UNKNOWN, 0));
     }
 
     #[test]
@@ -164,9 +176,15 @@ mod tests {
             .into_iter()
         };
         assert_eq!(next_hop(&own, &targets, slot_m, neighbours()), Some(b));
-        // Within a hop of the slot's nearest holders, or with no one nearer: straight on.
+        // Within a hop of the slot's nearest holders: straight on, though a neighbour
+        // holds one of them.
+        let holder: Vec<u8> = vec![9, 9, 9, 0, 9, 1, 9, 9];
+        let with_holder = || neighbours().chain([(&holder[..], c)]);
+        let two_hops: Vec<u8> = vec![9, 9, 9, 2, 9, 5, 9, 9];
+        assert_eq!(next_hop(&two_hops, &targets, slot_m, with_holder()), Some(c));
         let close: Vec<u8> = vec![9, 9, 9, 1, 9, 5, 9, 9];
-        assert_eq!(next_hop(&close, &targets, slot_m, neighbours()), None);
+        assert_eq!(next_hop(&close, &targets, slot_m, with_holder()), None);
+        // With no one nearer, or nothing known: straight on.
         let lost = vec![UNKNOWN; 8];
         assert_eq!(next_hop(&lost, &targets, slot_m, neighbours()), None);
         let nearest: Vec<u8> = vec![9, 9, 9, 2, 9, 3, 9, 9];

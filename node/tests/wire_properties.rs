@@ -413,7 +413,9 @@ proptest! {
             prop::collection::vec((any::<u32>(), any::<u32>(), 0.0..2e6f64, 0.0..1e9f64, 0.0..2e6f64), 0..=PROBES_MAX),
             prop::collection::vec(any::<u32>(), 0..=LINKS_MAX),
         )),
+        hops in proptest::option::of(prop::collection::vec(any::<u8>(), 1..=mesh_node::route::SLOTS_MAX)),
     ) {
+        let hops = hops.map(mesh_node::route::Hops::from);
         let heading_reference = href.map(|(x, y)| nalgebra::Vector2::new(x, y));
         let extent = ext.map(|e| Extent(e.map(|(ahead_m, hops, origin)| Extreme { ahead_m, hops, origin })));
         let formation_reference_m = heading_reference.map(|z| z * 1000.0);
@@ -430,7 +432,7 @@ proptest! {
             took: (seq % 7 == 0).then_some(Took { from: seq as u32, left: slot }),
         }))
         .filter(|n| **n != SlotNews::default());
-        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, bump_origin: bump_s.map(|_| seq as u32), heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, way_round, slots, hops: None, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
+        let m = StateMsg { id: RobotId::new(&id).unwrap(), seq, t_s: t, pose: Pose::new(x, y, th), cmd_v_mps: v, cmd_w_radps: w, mode, rev, neighbours: Some(2), rejected: None, bump_s, bump_origin: bump_s.map(|_| seq as u32), heading_reference, heading_lineage, extent, formation_reference_m, formation_lineage, way_round, slots, hops, session: Some(seq), halt: Some(Halt { epoch: rev, stopped: seq % 2 == 0 }), dropped: None };
         prop_assert_eq!(decode_state(&encode_state(&m), &id).unwrap(), m);
     }
 }

@@ -54,8 +54,9 @@ pub struct LawInput<'a> {
     /// ([`Links::held`]): the robot trading slots with this one.
     pub held: Option<u32>,
     /// Where to head instead of straight at the slot while approaching it, world frame,
-    /// m: the neighbour one hop nearer, along the fleet, to the slot (the node's
-    /// routes, `mesh_node::route`; `None`: straight at the slot).
+    /// m: the neighbour one hop nearer, along the fleet, to the robots holding the two
+    /// slots nearest this robot's (the node's routes, `mesh_node::route`; `None`:
+    /// straight at the slot).
     pub route_m: Option<Vector2<f64>>,
 }
 

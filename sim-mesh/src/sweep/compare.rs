@@ -46,21 +46,39 @@ pub enum CompareError {
     /// No scenario is on both sides.
     #[error("no scenario of the before files is among the after files (name and seed)")]
     Disjoint,
+    /// A scenario ran for another simulated time on the other side.
+    #[error("scenario {name} ran {before_s} s before and {after_s} s after: compare sweeps of one --duration-s")]
+    Durations {
+        /// The scenario's name.
+        name: String,
+        /// Its simulated time before, s.
+        before_s: f64,
+        /// And after, s.
+        after_s: f64,
+    },
 }
 
-/// The part of a sweep's JSON read back: its seed and scenarios.
+/// The part of a sweep's JSON read back.
 #[derive(Deserialize)]
 struct SweepFile {
     seed: u64,
+    duration_s: f64,
+    /// Absent in the files of builds before it was written: unknown.
+    #[serde(default)]
+    trade_slots: Option<bool>,
     scenarios: Vec<Outcome>,
 }
 
-/// One scenario's outcome, with the seed of the sweep it came from (`sweep --seed`,
-/// to regenerate it with `--dump`).
+/// One scenario's outcome, with how the sweep it came from ran: its seed (`sweep
+/// --seed`, to regenerate it with `--dump`), simulated time and slot trades.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Swept {
     /// The sweep's seed.
     pub sweep_seed: u64,
+    /// The sweep's simulated time of every scenario, s.
+    pub duration_s: f64,
+    /// Whether its robots traded slots (`None`: the file does not say).
+    pub trade_slots: Option<bool>,
     /// What the scenario did.
     pub outcome: Outcome,
 }
@@ -83,11 +101,16 @@ fn load_one(path: &Path) -> Result<Vec<Swept>, CompareError> {
         path: path.to_owned(),
         source,
     })?;
-    let sweep_seed = file.seed;
+    let (sweep_seed, duration_s, trade_slots) = (file.seed, file.duration_s, file.trade_slots);
     Ok(file
         .scenarios
         .into_iter()
-        .map(|outcome| Swept { sweep_seed, outcome })
+        .map(|outcome| Swept {
+            sweep_seed,
+            duration_s,
+            trade_slots,
+            outcome,
+        })
         .collect())
 }
 
@@ -100,6 +123,8 @@ pub struct Pair {
     pub before: Outcome,
     /// What it did after.
     pub after: Outcome,
+    /// Whether its robots traded slots before and after (`None`: the file does not say).
+    pub trade_slots: (Option<bool>, Option<bool>),
 }
 
 /// The scenarios of two sets matched by name and seed, in the `after` set's order.
@@ -135,17 +160,29 @@ impl Comparison {
         };
         let (mut before, _) = keyed(before, "before")?;
         let (mut after, order) = keyed(after, "after")?;
-        let pairs: Vec<Pair> = order
-            .iter()
-            .filter_map(|key| {
-                let (b, a) = (before.remove(key)?, after.remove(key)?);
-                Some(Pair {
-                    sweep_seed: a.sweep_seed,
-                    before: b.outcome,
-                    after: a.outcome,
-                })
-            })
-            .collect();
+        let mut pairs = Vec::new();
+        for key in &order {
+            // Taken out of `after` only when it is on both sides: the rest are counted.
+            if !before.contains_key(key) {
+                continue;
+            }
+            let (Some(b), Some(a)) = (before.remove(key), after.remove(key)) else {
+                continue;
+            };
+            if b.duration_s != a.duration_s {
+                return Err(CompareError::Durations {
+                    name: a.outcome.name,
+                    before_s: b.duration_s,
+                    after_s: a.duration_s,
+                });
+            }
+            pairs.push(Pair {
+                sweep_seed: a.sweep_seed,
+                before: b.outcome,
+                after: a.outcome,
+                trade_slots: (b.trade_slots, a.trade_slots),
+            });
+        }
         if pairs.is_empty() {
             return Err(CompareError::Disjoint);
         }
@@ -225,6 +262,20 @@ impl fmt::Display for Comparison {
             self.only_after
         )?;
         writeln!(f, "{:<28}{:>10}{:>10}", "", "before", "after")?;
+        let traded = |on: bool| {
+            self.pairs
+                .iter()
+                .filter(|p| p.trade_slots == (Some(!on), Some(on)))
+                .count()
+        };
+        for (on, what) in [
+            (true, "without trades before, with them after"),
+            (false, "with trades before, without them after"),
+        ] {
+            if traded(on) > 0 {
+                writeln!(f, "{:<28}{:>20}  ({what})", "slots traded", traded(on))?;
+            }
+        }
         let failures = |c: &Cell| c.scenarios - c.successes;
         writeln!(f, "{:<28}{:>10}{:>10}", "failures", failures(&before), failures(&after))?;
         writeln!(
@@ -258,7 +309,7 @@ impl fmt::Display for Comparison {
         if !cells.is_empty() {
             writeln!(f, "failures by class and size, where they changed:")?;
             for (class, robots, b, a) in cells {
-                writeln!(f, "  {:<14}{robots:>5}{b:>19}{a:>10}", class.as_str())?;
+                writeln!(f, "  {:<14}{robots:>5} robots{b:>10}{a:>10}", class.as_str())?;
             }
         }
         let why = |o: &Outcome| o.failure.clone().unwrap_or_default();
@@ -321,7 +372,12 @@ mod tests {
             success: time_s.is_some(),
             failure: time_s.is_none().then(|| "not converged".to_owned()),
         };
-        Swept { sweep_seed: 7, outcome }
+        Swept {
+            sweep_seed: 7,
+            duration_s: 300.0,
+            trade_slots: Some(false),
+            outcome,
+        }
     }
 
     #[test]
@@ -374,5 +430,41 @@ mod tests {
             ),
             Err(CompareError::Disjoint)
         ));
+        let shorter = Swept {
+            duration_s: 100.0,
+            ..outcome("a", 1, swap, 5, None)
+        };
+        assert!(matches!(
+            Comparison::new(vec![outcome("a", 1, swap, 5, None)], vec![shorter]),
+            Err(CompareError::Durations { .. })
+        ));
+    }
+
+    #[test]
+    fn a_nan_written_as_null_reads_back_and_an_older_file_says_nothing_of_trades() {
+        let mut o = outcome("a", 1, ScenarioClass::Radio, 5, None).outcome;
+        o.final_heading_spread_rad = f64::NAN;
+        let json = serde_json::json!({ "seed": 3, "duration_s": 300.0, "scenarios": [o] });
+        let file: SweepFile = serde_json::from_value(json).unwrap();
+        assert!(file.scenarios[0].final_heading_spread_rad.is_nan());
+        assert_eq!(file.trade_slots, None);
+    }
+
+    #[test]
+    fn pairs_across_slot_trades_are_counted_in_the_table() {
+        let radio = ScenarioClass::Radio;
+        let traded = Swept {
+            trade_slots: Some(true),
+            ..outcome("a", 1, radio, 5, Some(10.0))
+        };
+        let c = Comparison::new(vec![outcome("a", 1, radio, 5, Some(12.0))], vec![traded]).unwrap();
+        let text = c.to_string();
+        assert!(text.contains("(without trades before, with them after)"), "{text}");
+        let same = Comparison::new(
+            vec![outcome("a", 1, radio, 5, None)],
+            vec![outcome("a", 1, radio, 5, None)],
+        )
+        .unwrap();
+        assert!(!same.to_string().contains("slots traded"));
     }
 }

@@ -123,6 +123,8 @@ pub struct SweepReport {
     pub count: usize,
     /// Simulated time of every scenario, s.
     pub duration_s: f64,
+    /// Whether the robots traded slots (`--trade-slots`).
+    pub trade_slots: bool,
     /// Fleet sizes.
     pub robots: Vec<usize>,
     /// Classes.
@@ -260,6 +262,7 @@ pub fn sweep(options: &SweepOptions, done: &(dyn Fn(&Outcome) + Sync)) -> Result
         seed: options.seed,
         count: options.count,
         duration_s: options.duration_s,
+        trade_slots: options.trade_slots,
         robots: options.robots.clone(),
         classes: options.classes.clone(),
         totals: Cell::of(None, None, &scenarios),

@@ -44,7 +44,8 @@ pub struct Outcome {
     pub turn_reversals: u64,
     /// Formation error at the end, m.
     pub final_formation_error_m: Option<f64>,
-    /// Heading spread at the end, rad.
+    /// Heading spread at the end, rad (JSON writes a NaN as `null`, read back as NaN).
+    #[serde(deserialize_with = "nan_if_null")]
     pub final_heading_spread_rad: f64,
     /// Smallest centre distance over the run, m.
     pub min_separation_m: Option<f64>,
@@ -98,4 +99,9 @@ impl Outcome {
             failure: (!reasons.is_empty()).then(|| reasons.join(", ")),
         }
     }
+}
+
+/// A number that JSON may have written as `null` (a NaN), read back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(deserializer: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(deserializer)?.unwrap_or(f64::NAN))
 }

@@ -833,13 +833,13 @@ mod tests {
             }
             (w_radps, c.hops())
         };
-        // In the formation's order (a, b, c, d, e): `b` is 3 hops from `d`, `c` 5.
-        let (b_nearer, c_nearer) = ([1, 0, 1, 3, 4], [1, 1, 0, 5, 6]);
+        // In the formation's order (a, b, c, d, e): `b` is 2 hops from `d`, `c` 3.
+        let (b_nearer, c_nearer) = ([1, 0, 1, 2, 3], [1, 1, 0, 3, 3]);
         let (w_radps, hops) = turn(b_nearer, c_nearer, Some(3.0));
         assert!(w_radps > 0.1, "to `b`, on its left: {w_radps}");
         assert_eq!(
             hops.as_deref(),
-            Some(&[0, 1, 1, 4, 5][..]),
+            Some(&[0, 1, 1, 3, 4][..]),
             "one more than the fewest heard"
         );
         let (w_radps, _) = turn(c_nearer, b_nearer, Some(3.0));

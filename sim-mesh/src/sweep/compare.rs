@@ -312,36 +312,44 @@ impl fmt::Display for Comparison {
                 writeln!(f, "  {:<14}{robots:>5} robots{b:>10}{a:>10}", class.as_str())?;
             }
         }
-        let why = |o: &Outcome| o.failure.clone().unwrap_or_default();
-        let lost: Vec<_> = self.lost().collect();
-        if !lost.is_empty() {
-            writeln!(f, "succeeded before, not after ({}):", lost.len())?;
-            for p in lost {
+        // Each flip with when it converged on the side it succeeded and why it failed on
+        // the other.
+        let mut flips = |title: &str, pairs: Vec<&Pair>, formed: &str, failed: &str, after_formed: bool| {
+            if pairs.is_empty() {
+                return Ok(());
+            }
+            writeln!(f, "{title} ({}):", pairs.len())?;
+            for p in pairs {
+                let (ok, bad) = if after_formed {
+                    (&p.after, &p.before)
+                } else {
+                    (&p.before, &p.after)
+                };
                 writeln!(
                     f,
-                    "  {:<28} of seed {:<4} before {:>6} s; after {}",
+                    "  {:<28} of seed {:<4} {formed} {:>6} s; {failed} {}",
                     p.after.name,
                     p.sweep_seed,
-                    seconds(p.before.convergence_time_s),
-                    why(&p.after)
+                    seconds(ok.convergence_time_s),
+                    bad.failure.clone().unwrap_or_default()
                 )?;
             }
-        }
-        let gained: Vec<_> = self.gained().collect();
-        if !gained.is_empty() {
-            writeln!(f, "succeed after, not before ({}):", gained.len())?;
-            for p in gained {
-                writeln!(
-                    f,
-                    "  {:<28} of seed {:<4} after {:>6} s; before {}",
-                    p.after.name,
-                    p.sweep_seed,
-                    seconds(p.after.convergence_time_s),
-                    why(&p.before)
-                )?;
-            }
-        }
-        Ok(())
+            Ok(())
+        };
+        flips(
+            "succeeded before, not after",
+            self.lost().collect(),
+            "before",
+            "after",
+            false,
+        )?;
+        flips(
+            "succeed after, not before",
+            self.gained().collect(),
+            "after",
+            "before",
+            true,
+        )
     }
 }
 

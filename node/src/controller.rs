@@ -153,12 +153,11 @@ struct Routes {
     /// The formation's revision and the slot they are for.
     rev: u64,
     held: RobotId,
-    /// The slot's place in the formation's order, and the formation's number of slots.
+    /// The slot's place in the formation's order.
     index: usize,
-    slots: usize,
     /// The places of the two slots nearest it.
     targets: Vec<usize>,
-    /// This robot's hop counts, from its last tick.
+    /// This robot's hop counts, from its last tick: one a slot.
     hops: Hops,
 }
 
@@ -172,7 +171,6 @@ impl Routes {
             rev: formation.rev,
             held,
             index,
-            slots: offsets_m.len(),
             targets: route::nearest_slots(&offsets_m, index),
             hops: Hops::from(vec![route::UNKNOWN; offsets_m.len()]),
         })
@@ -434,12 +432,12 @@ impl Controller {
         let gains = &self.config.gains;
         let formation = self.formation.formation();
         let range_m = gains.link_range_m?;
-        let held = self.slots.as_ref().and_then(|s| s.held()).unwrap_or(self.id);
+        let held = self.slots.as_ref().map_or(self.id, |s| s.slot(self.id));
         let mut routes = match self.routes.take() {
             Some(r) if r.rev == formation.rev && r.held == held => r,
             _ => Box::new(Routes::new(formation, held)?),
         };
-        routes.hops = route::update(routes.slots, routes.index, heard.iter().flatten().map(|h| &h[..]));
+        routes.hops = route::update(routes.hops.len(), routes.index, heard.iter().flatten().map(|h| &h[..]));
         let reach_m = range_m - gains.link_margin_m;
         let reference_m = self.law_state.formation_reference.map(|r| r.point_m);
         let slot_m = reference_m.zip(self.held_offset_m()).map(|(r, o)| r + o);
@@ -520,6 +518,7 @@ impl Controller {
         traders.clear();
         let trading = gains.trade_slots && self.formation.formation().objective == Objective::Formation;
         let routing = self.routed();
+        let rev = self.formation.formation().rev;
         let mut kept = self.known.iter().peekable();
         self.own_speeds.forget_before(now_s - self.config.neighbour_timeout_s);
         // Peers lost lately matter only to the links kept on a radio of limited range.
@@ -628,8 +627,7 @@ impl Controller {
                         neighbours.push(n);
                         way_round.push(heard.way_round.cloned());
                         if routing {
-                            let same_formation = s.formation_rev == self.formation.formation().rev;
-                            hops.push(heard.hops.filter(|_| same_formation).cloned());
+                            hops.push(heard.hops.filter(|_| s.formation_rev == rev).cloned());
                         }
                     }
                     true => lately_lost.push(n),

@@ -54,6 +54,7 @@ fn way_round_news(n: usize) -> Vec<Option<Arc<WayRoundNews>>> {
                 length_m: 2.999,
                 weight_m: 0.0,
                 age_s: 0.1 * (k % 3) as f64,
+                round: true,
             };
             let probes = [probe((k + 1) % n, 99), probe((k + 2) % n, ((k + 3) % n) as u32)];
             let (locked, ready): (&[u32], &[u32]) = if k % 2 == 0 { (&[99], &[]) } else { (&[], &[99]) };

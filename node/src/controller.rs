@@ -411,27 +411,29 @@ impl Controller {
         self.slots.as_ref().and_then(|s| s.news()).map(Box::new)
     }
 
-    /// Whether the formation held is routed (`crate::route`): a formation of at most
-    /// `route::SLOTS_MAX` slots, on a radio of limited range.
-    fn routed(&self) -> bool {
+    /// The radio's range, m, when the formation held is routed (`crate::route`): a
+    /// formation of at most `route::SLOTS_MAX` slots, on a radio of limited range.
+    fn routed(&self) -> Option<f64> {
         let formation = self.formation.formation();
-        self.config.gains.link_range_m.is_some()
-            && formation.objective == Objective::Formation
-            && formation.offsets_m.len() <= route::SLOTS_MAX
+        self.config
+            .gains
+            .link_range_m
+            .filter(|_| formation.objective == Objective::Formation && formation.offsets_m.len() <= route::SLOTS_MAX)
     }
 
-    /// This tick's routes, for a routed formation ([`Self::routed`]): the robot's hop
-    /// counts from its neighbours' (`heard`, in the order of `neighbours`), and, when
-    /// its slot lies farther than twice its reach, the neighbour it heads for.
+    /// This tick's routes, for a routed formation ([`Self::routed`]) on a radio of
+    /// `range_m`: the robot's hop counts from its neighbours' (`heard`, in the order of
+    /// `neighbours`), and, when its slot lies farther than twice its reach, the
+    /// neighbour it heads for.
     fn route(
         &mut self,
+        range_m: f64,
         position_m: Vector2<f64>,
         neighbours: &[Neighbour],
         heard: &[Option<Hops>],
     ) -> Option<Vector2<f64>> {
         let gains = &self.config.gains;
         let formation = self.formation.formation();
-        let range_m = gains.link_range_m?;
         let held = self.slots.as_ref().map_or(self.id, |s| s.slot(self.id));
         let mut routes = match self.routes.take() {
             Some(r) if r.rev == formation.rev && r.held == held => r,
@@ -569,7 +571,10 @@ impl Controller {
                 known.push(found);
                 found
             };
-            let offset_m = match (self.formation.formation().objective, heard.slots.and_then(|n| n.slot)) {
+            let offset_m = match (
+                self.formation.formation().objective,
+                heard.relayed.slots.and_then(|n| n.slot),
+            ) {
                 (Objective::Heading, _) => Some(Vector2::zeros()),
                 (Objective::Formation, None) => found.offset_m,
                 (Objective::Formation, Some(slot)) => self.formation.offset_m(&slot),
@@ -620,14 +625,14 @@ impl Controller {
                                 tag,
                                 id,
                                 position_m: pose_now.position_m,
-                                news: heard.slots.copied().unwrap_or_default(),
+                                news: heard.relayed.slots.copied().unwrap_or_default(),
                                 error_m: way_round::error_m(&n),
                             });
                         }
                         neighbours.push(n);
-                        way_round.push(heard.way_round.cloned());
-                        if routing {
-                            hops.push(heard.hops.filter(|_| s.formation_rev == rev).cloned());
+                        way_round.push(heard.relayed.way_round.cloned());
+                        if routing.is_some() {
+                            hops.push(heard.relayed.hops.filter(|_| s.formation_rev == rev).cloned());
                         }
                     }
                     true => lately_lost.push(n),
@@ -652,11 +657,17 @@ impl Controller {
             (self.slots.get_or_insert_default()).step(me, traders, |slot| formation.offset_m(&slot), now_s);
         }
         let own_offset_m = self.held_offset_m();
-        let route_m = if routing {
-            self.route(pose.position_m, neighbours, hops)
-        } else {
-            self.routes = None;
-            None
+        // Routes only for a robot the law drives: a stopped or holding one sends no counts
+        // (`Self::hops`), and its next counts come from its neighbours' alone.
+        let route_m = match routing {
+            Some(range_m) if !self.stopped && own_offset_m.is_some() => {
+                self.route(range_m, pose.position_m, neighbours, hops)
+            }
+            Some(_) => None,
+            None => {
+                self.routes = None;
+                None
+            }
         };
         let gains = &self.config.gains;
         let buffers = &*buffers;

@@ -108,14 +108,8 @@ pub struct Heard<'a> {
     pub id: RobotId,
     /// Its last state.
     pub state: &'a PeerState,
-    /// What that state said of the links a way round frees
-    /// (`mesh_node::control::way_round`), if it said.
-    pub way_round: Option<&'a Arc<WayRoundNews>>,
-    /// What that state said of its formation slot (`crate::slots`), if anything.
-    pub slots: Option<&'a SlotNews>,
-    /// That state's hop counts to the holder of each slot (`crate::route`), if it sent
-    /// them.
-    pub hops: Option<&'a Hops>,
+    /// What else that state said.
+    pub relayed: Relayed<'a>,
     /// When it was heard, s.
     pub heard_at_s: f64,
 }
@@ -126,9 +120,11 @@ impl Entry {
         Some(Heard {
             id: self.id,
             state: self.state.as_ref()?,
-            way_round: self.way_round.as_ref(),
-            slots: self.slots.as_deref(),
-            hops: self.hops.as_ref(),
+            relayed: Relayed {
+                way_round: self.way_round.as_ref(),
+                slots: self.slots.as_deref(),
+                hops: self.hops.as_ref(),
+            },
             heard_at_s: self.heard_at_s,
         })
     }

@@ -162,9 +162,10 @@ pub struct StateMsg {
     pub formation_reference_m: Option<Vector2<f64>>,
     /// The lineage of the formation reference (optional on the wire; sent with it).
     pub formation_lineage: Option<Lineage>,
-    /// The probes the robot sends and relays and the links it holds locked (optional
-    /// on the wire; sent while it regulates to the formation on a radio of limited
-    /// range; `mesh_node::control::way_round`).
+    /// The probes the robot sends and relays, the links it holds locked and those it is
+    /// ready to let open (optional on the wire: `way`, with the scouts in `scout`; sent
+    /// while it regulates to the formation on a radio of limited range;
+    /// `mesh_node::control::way_round`).
     pub way_round: Option<Arc<WayRoundNews>>,
     /// The formation slot the robot holds when not its own, and the trade it is in
     /// (optional on the wire: `slot`, `offer` and `took`; `mesh_node::slots`); `None`
@@ -319,6 +320,8 @@ struct StateWire<'a> {
     #[serde(skip_serializing_if = "Option::is_none")]
     way: Option<WayWire>,
     #[serde(skip_serializing_if = "Option::is_none")]
+    scout: Option<Vec<ProbeWire>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
     slot: Option<&'a str>,
     #[serde(skip_serializing_if = "Option::is_none")]
     offer: Option<(u32, &'a str, &'a str)>,
@@ -345,9 +348,28 @@ impl Serialize for HopsWire<'_> {
     }
 }
 
-/// `way`: the probes `[origin, target, length_m, age_s, weight_m]`, the locked links' tags
-/// and the tags of the links ready to open.
-type WayWire = (Vec<(u32, u32, f64, f64, f64)>, Vec<u32>, Vec<u32>);
+/// A probe `[origin, target, length_m, age_s, weight_m]`.
+type ProbeWire = (u32, u32, f64, f64, f64);
+
+/// `way`: the round probes, the locked links' tags and the tags of the links ready to open.
+type WayWire = (Vec<ProbeWire>, Vec<u32>, Vec<u32>);
+
+/// The probes of `news` that are round (`way`) or scouts (`scout`), as written.
+fn probes_wire(news: &WayRoundNews, round: bool) -> Vec<ProbeWire> {
+    news.probes()
+        .iter()
+        .filter(|p| p.round == round)
+        .map(|p| {
+            (
+                p.origin,
+                p.target,
+                p.length_m,
+                p.age_s,
+                p.weight_m.min(2.0 * MAX_COORDINATE_M),
+            )
+        })
+        .collect()
+}
 
 #[derive(Serialize)]
 struct FormationWire<'a> {
@@ -409,24 +431,12 @@ pub fn encode_state(m: &StateMsg) -> Vec<u8> {
         ext: m.extent.map(|e| e.0.map(|x| (x.ahead_m, x.hops, x.origin))),
         fref: m.formation_reference_m.map(|c| [c.x, c.y]),
         flin: m.formation_lineage.map(|l| l.0),
-        way: m.way_round.as_deref().map(|w| {
-            (
-                w.probes()
-                    .iter()
-                    .map(|p| {
-                        (
-                            p.origin,
-                            p.target,
-                            p.length_m,
-                            p.age_s,
-                            p.weight_m.min(2.0 * MAX_COORDINATE_M),
-                        )
-                    })
-                    .collect(),
-                w.locked().to_vec(),
-                w.ready().to_vec(),
-            )
-        }),
+        way: m
+            .way_round
+            .as_deref()
+            .map(|w| (probes_wire(w, true), w.locked().to_vec(), w.ready().to_vec())),
+        // Written with `way` even when empty: it says the robot sends scouts.
+        scout: m.way_round.as_deref().map(|w| probes_wire(w, false)),
         slot: m.slots.as_ref().and_then(|n| n.slot.as_ref()).map(RobotId::as_str),
         offer: (m.slots.as_ref().and_then(|n| n.offer.as_ref())).map(|o| (o.to, o.give.as_str(), o.take.as_str())),
         hand: (m.slots.as_ref().and_then(|n| n.offer.as_ref())).and_then(|o| o.handed_down.then_some(true)),
@@ -693,15 +703,18 @@ fn extent(fields: &Fields, name: &str) -> Result<Extent, Reject> {
     Ok(out)
 }
 
-/// `way`: `[probes, locked, ready]` (`ready` absent from an older client: none), at most
-/// [`PROBES_MAX`] probes `[origin, target, length_m,
-/// age_s, weight_m]` (lengths and weights within the coordinates, ages not negative;
-/// an older client's probe, without the weight, weighs nothing) and at most
-/// [`LINKS_MAX`] tags in each list.
 /// What a probe that is not one is told.
 const NOT_A_PROBE: &str =
     "a probe is not [origin, target, length_m, age_s] or [origin, target, length_m, age_s, weight_m]";
 
+/// `way`: `[probes, locked, ready]` (`ready` absent from an older client: none), with the
+/// scouts of `scout`. An older client writes no `scout`, and its probes are read as
+/// scouts: it locks a link for less time than this release's probes may take to come
+/// round (4 s against 6 s), so no way round through it readies a link. At most
+/// [`PROBES_MAX`] probes `[origin, target, length_m, age_s, weight_m]` in the two
+/// together (lengths and weights within the coordinates, ages not negative; an older
+/// client's probe, without the weight, weighs nothing) and at most [`LINKS_MAX`] tags in
+/// each list. A `scout` without a `way` is not read.
 fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
     let wrong = |what: &str| reject(RejectReason::WrongType, format!("{name:?}: {what}"));
     let none = Vec::new();
@@ -713,43 +726,29 @@ fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
         },
         _ => return Err(wrong("not an array")),
     };
-    if probes.len() > PROBES_MAX || locked.len() > LINKS_MAX || ready.len() > LINKS_MAX {
+    let (scouts, round) = match fields.get("scout") {
+        Err(_) => (&none, false),
+        Ok(Value::Array(scouts)) => (scouts, true),
+        Ok(_) => return Err(reject(RejectReason::WrongType, "\"scout\": not an array")),
+    };
+    if probes.len() + scouts.len() > PROBES_MAX || locked.len() > LINKS_MAX || ready.len() > LINKS_MAX {
         return Err(reject(
             RejectReason::OutOfRange,
             format!(
-                "{name:?}: {} probes, {} locked links and {} ready, above {PROBES_MAX}, {LINKS_MAX} and {LINKS_MAX}",
-                probes.len(),
+                "{name:?}: {} probes and scouts, {} locked links and {} ready, above {PROBES_MAX}, {LINKS_MAX} and {LINKS_MAX}",
+                probes.len() + scouts.len(),
                 locked.len(),
                 ready.len()
             ),
         ));
     }
-    let mut read = Vec::with_capacity(probes.len());
-    for item in probes {
-        let Value::Array(q) = item else {
-            return Err(wrong(NOT_A_PROBE));
-        };
-        let (origin, target, length, age, weight) = match q.as_slice() {
-            [origin, target, length, age] => (origin, target, length, age, None),
-            [origin, target, length, age, weight] => (origin, target, length, age, Some(weight)),
-            _ => return Err(wrong(NOT_A_PROBE)),
-        };
-        let (length_m, age_s) = (number(length, name)?, number(age, name)?);
-        let weight_m = weight.map_or(Ok(0.0), |w| number(w, name))?;
-        let within = |x: f64| (0.0..=2.0 * MAX_COORDINATE_M).contains(&x);
-        if !within(length_m) || !within(weight_m) || age_s < 0.0 {
-            return Err(reject(
-                RejectReason::OutOfRange,
-                format!("{name:?}: a probe of a link {length_m} m long weighing {weight_m} m, {age_s} s old"),
-            ));
-        }
-        read.push(Probe {
-            origin: small_integer(origin, name)?,
-            target: small_integer(target, name)?,
-            length_m,
-            weight_m,
-            age_s,
-        });
+    let mut read = Vec::with_capacity(probes.len() + scouts.len());
+    for (item, round) in probes
+        .iter()
+        .map(|p| (p, round))
+        .chain(scouts.iter().map(|p| (p, false)))
+    {
+        read.push(probe(item, round, if round { name } else { "scout" })?);
     }
     let tags = |list: &[Value]| {
         list.iter()
@@ -757,6 +756,35 @@ fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
             .collect::<Result<Vec<_>, _>>()
     };
     Ok(WayRoundNews::new(&read, &tags(locked)?, &tags(ready)?))
+}
+
+/// One probe of the field `name`, a round one or a scout.
+fn probe(item: &Value, round: bool, name: &str) -> Result<Probe, Reject> {
+    let Value::Array(q) = item else {
+        return Err(reject(RejectReason::WrongType, format!("{name:?}: {NOT_A_PROBE}")));
+    };
+    let (origin, target, length, age, weight) = match q.as_slice() {
+        [origin, target, length, age] => (origin, target, length, age, None),
+        [origin, target, length, age, weight] => (origin, target, length, age, Some(weight)),
+        _ => return Err(reject(RejectReason::WrongType, format!("{name:?}: {NOT_A_PROBE}"))),
+    };
+    let (length_m, age_s) = (number(length, name)?, number(age, name)?);
+    let weight_m = weight.map_or(Ok(0.0), |w| number(w, name))?;
+    let within = |x: f64| (0.0..=2.0 * MAX_COORDINATE_M).contains(&x);
+    if !within(length_m) || !within(weight_m) || age_s < 0.0 {
+        return Err(reject(
+            RejectReason::OutOfRange,
+            format!("{name:?}: a probe of a link {length_m} m long weighing {weight_m} m, {age_s} s old"),
+        ));
+    }
+    Ok(Probe {
+        origin: small_integer(origin, name)?,
+        target: small_integer(target, name)?,
+        length_m,
+        weight_m,
+        age_s,
+        round,
+    })
 }
 
 /// A formation slot: the id of the robot whose offset it is.
@@ -1129,6 +1157,7 @@ mod tests {
                         length_m: 2.479,
                         weight_m: 7.25,
                         age_s: 0.0,
+                        round: true,
                     },
                     Probe {
                         origin: 8,
@@ -1136,6 +1165,7 @@ mod tests {
                         length_m: 0.5,
                         weight_m: 0.0,
                         age_s: 2.9000000000000004,
+                        round: false,
                     },
                 ],
                 &[9, 31337],
@@ -1170,6 +1200,11 @@ mod tests {
     }
 
     fn state_value(skip: &str, set: Option<(&str, Value)>) -> Vec<u8> {
+        state_fields(skip, set.into_iter().collect())
+    }
+
+    /// A state without the field `skip`, with the fields `set` set or added.
+    fn state_fields(skip: &str, set: Vec<(&str, Value)>) -> Vec<u8> {
         let mut entries = vec![
             ("v", Value::Integer(1)),
             ("id", Value::Text("r3".into())),
@@ -1184,7 +1219,7 @@ mod tests {
             ("rev", Value::Integer(2)),
         ];
         entries.retain(|(k, _)| *k != skip);
-        if let Some((name, v)) = set {
+        for (name, v) in set {
             match entries.iter_mut().find(|e| e.0 == name) {
                 Some(e) => e.1 = v,
                 None => entries.push((name, v)),
@@ -1388,7 +1423,9 @@ mod tests {
             length_m: 1.5,
             weight_m: 0.0,
             age_s: 0.25,
+            round: false,
         };
+        // Without `scout` (an older client), its probes are read as scouts.
         assert_eq!((read.probes(), read.locked()), (&[want][..], &[9][..]));
         // With its weight (an older client's probe has none, and weighs nothing).
         let weighed = |weight: Value| {
@@ -1438,6 +1475,34 @@ mod tests {
             RejectReason::OutOfRange
         );
         assert_eq!(reason(ready(vec![Value::Float(0.5)])), RejectReason::WrongType);
+        // Scouts, beside `way` (an older client sends none: its probes are all round).
+        let scouted = |probes: Vec<Value>, scouts: Value| {
+            let way = Value::Array(vec![Value::Array(probes), Value::Array(vec![])]);
+            decode_state(&state_fields("", vec![("way", way), ("scout", scouts)]), "r3")
+        };
+        let read = scouted(vec![probe(1.5, 0.25)], Value::Array(vec![probe(1.0, 0.5)]))
+            .unwrap()
+            .way_round
+            .unwrap();
+        let scout = Probe {
+            length_m: 1.0,
+            age_s: 0.5,
+            ..want
+        };
+        assert_eq!(read.probes(), &[Probe { round: true, ..want }, scout][..]);
+        // `scout` without `way` is not read.
+        let alone = state_value("", Some(("scout", Value::Array(vec![probe(1.0, 0.5)]))));
+        assert_eq!(decode_state(&alone, "r3").unwrap().way_round, None);
+        let half = vec![probe(1.0, 0.0); PROBES_MAX / 2 + 1];
+        assert_eq!(
+            reason(scouted(half.clone(), Value::Array(half))),
+            RejectReason::OutOfRange
+        );
+        assert_eq!(reason(scouted(vec![], Value::Integer(1))), RejectReason::WrongType);
+        assert_eq!(
+            reason(scouted(vec![], Value::Array(vec![probe(1.0, -1.0)]))),
+            RejectReason::OutOfRange
+        );
         let v = Value::Array(vec![Value::Array(vec![])]);
         assert_eq!(
             reason(decode_state(&state_value("", Some(("way", v))), "r3")),

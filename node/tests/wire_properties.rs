@@ -297,7 +297,7 @@ proptest! {
                 formation_reference_m: Some(nalgebra::Vector2::new(1.0, -2.0)),
                 formation_lineage: Some(Lineage(9)),
                 way_round: Some(Arc::new(WayRoundNews::new(
-                    &[Probe { origin: 3, target: 4, length_m: 2.4, weight_m: 5.5, age_s: 0.3 }],
+                    &[Probe { origin: 3, target: 4, length_m: 2.4, weight_m: 5.5, age_s: 0.3, round: true }],
                     &[4],
                     &[5],
                 ))),
@@ -372,7 +372,7 @@ proptest! {
             formation_reference_m: None,
             formation_lineage: None,
             way_round: Some(Arc::new(WayRoundNews::new(
-                &[Probe { origin: 1, target: 2, length_m: 1.5, weight_m: 0.0, age_s: 0.0 }],
+                &[Probe { origin: 1, target: 2, length_m: 1.5, weight_m: 0.0, age_s: 0.0, round: true }],
                 &[2, 3],
                 &[],
             ))),
@@ -410,7 +410,7 @@ proptest! {
         ext in proptest::option::of(prop::array::uniform4((0.0..1e6f64, any::<u32>(), any::<u32>()))),
         lin in proptest::option::of(0..(1u64 << 33)),
         way in proptest::option::of((
-            prop::collection::vec((any::<u32>(), any::<u32>(), 0.0..2e6f64, 0.0..1e9f64, 0.0..2e6f64), 0..=PROBES_MAX),
+            prop::collection::vec(((any::<u32>(), any::<u32>(), 0.0..2e6f64, 0.0..1e9f64, 0.0..2e6f64), any::<bool>()), 0..=PROBES_MAX),
             prop::collection::vec(any::<u32>(), 0..=LINKS_MAX),
         )),
         hops in proptest::option::of(prop::collection::vec(any::<u8>(), 1..=mesh_node::route::SLOTS_MAX)),
@@ -422,7 +422,9 @@ proptest! {
         let heading_lineage = lin.map(Lineage);
         let formation_lineage = lin.map(|l| Lineage(l ^ 1));
         let way_round = way.map(|(probes, locked)| {
-            let probes: Vec<_> = probes.into_iter().map(|(origin, target, length_m, age_s, weight_m)| Probe { origin, target, length_m, weight_m, age_s }).collect();
+            let mut probes: Vec<_> = probes.into_iter().map(|((origin, target, length_m, age_s, weight_m), round)| Probe { origin, target, length_m, weight_m, age_s, round }).collect();
+            // Round probes go in `way`, scouts in `scout`: they are read back in that order.
+            probes.sort_by_key(|p| !p.round);
             Arc::new(WayRoundNews::new(&probes, &locked, &locked[..locked.len() / 2]))
         });
         let slot = RobotId::new(&id).unwrap();

@@ -150,19 +150,31 @@ pub fn update(
     // What is kept of the last tick, along each direction: an extreme whose way here is
     // gone (its neighbour is no longer heard), aged a hop, its robot taken to have
     // driven on with the fleet; with the neighbour it came through.
-    let kept: [Option<(Extreme, u32)>; 4] = std::array::from_fn(|d| {
-        let last = last?;
-        let e = last.extent.0[d];
-        let way_heard = neighbours.iter().any(|n| n.tag == last.via[d] || n.tag == e.origin);
-        let hops = e.hops.saturating_add(1);
-        let ahead_m = e.ahead_m + along(last.from_m + fleet_moved_m - me_m)[d];
-        let kept = Extreme {
-            ahead_m,
-            hops,
-            origin: e.origin,
-        };
-        (e.origin != tag && !way_heard && hops <= window_hops && ahead_m.is_finite()).then_some((kept, last.via[d]))
-    });
+    let kept: [Option<(Extreme, u32)>; 4] = match last {
+        None => [None; 4],
+        Some(last) => {
+            // Whether each direction's way here is heard, in one pass over the neighbours.
+            let mut way_heard = [false; 4];
+            for n in neighbours {
+                for (heard, (e, via)) in way_heard.iter_mut().zip(last.extent.0.iter().zip(&last.via)) {
+                    *heard |= (n.tag == *via) | (n.tag == e.origin);
+                }
+            }
+            let moved = along(last.from_m + fleet_moved_m - me_m);
+            std::array::from_fn(|d| {
+                let e = last.extent.0[d];
+                let hops = e.hops.saturating_add(1);
+                let ahead_m = e.ahead_m + moved[d];
+                let kept = Extreme {
+                    ahead_m,
+                    hops,
+                    origin: e.origin,
+                };
+                (e.origin != tag && !way_heard[d] && hops <= window_hops && ahead_m.is_finite())
+                    .then_some((kept, last.via[d]))
+            })
+        }
+    };
     for n in neighbours {
         let Some(relayed) = n.extent.as_ref() else { continue };
         for (d, step_m) in steps(n).into_iter().enumerate() {
@@ -191,16 +203,22 @@ pub fn update(
             }
         }
     }
-    for (d, kept) in kept.into_iter().enumerate() {
-        let Some((e, via)) = kept else { continue };
-        let fresher_relayed = neighbours.iter().any(|m| {
-            m.extent
-                .as_ref()
-                .is_some_and(|x| x.0[d].origin == e.origin && x.0[d].hops.saturating_add(1) < e.hops)
-        });
-        if e.ahead_m > out.extent.0[d].ahead_m && !fresher_relayed {
-            out.extent.0[d] = e;
-            out.via[d] = via;
+    if kept.iter().any(Option::is_some) {
+        // Whether a neighbour relays each kept extreme's robot over fewer hops, in one
+        // pass over the neighbours.
+        let mut fresher_relayed = [false; 4];
+        for x in neighbours.iter().filter_map(|m| m.extent.as_ref()) {
+            for ((fresher, kept), relayed) in fresher_relayed.iter_mut().zip(&kept).zip(&x.0) {
+                *fresher |=
+                    kept.is_some_and(|(e, _)| relayed.origin == e.origin && relayed.hops.saturating_add(1) < e.hops);
+            }
+        }
+        for (d, kept) in kept.into_iter().enumerate() {
+            let Some((e, via)) = kept else { continue };
+            if e.ahead_m > out.extent.0[d].ahead_m && !fresher_relayed[d] {
+                out.extent.0[d] = e;
+                out.via[d] = via;
+            }
         }
     }
     out

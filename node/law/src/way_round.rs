@@ -12,10 +12,11 @@
 //!
 //! ```text
 //! for each kept link (i, j) within TAUT_BAND_M of range − margin:
-//!     i sends a probe (origin i, target j, the link's length d_ij and weight w_ij, age 0)
+//!     i sends a probe (origin i, target j, the link's length d_ij and weight w_ij, age 0),
+//!     a scout, or a round probe while j's probe came round to i on the tick before
 //! a robot relays each probe it hears over a kept link of lower rank (never the probed
 //!     link itself), aging it by the state's age, up to PROBE_AGE_MAX_S
-//! i is ready to let (i, j) open when j's probe reaches i and neither end has it
+//! i is ready to let (i, j) open when j's round probe reaches i and neither end has it
 //!     locked; it says so in its state
 //! the link (i, j) is released at i when i is ready and j says it is ready too
 //! ```
@@ -37,7 +38,7 @@
 //! from, and the two ends judge a weight from states of different ages, so they need
 //! not rank a link alike. Robots decide from states a tick or more old, so a link of
 //! the way round might itself be freed by another probe at the same time. So every
-//! link a probe crosses is **locked** at both ends for
+//! link a round probe crosses is **locked** at both ends for
 //! [`LOCK_HOLD_S`]: the sender locks the links over which it sends a probe the other
 //! end may take on, the receiver the link over which it took one. Neither end releases
 //! a locked link, and each end's state lists the links it holds locked
@@ -45,6 +46,23 @@
 //! probe of age `a` that frees a link now crossed each link of its way round `a` or
 //! less ago; since the hold outlasts the oldest probe taken ([`PROBE_AGE_MAX_S`]),
 //! every link of that way round is still locked when the link it freed opens.
+//!
+//! **Decision (scouts, twenty-third session):** only a round probe locks. A taut link
+//! that closes no cycle (a file of robots hanging off a fleet, each pulled towards its
+//! slot) sends probes that never come round, and when every probe locked what it
+//! crossed, such probes held every link below them locked for as long as their links
+//! stayed taut: a ring forming on a short radio with a file across it froze, the file's
+//! links locked by the probes of the branches off it. So a link's ends first send
+//! *scouts*, which lock nothing and ready nothing; once an end has heard the other
+//! end's probe come round (scout or round probe, on the last tick), its probes are
+//! *round*, and only round probes lock the links they cross and make an end ready. The
+//! argument above is unchanged, since a link opens only on round probes that came
+//! round, and those locked their way round. It takes one more trip round the cycle to
+//! free a link, and the probes of a fleet's trees no longer hold the links below them. The probes a state
+//! carries are those of the highest links it heard (`WayRoundNews::offer`), not the
+//! youngest: the youngest 16 were those of the nearest taut links, and a probe round a
+//! cycle of 50 links never got through a crowd of nearer ones. With both, probes go up
+//! to 6 s (60 hops) where 3 s did better without them.
 //!
 //! A robot with more neighbours than [`LINKS_MAX`], or one whose neighbour sent no news
 //! (an older client, a robot not regulating to a formation), takes no part: it releases
@@ -66,12 +84,13 @@ pub const TAUT_BAND_M: f64 = 0.02;
 /// slots) ranks it, m: coarse, so that robots judging the weight from states of
 /// different ages rank the link alike.
 pub const WEIGHT_BIN_M: f64 = 1.0;
-/// The oldest probe a robot takes, s: bounds how far round a way may go (30 ticks of
+/// The oldest probe a robot takes, s: bounds how far round a way may go (60 ticks of
 /// 0.1 s).
-pub const PROBE_AGE_MAX_S: f64 = 3.0;
-/// How long a link a probe crossed stays locked, s: longer than [`PROBE_AGE_MAX_S`].
-pub const LOCK_HOLD_S: f64 = 4.0;
-/// The most probes a state carries; the youngest are kept.
+pub const PROBE_AGE_MAX_S: f64 = 6.0;
+/// How long a link a round probe crossed stays locked, s: longer than
+/// [`PROBE_AGE_MAX_S`].
+pub const LOCK_HOLD_S: f64 = 7.0;
+/// The most probes a state carries; those of the highest links are kept.
 pub const PROBES_MAX: usize = 16;
 /// The most neighbours a robot takes part with.
 pub const LINKS_MAX: usize = 16;
@@ -93,6 +112,10 @@ pub struct Probe {
     pub weight_m: f64,
     /// How long ago its origin sent it, s, summed over the states that carried it.
     pub age_s: f64,
+    /// Whether it is a round probe, not a scout: its origin had heard the other end's
+    /// probe come round on the tick before it sent it. Only a round probe locks the
+    /// links it crosses and readies its link.
+    pub round: bool,
 }
 
 impl Probe {
@@ -223,7 +246,7 @@ impl WayRoundNews {
     }
 
     /// The tags of the neighbours whose links it is ready to let open: each heard the
-    /// other's probe come round, and neither end holds the link locked.
+    /// other's round probe come round, and neither end holds the link locked.
     pub fn ready(&self) -> &[u32] {
         self.ready.as_slice()
     }
@@ -239,7 +262,8 @@ impl WayRoundNews {
     }
 
     /// Adds `p` unless a probe of the same link is as young; when full, in place of the
-    /// oldest, if `p` is younger.
+    /// probe of the lowest link, if `p`'s link ranks higher: a probe travels only over
+    /// links below its own, so the highest links' probes are those that can go far.
     fn offer(&mut self, p: Probe) {
         let held = self.probes.as_mut_slice();
         if let Some(q) = held.iter_mut().find(|q| q.origin == p.origin && q.target == p.target) {
@@ -250,28 +274,31 @@ impl WayRoundNews {
         }
         if held.len() < PROBES_MAX {
             self.probes.push(p);
-        } else if let Some(oldest) = held.iter_mut().max_by(|a, b| a.age_s.total_cmp(&b.age_s))
-            && p.age_s < oldest.age_s
+        } else if let Some(lowest) = held.iter_mut().min_by_key(|q| q.rank())
+            && p.rank() > lowest.rank()
         {
-            *oldest = p;
+            *lowest = p;
         }
     }
 }
 
 /// A robot's part in freeing links, kept apart (boxed) once it has taken part: most
-/// robots never do (no link range), and it is about 0.8 kB.
+/// robots never do (no link range), and it is about 1.2 kB.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct WayRound {
     part: Option<Box<Part>>,
 }
 
-/// What a robot last told its neighbours, the links it released, and when it last
-/// locked each locked link.
+/// What a robot last told its neighbours, the links it released, when it last locked
+/// each locked link, and whose probes came round to it.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Part {
     news: Option<WayRoundNews>,
     released: Bounded<u32, LINKS_MAX>,
     locks: Bounded<(u32, f64), LINKS_MAX>,
+    /// The neighbours whose probes (scouts or round) came round to this robot on the
+    /// tick: its own probes of their links are round on the next.
+    scouted: Bounded<u32, LINKS_MAX>,
 }
 
 impl WayRound {
@@ -304,7 +331,7 @@ impl WayRound {
         // The news is written in place (it is about 0.8 kB); the locks and releases of
         // the last tick are read as this tick's are worked out.
         let part: &mut Part = self.part.get_or_insert_default();
-        let (last_locks, last_released) = (part.locks, part.released);
+        let (last_locks, last_released, last_scouted) = (part.locks, part.released, part.scouted);
         let out = part.news.insert(WayRoundNews::default());
         for (k, n) in neighbours.iter().enumerate() {
             if links.kept(k) && links.taut(k) {
@@ -314,13 +341,16 @@ impl WayRound {
                     length_m: links.distance_m(k),
                     weight_m: links.weight_m(k),
                     age_s: 0.0,
+                    round: last_scouted.as_slice().contains(&n.tag),
                 });
             }
         }
         // The links that carry a probe this tick, and the neighbours whose probes came
         // round to this one (by neighbour index).
         let mut carrying = [false; LINKS_MAX];
+        // (`round_from`: round probes, which ready a link; `scouted_from`: any.)
         let mut round_from = [false; LINKS_MAX];
+        let mut scouted_from = [false; LINKS_MAX];
         for (k, n) in neighbours.iter().enumerate() {
             let Some(news) = news_of(k) else { continue };
             if !links.kept(k) {
@@ -331,18 +361,19 @@ impl WayRound {
                 if p.probes(tag, n.tag) || links.rank(k) >= p.rank() || age_s > PROBE_AGE_MAX_S + AGE_TOLERANCE_S {
                     continue;
                 }
-                carrying[k] = true;
+                carrying[k] |= p.round;
                 if p.target == tag {
-                    for (from, m) in round_from.iter_mut().zip(neighbours) {
-                        *from |= m.tag == p.origin;
+                    for ((from, scouted), m) in round_from.iter_mut().zip(&mut scouted_from).zip(neighbours) {
+                        *from |= p.round & (m.tag == p.origin);
+                        *scouted |= m.tag == p.origin;
                     }
                 } else if p.origin != tag {
                     out.offer(Probe { age_s, ..*p });
                 }
             }
         }
-        // The links over which this robot sends a probe the other end may take on.
-        for p in out.probes() {
+        // The links over which this robot sends a round probe the other end may take on.
+        for p in out.probes().iter().filter(|p| p.round) {
             let probed = p.rank();
             for (k, n) in neighbours.iter().enumerate() {
                 if links.kept(k) && links.rank(k) < probed && !p.probes(tag, n.tag) {
@@ -385,7 +416,13 @@ impl WayRound {
                 released.push(n.tag);
             }
         }
-        (part.released, part.locks) = (released, locks);
+        let mut scouted = Bounded::<u32, LINKS_MAX>::default();
+        for (k, n) in neighbours.iter().enumerate() {
+            if scouted_from[k] {
+                scouted.push(n.tag);
+            }
+        }
+        (part.released, part.locks, part.scouted) = (released, locks, scouted);
     }
 }
 
@@ -409,6 +446,18 @@ mod tests {
     /// hearing the last tick's news of those in range; what each has released after
     /// `ticks`, by tag.
     fn run(at: &[Vector2<f64>], errors_m: &[f64], ticks: usize, mute: Option<u32>) -> Vec<Vec<u32>> {
+        let robots = after(at, errors_m, ticks, mute);
+        robots.iter().map(|r| r.released().to_vec()).collect()
+    }
+
+    /// What each robot of [`run`] last told its neighbours, with none muted.
+    fn run_news(at: &[Vector2<f64>], errors_m: &[f64], ticks: usize) -> Vec<WayRoundNews> {
+        let robots = after(at, errors_m, ticks, None);
+        robots.iter().map(|r| r.news().copied().unwrap_or_default()).collect()
+    }
+
+    /// The robots of [`run`] after `ticks`.
+    fn after(at: &[Vector2<f64>], errors_m: &[f64], ticks: usize, mute: Option<u32>) -> Vec<WayRound> {
         let gains = ranged();
         let mut robots = vec![WayRound::default(); at.len()];
         for tick in 0..ticks {
@@ -435,7 +484,7 @@ mod tests {
                 robot.update(i as u32 + 1, &links, &said, &gains, tick as f64 * 0.1);
             }
         }
-        robots.iter().map(|r| r.released().to_vec()).collect()
+        robots
     }
 
     /// A neighbour tagged `tag` at `at`, heard 0.1 s ago, that says it is `error_m` from
@@ -499,38 +548,45 @@ mod tests {
         assert_eq!(run(&taut_ring(), &[0.0; 4], 10, None)[1], vec![1]);
     }
 
-    #[test]
-    fn a_link_opens_when_both_ends_are_ready_and_neither_holds_it_locked() {
-        let gains = ranged();
-        let ring = taut_ring();
-        // Robot 2 hears robot 1's probe come round through 3; robot 1 says it holds their
-        // link locked, or that it is ready to let it open, or neither.
-        let probe = Probe {
+    /// Robot 1's probe of its link to robot 2 of the taut ring, 0.2 s old, round or a
+    /// scout.
+    fn of_1_2(round: bool) -> Probe {
+        Probe {
             origin: 1,
             target: 2,
             length_m: 1.6,
             weight_m: 0.0,
             age_s: 0.2,
-        };
+            round,
+        }
+    }
+
+    /// One tick of robot 2 of the taut ring at `t_s`, hearing robots 1 and 3 say `said`.
+    fn tick_2(robot: &mut WayRound, said: &[Option<Arc<WayRoundNews>>; 2], t_s: f64) {
+        let ring = taut_ring();
+        let neighbours = [neighbour(ring[0], 1, 0.0), neighbour(ring[2], 3, 0.0)];
+        let gains = ranged();
+        let links = Links::new(2, ring[1], 0.0, &neighbours, &[], &gains);
+        robot.update(2, &links, said, &gains, t_s);
+    }
+
+    #[test]
+    fn a_link_opens_when_both_ends_are_ready_and_neither_holds_it_locked() {
+        // Robot 2 hears robot 1's round probe come round through 3; robot 1 says it holds
+        // their link locked, or that it is ready to let it open, or neither.
+        let probe = of_1_2(true);
         let cases = [
             (vec![], vec![2], vec![1], vec![1]),
             (vec![], vec![], vec![1], vec![]),
             (vec![2], vec![], vec![], vec![]),
         ];
         for (locked, ready, says_ready, released) in cases {
-            let neighbours = [neighbour(ring[0], 1, 0.0), neighbour(ring[2], 3, 0.0)];
             let said = [
                 Some(Arc::new(WayRoundNews::new(&[], &locked, &ready))),
                 Some(Arc::new(WayRoundNews::new(&[probe], &[], &[]))),
             ];
             let mut robot = WayRound::default();
-            robot.update(
-                2,
-                &Links::new(2, ring[1], 0.0, &neighbours, &[], &gains),
-                &said,
-                &gains,
-                1.0,
-            );
+            tick_2(&mut robot, &said, 1.0);
             let told = robot.news().map(|n| n.ready().to_vec());
             assert_eq!(
                 (robot.released(), told),
@@ -551,22 +607,89 @@ mod tests {
     }
 
     #[test]
-    fn a_full_list_keeps_the_youngest_probes() {
-        let mut news = WayRoundNews::default();
-        for k in 0..PROBES_MAX as u32 + 4 {
-            news.offer(Probe {
-                origin: k,
-                target: 0,
-                length_m: 1.0,
-                weight_m: 0.0,
-                age_s: f64::from((k * 7) % 20),
-            });
+    fn a_scout_locks_nothing_and_readies_nothing_and_makes_the_next_probe_round() {
+        // Robot 2 hears robot 1's probe come round through 3, a scout or a round probe.
+        for round in [false, true] {
+            let probe = of_1_2(round);
+            let said = [
+                Some(Arc::new(WayRoundNews::new(&[], &[], &[2]))),
+                Some(Arc::new(WayRoundNews::new(&[probe], &[], &[]))),
+            ];
+            let mut robot = WayRound::default();
+            tick_2(&mut robot, &said, 1.0);
+            let news = robot.news().copied().unwrap_or_default();
+            let (ready, locked): (&[u32], &[u32]) = if round { (&[1], &[3]) } else { (&[], &[]) };
+            assert_eq!((news.ready(), news.locked()), (ready, locked), "round {round}");
+            // Either way it came round: robot 2's own probe of the link is round on the next
+            // tick, a scout again on the tick after one without it, and round once it came
+            // round again.
+            let own = |robot: &WayRound| {
+                robot
+                    .news()
+                    .and_then(|n| n.probes().iter().find(|p| p.origin == 2 && p.target == 1).copied())
+                    .map(|p| p.round)
+            };
+            let unheard = [said[0].clone(), Some(Arc::new(WayRoundNews::default()))];
+            tick_2(&mut robot, &unheard, 1.1);
+            assert_eq!(own(&robot), Some(true), "round {round}");
+            tick_2(&mut robot, &unheard, 1.2);
+            assert_eq!(own(&robot), Some(false), "round {round}");
+            tick_2(&mut robot, &said, 1.3);
+            tick_2(&mut robot, &said, 1.4);
+            assert_eq!(own(&robot), Some(true), "round {round}");
         }
-        let mut ages: Vec<f64> = news.probes().iter().map(|p| p.age_s).collect();
-        ages.sort_by(f64::total_cmp);
-        let mut all: Vec<f64> = (0..PROBES_MAX as u32 + 4).map(|k| f64::from((k * 7) % 20)).collect();
-        all.sort_by(f64::total_cmp);
-        assert_eq!(ages, all[..PROBES_MAX]);
+    }
+
+    #[test]
+    fn a_round_probe_relayed_locks_the_link_it_came_by_and_the_links_it_goes_on_by() {
+        // Robot 2 hears, from robot 1, a probe of a link elsewhere that outranks its own
+        // (weighing 10 m): it takes it on from 1 and relays it to 3.
+        for round in [false, true] {
+            let probe = Probe {
+                origin: 5,
+                target: 6,
+                weight_m: 10.0,
+                ..of_1_2(round)
+            };
+            let said = [Some(Arc::new(WayRoundNews::new(&[probe], &[], &[]))), None];
+            let mut robot = WayRound::default();
+            tick_2(&mut robot, &said, 1.0);
+            let news = robot.news().copied().unwrap_or_default();
+            assert!(news.probes().iter().any(|p| p.origin == 5), "relayed");
+            let locked: &[u32] = if round { &[1, 3] } else { &[] };
+            assert_eq!(news.locked(), locked, "round {round}");
+        }
+    }
+
+    #[test]
+    fn the_probes_of_a_link_with_no_way_round_lock_nothing() {
+        // The taut path 4-1-2-3: its probes never come round, so they stay scouts.
+        let mut path = taut_ring();
+        path[3] += Vector2::new(-0.3, 0.0);
+        for locked in run_news(&path, &[0.0; 4], 40).iter().map(WayRoundNews::locked) {
+            assert_eq!(locked, &[] as &[u32]);
+        }
+    }
+
+    #[test]
+    fn a_full_list_keeps_the_probes_of_the_highest_links() {
+        let mut news = WayRoundNews::default();
+        let probe = |k: u32| Probe {
+            origin: k,
+            target: 100,
+            length_m: f64::from((k * 7) % 20),
+            weight_m: 0.0,
+            age_s: 0.0,
+            round: false,
+        };
+        for k in 0..PROBES_MAX as u32 + 4 {
+            news.offer(probe(k));
+        }
+        let mut kept: Vec<Rank> = news.probes().iter().map(Probe::rank).collect();
+        kept.sort();
+        let mut all: Vec<Rank> = (0..PROBES_MAX as u32 + 4).map(|k| probe(k).rank()).collect();
+        all.sort();
+        assert_eq!(kept, all[4..]);
         // A younger copy of a probe held replaces it; an older one does not.
         let held = news.probes()[0];
         news.offer(Probe {

@@ -163,12 +163,8 @@ impl Comparison {
         let mut pairs = Vec::new();
         for key in &order {
             // Taken out of `after` only when it is on both sides: the rest are counted.
-            if !before.contains_key(key) {
-                continue;
-            }
-            let (Some(b), Some(a)) = (before.remove(key), after.remove(key)) else {
-                continue;
-            };
+            let Some(b) = before.remove(key) else { continue };
+            let Some(a) = after.remove(key) else { continue };
             if b.duration_s != a.duration_s {
                 return Err(CompareError::Durations {
                     name: a.outcome.name,
@@ -272,8 +268,9 @@ impl fmt::Display for Comparison {
             (true, "without trades before, with them after"),
             (false, "with trades before, without them after"),
         ] {
-            if traded(on) > 0 {
-                writeln!(f, "{:<28}{:>20}  ({what})", "slots traded", traded(on))?;
+            let n = traded(on);
+            if n > 0 {
+                writeln!(f, "{:<28}{n:>20}  ({what})", "slots traded")?;
             }
         }
         let failures = |c: &Cell| c.scenarios - c.successes;
@@ -314,11 +311,16 @@ impl fmt::Display for Comparison {
         }
         // Each flip with when it converged on the side it succeeded and why it failed on
         // the other.
-        let mut flips = |title: &str, pairs: Vec<&Pair>, formed: &str, failed: &str, after_formed: bool| {
+        let mut flips = |title: &str, pairs: Vec<&Pair>, after_formed: bool| {
             if pairs.is_empty() {
                 return Ok(());
             }
             writeln!(f, "{title} ({}):", pairs.len())?;
+            let (formed, failed) = if after_formed {
+                ("after", "before")
+            } else {
+                ("before", "after")
+            };
             for p in pairs {
                 let (ok, bad) = if after_formed {
                     (&p.after, &p.before)
@@ -331,25 +333,13 @@ impl fmt::Display for Comparison {
                     p.after.name,
                     p.sweep_seed,
                     seconds(ok.convergence_time_s),
-                    bad.failure.clone().unwrap_or_default()
+                    bad.failure.as_deref().unwrap_or("")
                 )?;
             }
             Ok(())
         };
-        flips(
-            "succeeded before, not after",
-            self.lost().collect(),
-            "before",
-            "after",
-            false,
-        )?;
-        flips(
-            "succeed after, not before",
-            self.gained().collect(),
-            "after",
-            "before",
-            true,
-        )
+        flips("succeeded before, not after", self.lost().collect(), false)?;
+        flips("succeed after, not before", self.gained().collect(), true)
     }
 }
 

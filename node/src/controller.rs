@@ -724,6 +724,7 @@ impl Controller {
             &buffers.neighbours,
             &buffers.lately,
             gains,
+            period_s,
         )
         .released(self.law_state.way_round.released())
         .held(self.trading_with());

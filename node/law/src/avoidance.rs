@@ -447,7 +447,7 @@ mod tests {
         let me = Pose::new(0.0, 0.0, (80.0f64).to_radians());
         let wish = Vector2::new(0.0, 0.5);
         let mut s = AvoidanceState::default();
-        let links = connectivity::Links::new(99, me.position_m, 0.0, &link, &[], &g);
+        let links = connectivity::Links::new(99, me.position_m, 0.0, &link, &[], &g, 0.1);
         let d = decide(
             &Facing::new(me),
             &connectivity::needed_links(me.position_m, Vector2::zeros(), &links, &g, 0.1),
@@ -473,7 +473,7 @@ mod tests {
         // plan on the boundary itself stopped it there).
         let heading = u.y.atan2(u.x) - (1.0f64).to_radians();
         let tracking = Pose::new(0.0, 0.0, heading);
-        let links = connectivity::Links::new(99, tracking.position_m, 0.0, &link, &[], &g);
+        let links = connectivity::Links::new(99, tracking.position_m, 0.0, &link, &[], &g, 0.1);
         let needed = connectivity::needed_links(tracking.position_m, Vector2::zeros(), &links, &g, 0.1);
         let v = connectivity::limit_speed(&Facing::new(tracking), u.norm(), 0.0, &needed, &g, 0.1);
         assert!(v > 0.4, "{v}");

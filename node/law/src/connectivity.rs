@@ -39,6 +39,16 @@
 //! ends some other way, which a robot learns by probes sent round it
 //! ([`super::way_round`]); such a link is *released* and left out here.
 //!
+//! **Decision (twenty-fifth session): a link is taut where it holds its end.** A robot
+//! whose neighbour drives away along their link with the fleet's drift keeps pace only
+//! while its share of the slack allows the drift, so it is held back short of
+//! `range − margin`, by up to [`held_slack_m`] (3.9 cm at the default gains and a
+//! period of 0.1 s). The way round probed only links within 2 cm of `range − margin`
+//! ([`way_round::TAUT_BAND_M`]), so a link along the drift that held a robot 1 m from
+//! its slot was never probed, though a cycle joined its ends: in `radio-10-009` of seed
+//! 3 such a robot was held 3.3 cm short for the whole run. A link is now taut within
+//! `TAUT_BAND_M` of that slack.
+//!
 //! A needed link's length is taken from the farther of where the neighbour would be
 //! now, carried forward at its last commanded speeds, and where it would be had it
 //! stopped when its next state was due ([`Neighbour::stopped_position_m`], for a
@@ -98,7 +108,8 @@ struct Link {
 
 impl<'a> Links<'a> {
     /// The links of robot `me`, at `me_m` and `own_error_m` from its slot, to its
-    /// `neighbours` and the peers it lost `lately`, none released.
+    /// `neighbours` and the peers it lost `lately`, none released, for a control period
+    /// of `period_s`.
     pub fn new(
         me: u32,
         me_m: Vector2<f64>,
@@ -106,6 +117,7 @@ impl<'a> Links<'a> {
         neighbours: &'a [Neighbour],
         lately: &'a [Neighbour],
         gains: &Gains,
+        period_s: f64,
     ) -> Self {
         let Some(range_m) = gains.link_range_m else {
             return Self::default();
@@ -114,7 +126,7 @@ impl<'a> Links<'a> {
         // both by links of lower rank (`way_round::rank`, the order the way round lets
         // links open by: by length below taut): it is not an edge of the relative
         // neighbourhood graph under that order, nor of its minimum spanning tree.
-        let taut_m = range_m - gains.link_margin_m - way_round::TAUT_BAND_M;
+        let taut_m = range_m - gains.link_margin_m - held_slack_m(gains, period_s) - way_round::TAUT_BAND_M;
         let rank = |d_m: f64, weight_m: f64, a: u32, b: u32| way_round::rank(d_m >= taut_m, d_m, weight_m, a, b);
         let mut linked: Vec<Link> = (neighbours.iter().chain(lately))
             .map(|n| {
@@ -189,7 +201,8 @@ impl<'a> Links<'a> {
     }
 
     /// Whether the link to neighbour `k` (an index into [`Self::neighbours`]) is taut:
-    /// within `TAUT_BAND_M` of `range − margin`.
+    /// within `TAUT_BAND_M` of where it holds its end, [`held_slack_m`] short of
+    /// `range − margin`.
     pub fn taut(&self, k: usize) -> bool {
         self.linked[k].rank.taut()
     }
@@ -199,6 +212,18 @@ impl<'a> Links<'a> {
     pub fn rank(&self, k: usize) -> Rank {
         self.linked[k].rank
     }
+}
+
+/// The slack a needed link keeps while it holds its end back from a neighbour that
+/// drives away along it at the fleet's peak drift, m: the end opens it by its share of
+/// the slack plus the drift as far as the share reaches ([`needed_links`]), less what
+/// avoidance plans inside ([`PLAN_MARGIN_MPS`]), so it keeps pace once its share is half
+/// of the peak and that margin, and that share is the one [`allowed_closing_mps`] gives
+/// half of this slack in a period of `period_s`.
+pub fn held_slack_m(gains: &Gains, period_s: f64) -> f64 {
+    let share_mps = 0.5 * (gains.peak_feed_forward_mps() + PLAN_MARGIN_MPS);
+    // The least gap `g` with `min(√(2 a g), g / T)` at least the share, doubled.
+    2.0 * (share_mps * period_s).max(share_mps * share_mps / (2.0 * gains.max_decel_mps2))
 }
 
 /// A link the robot must not open faster than `opening_max_mps`.
@@ -351,7 +376,7 @@ mod tests {
         released: &[u32],
         gains: &Gains,
     ) -> f64 {
-        let links = Links::new(99, me.position_m, 0.0, neighbours, lately, gains).released(released);
+        let links = Links::new(99, me.position_m, 0.0, neighbours, lately, gains, 0.1).released(released);
         let needed = needed_links(me.position_m, drift_mps, &links, gains, 0.1);
         limit_speed(&Facing::new(*me), v_mps, w_radps, &needed, gains, 0.1)
     }
@@ -380,6 +405,28 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_link_that_holds_its_end_back_from_the_drift_is_taut() {
+        let g = ranged();
+        let keep_m = 3.0 - g.link_margin_m;
+        let peak_mps = g.peak_feed_forward_mps();
+        // The fleet drifts at its peak from the neighbour (behind, at the origin)
+        // towards the robot: held `held_slack_m` short of `range − margin`, the robot's
+        // plan opens the link exactly as fast as the drift carries the neighbour on.
+        let slack_m = held_slack_m(&g, 0.1);
+        assert!(slack_m > way_round::TAUT_BAND_M, "{slack_m}");
+        let me_m = Vector2::new(keep_m - slack_m, 0.0);
+        let link = [at(0.0, 0.0)];
+        let links = Links::new(99, me_m, 0.0, &link, &[], &g, 0.1);
+        let needed = needed_links(me_m, Vector2::new(peak_mps, 0.0), &links, &g, 0.1);
+        assert!((needed[0].opening_max_mps - PLAN_MARGIN_MPS - peak_mps).abs() < 1e-12);
+        // There, and anywhere nearer `range − margin`, the link is taut, so the way
+        // round probes it; a little short of it, where the robot is not held, it is not.
+        assert!(links.taut(0));
+        let short_m = Vector2::new(keep_m - slack_m - way_round::TAUT_BAND_M - 0.01, 0.0);
+        assert!(!Links::new(99, short_m, 0.0, &link, &[], &g, 0.1).taut(0));
     }
 
     #[test]
@@ -450,7 +497,7 @@ mod tests {
         let (a, b) = (Vector2::new(0.0, 0.0), Vector2::new(-2.85, 0.0));
         let opening = |me: Vector2<f64>, other: Vector2<f64>, drift: Vector2<f64>| {
             let link = [Neighbour::new(Pose::new(other.x, other.y, 0.0), Vector2::zeros())];
-            let links = Links::new(99, me, 0.0, &link, &[], &g);
+            let links = Links::new(99, me, 0.0, &link, &[], &g, 0.1);
             let links = needed_links(me, drift, &links, &g, 0.1);
             links[0].opening_max_mps
         };

@@ -153,6 +153,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         input.neighbours,
         input.lately,
         gains,
+        input.period_s,
     );
     state
         .way_round

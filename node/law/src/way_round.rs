@@ -11,7 +11,8 @@
 //! robot asks, with links in the order [`rank`] gives:
 //!
 //! ```text
-//! for each kept link (i, j) within TAUT_BAND_M of range − margin:
+//! for each kept link (i, j) within TAUT_BAND_M of where it holds its ends back
+//!         (held_slack_m short of range − margin):
 //!     i sends a probe (origin i, target j, the link's length d_ij and weight w_ij, age 0),
 //!     a scout, or a round probe while j's probe came round to i on the tick before
 //! a robot relays each probe it hears over a kept link of lower rank (never the probed
@@ -78,7 +79,9 @@ use super::types::Neighbour;
 use nalgebra::Vector2;
 use std::sync::Arc;
 
-/// How far short of `range − margin` a link counts as taut and is probed, m.
+/// How far short of where a link holds its ends back (its slack at the fleet's peak
+/// drift, [`super::connectivity::held_slack_m`], short of `range − margin`) it counts
+/// as taut and is probed, m.
 pub const TAUT_BAND_M: f64 = 0.02;
 /// The bins in which a taut link's weight (its ends' summed distances from their
 /// slots) ranks it, m: coarse, so that robots judging the weight from states of
@@ -433,7 +436,8 @@ mod tests {
     use crate::types::Pose;
     use nalgebra::Vector2;
 
-    /// A radio of 1.7 m, links kept within 1.6 m: taut from 1.58 m.
+    /// A radio of 1.7 m, links kept within 1.6 m: taut from 1.541 m (2 cm within the
+    /// 3.9 cm by which a link holds its ends back).
     fn ranged() -> Gains {
         Gains {
             link_range_m: Some(1.7),
@@ -480,7 +484,7 @@ mod tests {
                         }
                     })
                     .collect();
-                let links = Links::new(i as u32 + 1, at[i], errors_m[i], &neighbours, &[], &gains);
+                let links = Links::new(i as u32 + 1, at[i], errors_m[i], &neighbours, &[], &gains, 0.1);
                 robot.update(i as u32 + 1, &links, &said, &gains, tick as f64 * 0.1);
             }
         }
@@ -566,7 +570,7 @@ mod tests {
         let ring = taut_ring();
         let neighbours = [neighbour(ring[0], 1, 0.0), neighbour(ring[2], 3, 0.0)];
         let gains = ranged();
-        let links = Links::new(2, ring[1], 0.0, &neighbours, &[], &gains);
+        let links = Links::new(2, ring[1], 0.0, &neighbours, &[], &gains, 0.1);
         robot.update(2, &links, said, &gains, t_s);
     }
 
@@ -601,7 +605,7 @@ mod tests {
         let mut robot = WayRound::default();
         let n = Neighbour::new(Pose::new(1.59, 0.0, 0.0), Vector2::zeros());
         let neighbours = [n];
-        let links = Links::new(1, Vector2::zeros(), 0.0, &neighbours, &[], &Gains::default());
+        let links = Links::new(1, Vector2::zeros(), 0.0, &neighbours, &[], &Gains::default(), 0.1);
         robot.update(1, &links, &[], &Gains::default(), 0.0);
         assert_eq!((robot.released(), robot.news()), (&[][..], None));
     }

@@ -726,7 +726,8 @@ fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
         },
         _ => return Err(wrong("not an array")),
     };
-    let (scouts, round) = match fields.get("scout") {
+    // Beside `scout`, the probes in `way` are round; without it (an older client), scouts.
+    let (scouts, way_round) = match fields.get("scout") {
         Err(_) => (&none, false),
         Ok(Value::Array(scouts)) => (scouts, true),
         Ok(_) => return Err(reject(RejectReason::WrongType, "\"scout\": not an array")),
@@ -743,12 +744,13 @@ fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
         ));
     }
     let mut read = Vec::with_capacity(probes.len() + scouts.len());
-    for (item, round) in probes
+    // Each probe with whether it is round and the field it came in, for a bad one's reason.
+    for (item, round, field) in probes
         .iter()
-        .map(|p| (p, round))
-        .chain(scouts.iter().map(|p| (p, false)))
+        .map(|p| (p, way_round, name))
+        .chain(scouts.iter().map(|p| (p, false, "scout")))
     {
-        read.push(probe(item, round, if round { name } else { "scout" })?);
+        read.push(probe(item, round, field)?);
     }
     let tags = |list: &[Value]| {
         list.iter()

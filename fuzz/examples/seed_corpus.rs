@@ -136,6 +136,7 @@ fn state(mode: Mode) -> StateMsg {
                 to: 90210,
                 give: id("r2"),
                 take: id("r5"),
+                handed_down: true,
             }),
             took: Some(Took {
                 from: 31337,
@@ -325,6 +326,7 @@ fn wire_seeds() -> Seeds {
                 to: u32::MAX,
                 give: id(&LONG_ID.repeat(8)),
                 take: id(&LONG_ID.repeat(8)),
+                handed_down: false,
             }),
             took: Some(Took {
                 from: u32::MAX,

@@ -33,8 +33,15 @@ pub fn circular_mean(headings_rad: impl IntoIterator<Item = f64>) -> Option<f64>
 
 /// `sin(a) / a` from `sin_a = sin(a)` (which a caller needing the cosine too gets from
 /// one `sin_cos`), with the limit 1 at 0.
+///
+/// Without a branch: `(sin a + z) / (a + z)` with `z` 1 below 1e-9 and 0 elsewhere,
+/// exactly 1 below 1e-9, where `sin a` and `a` differ by far less than the last bit of
+/// `1 + a`, and exactly `sin a / a` above. With a branch the compiler computed the sine
+/// only where it divides by `a`, apart from the cosine, and a caller's `sin_cos` was
+/// two calls of the maths library, not one.
 pub fn sinc(a: f64, sin_a: f64) -> f64 {
-    if a.abs() < 1e-9 { 1.0 } else { sin_a / a }
+    let z = if a.abs() < 1e-9 { 1.0 } else { 0.0 };
+    (sin_a + z) / (a + z)
 }
 
 #[cfg(test)]
@@ -96,5 +103,12 @@ mod tests {
         assert_eq!(sinc(0.0, 0.0), 1.0);
         assert!((sinc(1e-6, 1e-6f64.sin()) - 1.0).abs() < 1e-12);
         assert!((sinc(PI / 2.0, 1.0) - 2.0 / PI).abs() < 1e-12);
+        // Bit for bit the quotient above 1e-9 and 1 below it, on both sides of 0.
+        for a in [1e-300f64, 1e-12, 9.99e-10, 1e-9, 1.5e-8, 1e-4, 0.3, 1.0, 3.1] {
+            for a in [a, -a] {
+                let expected = if a.abs() < 1e-9 { 1.0 } else { a.sin() / a };
+                assert_eq!(sinc(a, a.sin()).to_bits(), expected.to_bits(), "{a}");
+            }
+        }
     }
 }

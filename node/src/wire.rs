@@ -727,7 +727,7 @@ fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
         _ => return Err(wrong("not an array")),
     };
     // Beside `scout`, the probes in `way` are round; without it (an older client), scouts.
-    let (scouts, way_round) = match fields.get("scout") {
+    let (scouts, way_is_round) = match fields.get("scout") {
         Err(_) => (&none, false),
         Ok(Value::Array(scouts)) => (scouts, true),
         Ok(_) => return Err(reject(RejectReason::WrongType, "\"scout\": not an array")),
@@ -747,7 +747,7 @@ fn way_round(fields: &Fields, name: &str) -> Result<WayRoundNews, Reject> {
     // Each probe with whether it is round and the field it came in, for a bad one's reason.
     for (item, round, field) in probes
         .iter()
-        .map(|p| (p, way_round, name))
+        .map(|p| (p, way_is_round, name))
         .chain(scouts.iter().map(|p| (p, false, "scout")))
     {
         read.push(probe(item, round, field)?);

@@ -157,14 +157,15 @@ pub fn bump(s: f64, gains: &Gains) -> f64 {
 /// The speed the fleet drives at while it forms, for a fleet spread over `spread_m`:
 /// the peak `k_0 e^{−τ}` within [`Gains::full_drift_spread_m`], falling as
 /// `full_drift_spread_m / spread_m` beyond, to no less than
-/// [`Gains::min_drift_fraction`] of the peak.
-pub fn drift_mps(spread_m: f64, gains: &Gains) -> f64 {
+/// [`Gains::min_drift_fraction`] of the peak (`peak_mps`, [`Gains::peak_feed_forward_mps`],
+/// worked out once a command by the caller: it takes an `exp`).
+pub fn drift_mps(spread_m: f64, peak_mps: f64, gains: &Gains) -> f64 {
     let fraction = if spread_m > gains.full_drift_spread_m {
         (gains.full_drift_spread_m / spread_m).max(gains.min_drift_fraction)
     } else {
         1.0
     };
-    gains.peak_feed_forward_mps() * fraction
+    peak_mps * fraction
 }
 
 /// How far the robot is from formed on one tick, against its neighbours.
@@ -196,8 +197,8 @@ pub struct Progress {
 
 impl FeedForward {
     /// `v_d` at `t_s`, m/s, updating the timer with the robot's progress (`None`: no
-    /// neighbours, the timer is kept).
-    pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, gains: &Gains) -> f64 {
+    /// neighbours, the timer is kept); `peak_mps` is [`Gains::peak_feed_forward_mps`].
+    pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, peak_mps: f64, gains: &Gains) -> f64 {
         match (progress, self.bump_started_s) {
             (Some(p), Some(_)) if p.spread_m >= gains.reform_tolerance_m => self.bump_started_s = None,
             (Some(p), Some(t0)) => {
@@ -222,8 +223,8 @@ impl FeedForward {
         match self.bump_started_s {
             Some(t0) if t_s >= t0 => gains.k_0_mps * bump(t_s - t0, gains),
             _ => match progress {
-                Some(p) => *self.last_drift_mps.insert(drift_mps(p.spread_m, gains)),
-                None => self.last_drift_mps.unwrap_or_else(|| gains.peak_feed_forward_mps()),
+                Some(p) => *self.last_drift_mps.insert(drift_mps(p.spread_m, peak_mps, gains)),
+                None => self.last_drift_mps.unwrap_or(peak_mps),
             },
         }
     }
@@ -264,10 +265,15 @@ mod tests {
         }
     }
 
+    /// `v_d` from `ff` at `t_s`, with the peak of `g` as the law works it out.
+    fn speed(ff: &mut FeedForward, progress: Option<Progress>, t_s: f64, g: &Gains) -> f64 {
+        ff.speed_mps(progress, t_s, g.peak_feed_forward_mps(), g)
+    }
+
     /// A timer that found its robot settled (formed, speeds agreeing) at `t_s`.
     fn settled_at(t_s: f64, g: &Gains) -> FeedForward {
         let mut ff = FeedForward::default();
-        ff.speed_mps(progress(0.0, true), t_s, g);
+        speed(&mut ff, progress(0.0, true), t_s, g);
         ff
     }
 
@@ -304,32 +310,32 @@ mod tests {
         let mut ff = settled_at(1.0, &g);
         assert_eq!((ff.bump_started_s(), ff.origin(0)), (Some(1.0), 5), "its own start");
         let close = 1.0 + 0.5 * g.bump_sync_s;
-        ff.speed_mps(started_by(close, 9), 1.1, &g);
+        speed(&mut ff, started_by(close, 9), 1.1, &g);
         assert_eq!(
             ff.bump_started_s(),
             Some(1.0),
             "a higher origin within the tolerance changes nothing"
         );
-        ff.speed_mps(started_by(close, 3), 1.2, &g);
+        speed(&mut ff, started_by(close, 3), 1.2, &g);
         assert_eq!(
             (ff.bump_started_s(), ff.origin(0)),
             (Some(close), 3),
             "a lower one is taken"
         );
-        ff.speed_mps(started_by(close + 0.5 * g.bump_sync_s, 3), 1.3, &g);
+        speed(&mut ff, started_by(close + 0.5 * g.bump_sync_s, 3), 1.3, &g);
         assert_eq!(
             ff.bump_started_s(),
             Some(close),
             "nor copies of it that came later on the way"
         );
-        ff.speed_mps(started_by(close - 2.0 * g.bump_sync_s, 1), 1.4, &g);
+        speed(&mut ff, started_by(close - 2.0 * g.bump_sync_s, 1), 1.4, &g);
         assert_eq!(
             ff.bump_started_s(),
             Some(close),
             "nor a lower origin outside the tolerance"
         );
         let earlier = close - 0.5 * g.bump_sync_s;
-        ff.speed_mps(started_by(earlier, 3), 1.5, &g);
+        speed(&mut ff, started_by(earlier, 3), 1.5, &g);
         assert_eq!(
             (ff.bump_started_s(), ff.origin(0)),
             (Some(earlier), 3),
@@ -341,17 +347,17 @@ mod tests {
     fn a_spread_out_fleet_drifts_slower_down_to_its_floor() {
         let g = Gains::default();
         let peak = g.peak_feed_forward_mps();
-        assert_eq!(drift_mps(g.full_drift_spread_m, &g), peak);
-        assert!((drift_mps(2.0 * g.full_drift_spread_m, &g) - peak / 2.0).abs() < 1e-15);
-        assert_eq!(drift_mps(1e6, &g), peak * g.min_drift_fraction);
+        assert_eq!(drift_mps(g.full_drift_spread_m, peak, &g), peak);
+        assert!((drift_mps(2.0 * g.full_drift_spread_m, peak, &g) - peak / 2.0).abs() < 1e-15);
+        assert_eq!(drift_mps(1e6, peak, &g), peak * g.min_drift_fraction);
         let mut ff = FeedForward::default();
-        assert!((ff.speed_mps(progress(6.0, false), 0.0, &g) - peak / 2.0).abs() < 1e-15);
+        assert!((speed(&mut ff, progress(6.0, false), 0.0, &g) - peak / 2.0).abs() < 1e-15);
         assert!(
-            (ff.speed_mps(None, 0.1, &g) - peak / 2.0).abs() < 1e-15,
+            (speed(&mut ff, None, 0.1, &g) - peak / 2.0).abs() < 1e-15,
             "no neighbours: the drift of the last tick with them"
         );
         assert_eq!(
-            FeedForward::default().speed_mps(None, 0.0, &g),
+            speed(&mut FeedForward::default(), None, 0.0, &g),
             peak,
             "never a neighbour: the peak"
         );
@@ -362,27 +368,27 @@ mod tests {
         let g = immediate();
         let mut ff = FeedForward::default();
         let peak = g.peak_feed_forward_mps();
-        assert_eq!(ff.speed_mps(progress(0.5, true), 0.0, &g), peak, "far: the peak");
+        assert_eq!(speed(&mut ff, progress(0.5, true), 0.0, &g), peak, "far: the peak");
         assert_eq!(
-            ff.speed_mps(progress(0.01, false), 0.5, &g),
+            speed(&mut ff, progress(0.01, false), 0.5, &g),
             peak,
             "speeds apart: the peak"
         );
         assert_eq!(ff.bump_started_s(), None);
         assert_eq!(
-            ff.speed_mps(progress(0.01, true), 1.0, &g),
+            speed(&mut ff, progress(0.01, true), 1.0, &g),
             peak,
             "the bump starts at its peak"
         );
         let mut last = peak;
         let mut t = 1.0;
         while t < 1.0 + g.bump_duration_s {
-            let v = ff.speed_mps(progress(0.01, true), t, &g);
+            let v = speed(&mut ff, progress(0.01, true), t, &g);
             assert!(v <= last + 1e-15 && v >= 0.0);
             last = v;
             t += 0.05;
         }
-        assert_eq!(ff.speed_mps(progress(0.01, true), 1.0 + g.bump_duration_s, &g), 0.0);
+        assert_eq!(speed(&mut ff, progress(0.01, true), 1.0 + g.bump_duration_s, &g), 0.0);
         assert_eq!(ff.bump_started_s(), Some(1.0));
     }
 
@@ -390,28 +396,40 @@ mod tests {
     fn a_started_bump_survives_lost_neighbours_and_small_errors_but_not_a_disturbance() {
         let g = immediate();
         let mut ff = settled_at(0.0, &g);
-        assert_eq!(ff.speed_mps(None, 2.5, &g), g.k_0_mps * bump(2.5, &g), "no neighbours");
+        assert_eq!(
+            speed(&mut ff, None, 2.5, &g),
+            g.k_0_mps * bump(2.5, &g),
+            "no neighbours"
+        );
         let within = 0.9 * g.reform_tolerance_m;
         assert!(within > g.formed_tolerance_m);
-        assert_eq!(ff.speed_mps(progress(within, true), 9.0, &g), 0.0, "formed and stopped");
+        assert_eq!(
+            speed(&mut ff, progress(within, true), 9.0, &g),
+            0.0,
+            "formed and stopped"
+        );
         assert_eq!(ff.bump_started_s(), Some(0.0));
         let peak = g.peak_feed_forward_mps();
         assert_eq!(
-            ff.speed_mps(progress(g.reform_tolerance_m, true), 10.0, &g),
+            speed(&mut ff, progress(g.reform_tolerance_m, true), 10.0, &g),
             peak,
             "disturbed"
         );
         assert_eq!(ff.bump_started_s(), None);
         assert_eq!(
-            ff.speed_mps(progress(0.01, false), 10.5, &g),
+            speed(&mut ff, progress(0.01, false), 10.5, &g),
             peak,
             "speeds apart: no start"
         );
         assert_eq!(ff.bump_started_s(), None);
-        assert_eq!(ff.speed_mps(progress(0.01, true), 11.0, &g), peak, "a new bump starts");
+        assert_eq!(
+            speed(&mut ff, progress(0.01, true), 11.0, &g),
+            peak,
+            "a new bump starts"
+        );
         assert_eq!(ff.bump_started_s(), Some(11.0));
         assert_eq!(
-            ff.speed_mps(progress(0.0, false), 12.0, &g),
+            speed(&mut ff, progress(0.0, false), 12.0, &g),
             g.k_0_mps * bump(1.0, &g),
             "speeds apart once it has started: it goes on"
         );
@@ -424,13 +442,13 @@ mod tests {
         assert_eq!(ff.bump_s(2.0, &g), 2.0);
         let later = 1.5;
         assert_eq!(
-            ff.speed_mps(neighbour_started(later), 3.0, &g),
+            speed(&mut ff, neighbour_started(later), 3.0, &g),
             g.k_0_mps * bump(3.0 - later, &g)
         );
         assert_eq!(ff.bump_started_s(), Some(later));
-        ff.speed_mps(neighbour_started(0.5), 3.1, &g);
+        speed(&mut ff, neighbour_started(0.5), 3.1, &g);
         assert_eq!(ff.bump_started_s(), Some(later), "an earlier start changes nothing");
-        ff.speed_mps(neighbour_started(later + 0.9 * g.bump_sync_s), 3.2, &g);
+        speed(&mut ff, neighbour_started(later + 0.9 * g.bump_sync_s), 3.2, &g);
         assert_eq!(
             ff.bump_started_s(),
             Some(later),
@@ -438,7 +456,7 @@ mod tests {
         );
         let peak = g.peak_feed_forward_mps();
         assert_eq!(
-            ff.speed_mps(neighbour_started(9.0), 3.3, &g),
+            speed(&mut ff, neighbour_started(9.0), 3.3, &g),
             peak,
             "one at the peak holds it there"
         );
@@ -447,7 +465,7 @@ mod tests {
             Some(9.0),
             "a start ahead is taken, within twice the spread's window"
         );
-        ff.speed_mps(neighbour_started(f64::NAN), 5.0, &g);
+        speed(&mut ff, neighbour_started(f64::NAN), 5.0, &g);
         assert_eq!(
             ff.bump_started_s(),
             Some(9.0),
@@ -461,7 +479,7 @@ mod tests {
     fn without_neighbours_before_a_bump_the_peak_holds() {
         let g = immediate();
         let mut ff = FeedForward::default();
-        assert_eq!(ff.speed_mps(None, 0.0, &g), g.peak_feed_forward_mps());
+        assert_eq!(speed(&mut ff, None, 0.0, &g), g.peak_feed_forward_mps());
         assert_eq!(ff.bump_started_s(), None);
     }
 
@@ -471,17 +489,17 @@ mod tests {
         let peak = g.peak_feed_forward_mps();
         let mut ff = FeedForward::default();
         assert_eq!(ff.bump_s(0.0, &g), -g.bump_delay_s, "no start yet: the delay ahead");
-        assert_eq!(ff.speed_mps(progress(0.0, true), 1.0, &g), peak);
+        assert_eq!(speed(&mut ff, progress(0.0, true), 1.0, &g), peak);
         assert_eq!(ff.bump_started_s(), Some(1.0 + g.bump_delay_s));
         assert!(ff.bump_s(2.0, &g) < 0.0, "the start is ahead");
         // A neighbour still at the peak with no start, heard at 2 s, says it could
         // start at the earliest a delay later.
-        assert_eq!(ff.speed_mps(neighbour_started(2.0 + g.bump_delay_s), 2.0, &g), peak);
+        assert_eq!(speed(&mut ff, neighbour_started(2.0 + g.bump_delay_s), 2.0, &g), peak);
         assert_eq!(ff.bump_started_s(), Some(2.0 + g.bump_delay_s));
         let start = 2.0 + g.bump_delay_s;
-        assert_eq!(ff.speed_mps(progress(0.0, true), start - 0.1, &g), peak, "not yet");
+        assert_eq!(speed(&mut ff, progress(0.0, true), start - 0.1, &g), peak, "not yet");
         assert_eq!(
-            ff.speed_mps(progress(0.0, true), start + 1.0, &g),
+            speed(&mut ff, progress(0.0, true), start + 1.0, &g),
             g.k_0_mps * bump(1.0, &g)
         );
     }
@@ -492,7 +510,7 @@ mod tests {
         let settled_with_news_of_age = |age_s: f64| {
             let mut ff = FeedForward::default();
             let p = progress(0.0, true).map(|p| Progress { news_age_s: age_s, ..p });
-            ff.speed_mps(p, 1.0, &g);
+            speed(&mut ff, p, 1.0, &g);
             ff.bump_started_s().expect("settled: a start is set") - 1.0
         };
         assert_eq!(settled_with_news_of_age(0.5), g.bump_delay_s, "fresh news: the delay");
@@ -511,10 +529,10 @@ mod tests {
         let g = immediate();
         let mut ff = settled_at(1.0, &g);
         let far = 13.0;
-        ff.speed_mps(started_by(far, 9), 1.1, &g);
+        speed(&mut ff, started_by(far, 9), 1.1, &g);
         assert_eq!((ff.bump_started_s(), ff.origin(0)), (Some(far), 9));
         // Beyond twice the spread's window (10 s in `progress`) it is cut there.
-        ff.speed_mps(started_by(100.0, 9), 1.2, &g);
+        speed(&mut ff, started_by(100.0, 9), 1.2, &g);
         assert_eq!(ff.bump_started_s(), Some(1.2 + 20.0));
     }
 }

@@ -186,7 +186,8 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         news_age_s,
         window_age_s: f64::from(gains.formed_window_hops) * input.period_s,
     });
-    let v_d = state.feed_forward.speed_mps(progress, input.t_s, gains);
+    let peak_mps = gains.peak_feed_forward_mps();
+    let v_d = state.feed_forward.speed_mps(progress, input.t_s, peak_mps, gains);
     let drift_mps = heading_unit * v_d;
     let target = if input.neighbours.is_empty() && !drifting {
         // Holding: the robot waits, and its reference drives on at its last drift, where
@@ -257,9 +258,7 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     let wish_mps = target.map_or(Vector2::zeros(), |_| drift_mps + attractive_m * gains.k_x);
     // The drift of the reference as it stands (zero if the robot never had one).
     let reference_drift_mps = state.drift_mps();
-    let max_speed_mps = gains
-        .peak_feed_forward_mps()
-        .max(wish_mps.norm().min(2.0 * gains.peak_feed_forward_mps()));
+    let max_speed_mps = peak_mps.max(wish_mps.norm().min(2.0 * peak_mps));
     // Far from its slot the robot drives straight at it; near it, (30) regulates. The
     // two thresholds are apart so that the switch does not chatter.
     let distance_m = attractive_m.norm();

@@ -49,14 +49,33 @@ pub fn heading_spread_rad(poses: &[Pose]) -> f64 {
 }
 
 /// The smallest centre-to-centre distance between two of `positions`, m, using `grid`
-/// (built over the same positions) for the pairs closer than its cell size; falls back
-/// to all pairs when no pair is that close. `None` for fewer than two robots.
+/// (built over the same positions) for the pairs closer than its cell size; when no
+/// pair is that close, over grids of cells four times as wide in turn, until one finds
+/// a pair (each step is linear in the robots, where comparing all pairs was quadratic:
+/// 1 000 robots spread wider than the cell took 10 000 instructions a robot a tick).
+/// `None` for fewer than two robots.
 pub fn min_separation_m(positions: &[Vector2<f64>], grid: &Grid) -> Option<f64> {
     if positions.len() < 2 {
         return None;
     }
-    let mut best = f64::INFINITY;
-    grid.for_each_pair_within(positions, grid.cell_size_m(), |_, _, d| best = best.min(d));
+    let closest_within = |grid: &Grid, radius_m: f64| {
+        let mut best = f64::INFINITY;
+        grid.for_each_pair_within(positions, radius_m, |_, _, d| best = best.min(d));
+        best
+    };
+    let mut radius_m = grid.cell_size_m();
+    let mut best = closest_within(grid, radius_m);
+    // Past the diagonal of the positions' box every pair is within the radius; a box
+    // that is not finite (a position at infinity) leaves it to all pairs.
+    let (lo, hi) = positions.iter().fold(
+        (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY)),
+        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
+    );
+    let diagonal_m = (hi - lo).norm();
+    while !best.is_finite() && radius_m > 0.0 && diagonal_m.is_finite() && radius_m <= diagonal_m {
+        radius_m *= 4.0;
+        best = closest_within(&Grid::build(positions, radius_m), radius_m);
+    }
     if best.is_finite() {
         return Some(best);
     }
@@ -98,5 +117,34 @@ mod tests {
         let far = [Vector2::new(0.0, 0.0), Vector2::new(30.0, 40.0)];
         let grid = Grid::build(&far, 1.0);
         assert!((min_separation_m(&far, &grid).unwrap() - 50.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn min_separation_of_a_fleet_spread_wider_than_the_cell_is_that_of_all_pairs() {
+        // A jittered lattice 7 m apart, with a grid of 1 m cells: no pair within a cell.
+        let positions: Vec<Vector2<f64>> = (0..400)
+            .map(|k| {
+                let jitter = ((k * 7919) % 1000) as f64 / 1000.0;
+                Vector2::new(7.0 * (k % 20) as f64 + 2.0 * jitter, 7.0 * (k / 20) as f64 - jitter)
+            })
+            .collect();
+        let all_pairs = (0..positions.len())
+            .flat_map(|i| (i + 1..positions.len()).map(move |j| (i, j)))
+            .map(|(i, j)| (positions[i] - positions[j]).norm())
+            .fold(f64::INFINITY, f64::min);
+        assert!(all_pairs > 1.0);
+        let grid = Grid::build(&positions, 1.0);
+        assert_eq!(min_separation_m(&positions, &grid), Some(all_pairs));
+    }
+
+    #[test]
+    fn min_separation_with_a_position_that_is_not_finite_compares_all_pairs() {
+        let positions = [
+            Vector2::new(0.0, 0.0),
+            Vector2::new(f64::NAN, 0.0),
+            Vector2::new(5.0, 0.0),
+        ];
+        let grid = Grid::build(&positions, 1.0);
+        assert_eq!(min_separation_m(&positions, &grid), Some(5.0));
     }
 }

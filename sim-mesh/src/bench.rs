@@ -1,9 +1,14 @@
 //! `sim-mesh bench`: lockstep throughput on a generated fleet.
 //!
-//! N robots start on a jittered square lattice whose spacing gives about six robots
-//! within the radio range (`spacing = range · sqrt(π/6)`), with random headings, and
-//! must reach the lattice itself as their formation (so every robot moves, and avoidance
-//! is live). Each size runs `ticks` control ticks, `repeats` times; the figure is
+//! N robots start on a jittered square lattice, with random headings, and must reach
+//! the lattice itself as their formation (so every robot moves). Two fleets ([`Fleet`]):
+//! on a radio whose range gives about six robots within it (`spacing = range ·
+//! sqrt(π/6)`), so avoidance and the links kept are live (the default); or sparse, a
+//! fixed graph of degree up to six (each robot linked to its lattice neighbours right,
+//! below and below right, and to those that link to it) on a lattice wider than the
+//! sensing radius, so no robot ever has a body to avoid: the law's consensus,
+//! references and regulation alone, as a vectorised prototype of the law would run
+//! them. Each size runs `ticks` control ticks, `repeats` times; the figure is
 //! robot-control-steps per second (robots × ticks / wall time of the run, set-up
 //! excluded), reported as the median with the min-max spread. With a recording folder,
 //! each run is followed by one that records into an `.rrd` file there; the median over
@@ -12,20 +17,43 @@
 use crate::memory::peak_rss_mib;
 use crate::run::{NoObserver, RunOptions, run_with};
 use crate::scenario::{FormationChange, Graph, Robot, Scenario};
+use crate::sweep::graphs::lattice;
 use mesh_node::RobotId;
 use mesh_node::control::{DriveLimits, Gains, Objective};
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
+use std::fmt;
 use std::time::Instant;
 
 /// Radio range of the generated fleet, m.
 pub const RADIO_RANGE_M: f64 = 2.0;
 
+/// Which fleet the lockstep bench generates (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Fleet {
+    /// On a radio, about six robots in range, avoidance and the links kept live.
+    Radio,
+    /// A fixed graph of degree up to six, robots beyond each other's sensing radius.
+    Sparse,
+}
+
+impl fmt::Display for Fleet {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Fleet::Radio => "radio",
+            Fleet::Sparse => "sparse",
+        })
+    }
+}
+
 /// One size's measurement.
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchRow {
+    /// Which fleet.
+    pub fleet: Fleet,
     /// Robots in the fleet.
     pub robots: usize,
     /// Control ticks per run.
@@ -51,10 +79,15 @@ pub struct BenchRow {
     pub peak_rss_mib: f64,
 }
 
-/// A fleet of `robots` as described in the module docs, seeded.
-pub fn fleet(robots: usize, ticks: u64, seed: u64) -> Scenario {
+/// A fleet of `robots` of the kind `kind`, as described in the module docs, seeded.
+pub fn fleet(kind: Fleet, robots: usize, ticks: u64, seed: u64) -> Scenario {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let spacing_m = RADIO_RANGE_M * (std::f64::consts::PI / 6.0).sqrt();
+    let spacing_m = match kind {
+        Fleet::Radio => RADIO_RANGE_M * (std::f64::consts::PI / 6.0).sqrt(),
+        // Jittered by at most 0.3 of the spacing each, two robots stay 0.4 of it apart:
+        // beyond the sensing radius.
+        Fleet::Sparse => 1.25 * Gains::default().sensing_radius_m / 0.4,
+    };
     let side = (robots as f64).sqrt().ceil() as usize;
     let mut members = Vec::with_capacity(robots);
     let mut offsets_m = Vec::with_capacity(robots);
@@ -78,9 +111,12 @@ pub fn fleet(robots: usize, ticks: u64, seed: u64) -> Scenario {
         gains: Gains::default(),
         drive: DriveLimits::default(),
         robots: members,
-        graph: Graph::Radio {
-            range_m: RADIO_RANGE_M,
-            loss_probability: 0.0,
+        graph: match kind {
+            Fleet::Radio => Graph::Radio {
+                range_m: RADIO_RANGE_M,
+                loss_probability: 0.0,
+            },
+            Fleet::Sparse => Graph::Fixed(lattice_edges(robots, side)),
         },
         formations: vec![FormationChange {
             at_s: 0.0,
@@ -92,6 +128,19 @@ pub fn fleet(robots: usize, ticks: u64, seed: u64) -> Scenario {
         heading_stddev_rad: 0.0,
         operator_reach: None,
     }
+}
+
+/// The edges of `robots` on a lattice `side` wide: each robot to its neighbours right,
+/// below ([`lattice`]) and below right.
+fn lattice_edges(robots: usize, side: usize) -> Vec<(usize, usize)> {
+    let mut edges = lattice(robots, side);
+    edges.extend(
+        (0..robots)
+            .filter(|k| k % side + 1 < side && k + side + 1 < robots)
+            .map(|k| (k, k + side + 1)),
+    );
+    edges.sort_unstable();
+    edges
 }
 
 /// Robot-control-steps per second of one run, recording into `recording` if given.
@@ -134,16 +183,17 @@ fn median(mut values: Vec<f64>) -> f64 {
     values[values.len() / 2]
 }
 
-/// Measures one size; with `record_dir`, also the cost of recording into it.
+/// Measures one size of `kind`; with `record_dir`, also the cost of recording into it.
 pub fn measure(
+    kind: Fleet,
     robots: usize,
     ticks: u64,
     repeats: usize,
     threads: usize,
     record_dir: Option<&std::path::Path>,
 ) -> Result<BenchRow, crate::run::ObserverError> {
-    let scenario = fleet(robots, ticks, 1);
-    let path = record_dir.map(|dir| dir.join(format!("bench-{robots}.rrd")));
+    let scenario = fleet(kind, robots, ticks, 1);
+    let path = record_dir.map(|dir| dir.join(format!("bench-{kind}-{robots}.rrd")));
     // With a recording, each run without one is paired with one that records, run
     // right after it, so that the machine's drift over the runs cancels in each pair's
     // difference.
@@ -161,6 +211,7 @@ pub fn measure(
     let median_rate = rates[rates.len() / 2];
     let recording_bytes = path.and_then(|p| std::fs::metadata(p).map(|m| m.len()).ok());
     Ok(BenchRow {
+        fleet: kind,
         robots,
         ticks,
         repeats: rates.len(),
@@ -178,7 +229,7 @@ pub fn measure(
 /// The table printed for a set of rows.
 pub fn table(rows: &[BenchRow]) -> String {
     let mut out = String::from(
-        "robots  threads  ticks  runs  robot-steps/s (median)  spread (min..max)        ns/robot-step  recording ns/robot-tick  rrd bytes  peak RSS MiB\n",
+        "fleet   robots  threads  ticks  runs  robot-steps/s (median)  spread (min..max)        ns/robot-step  recording ns/robot-tick  rrd bytes  peak RSS MiB\n",
     );
     for r in rows {
         let rec = r
@@ -186,7 +237,8 @@ pub fn table(rows: &[BenchRow]) -> String {
             .map_or("-".to_owned(), |v| format!("{v:.0}"));
         let bytes = r.recording_bytes.map_or("-".to_owned(), |v| v.to_string());
         out += &format!(
-            "{:>6}  {:>7}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}  {:>23}  {:>9}  {:>12.1}\n",
+            "{:<6}  {:>6}  {:>7}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}  {:>23}  {:>9}  {:>12.1}\n",
+            r.fleet,
             r.robots,
             r.threads,
             r.ticks,
@@ -201,4 +253,33 @@ pub fn table(rows: &[BenchRow]) -> String {
         );
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::graphs::components;
+
+    #[test]
+    fn a_sparse_fleet_is_connected_with_degree_at_most_six_and_nothing_in_sensing_range() {
+        for robots in [1, 2, 7, 100, 1000] {
+            let sc = fleet(Fleet::Sparse, robots, 10, 3);
+            let Graph::Fixed(edges) = &sc.graph else {
+                panic!("a sparse fleet has a fixed graph")
+            };
+            let mut links = vec![Vec::new(); robots];
+            for &(a, b) in edges {
+                links[a].push(b);
+                links[b].push(a);
+            }
+            assert_eq!(components(&links), 1, "{robots} robots");
+            assert!(links.iter().all(|l| l.len() <= 6), "{robots} robots");
+            let starts: Vec<_> = sc.robots.iter().map(|r| r.start_m).collect();
+            let closest = (0..robots)
+                .flat_map(|i| (i + 1..robots).map(move |j| (i, j)))
+                .map(|(i, j)| (starts[i] - starts[j]).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(closest > sc.gains.sensing_radius_m, "{robots} robots: {closest} m");
+        }
+    }
 }

@@ -131,7 +131,8 @@ enum Cmd {
     /// Run a scenario, print its metrics, and record it for the Rerun viewer.
     Run(RunArgs),
     /// Measure and print a table (use a release build). Lockstep: throughput on
-    /// generated fleets (radio range, about six neighbours each, avoidance on). Zenoh:
+    /// generated fleets (radio range, about six neighbours each, avoidance on; or sparse:
+    /// a fixed graph, nothing to avoid). Zenoh:
     /// discovery, state latency, CPU and memory per peer, time to notice a lost peer.
     Bench {
         /// Fleet sizes, comma-separated.
@@ -165,6 +166,11 @@ enum Cmd {
         /// Lockstep: threads that tick the robots.
         #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
         threads: u16,
+        /// Lockstep: which fleet: `radio` (about six robots in radio range, avoidance and
+        /// the links kept live) or `sparse` (a fixed graph of degree up to six, robots
+        /// beyond each other's sensing radius: the law without avoidance).
+        #[arg(long, value_enum, default_value = "radio")]
+        fleet: sim_mesh::bench::Fleet,
     },
     /// Stress sweep: seeded random scenarios of every class (docs/robustness.md) run in
     /// lockstep with default gains; prints success, convergence time, collisions, graph
@@ -491,6 +497,7 @@ fn main() -> anyhow::Result<ExitCode> {
             json,
             record_dir,
             threads,
+            fleet,
             ..
         } => {
             anyhow::ensure!(ticks > 0 && repeats > 0, "--ticks and --repeats must be positive");
@@ -498,7 +505,7 @@ fn main() -> anyhow::Result<ExitCode> {
             for n in robots {
                 anyhow::ensure!(n > 0, "--robots sizes must be positive");
                 rows.push(
-                    sim_mesh::bench::measure(n, ticks, repeats, usize::from(threads), record_dir.as_deref())
+                    sim_mesh::bench::measure(fleet, n, ticks, repeats, usize::from(threads), record_dir.as_deref())
                         .map_err(|e| anyhow::anyhow!(e))?,
                 );
             }

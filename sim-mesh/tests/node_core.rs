@@ -42,7 +42,7 @@ fn typed_and_encoded_states_give_the_same_report() {
 fn any_thread_count_gives_the_same_report_byte_for_byte() {
     // 200 robots on a lossy radio with noisy poses: every random draw must come in the
     // same order whatever the threads.
-    let mut sc = sim_mesh::bench::fleet(200, 60, 7);
+    let mut sc = sim_mesh::bench::fleet(sim_mesh::bench::Fleet::Radio, 200, 60, 7);
     sc.graph = Graph::Radio {
         range_m: sim_mesh::bench::RADIO_RANGE_M,
         loss_probability: 0.2,

@@ -29,10 +29,34 @@ fn lockstep_bench_with_recording_runs_and_writes_json() {
     assert!(String::from_utf8_lossy(&out.stdout).contains("robot-steps/s"));
     let rows: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
     let row = &rows[0];
+    assert_eq!(row["fleet"], "radio");
     assert_eq!(row["robots"], 10);
     assert!(row["steps_per_s_median"].as_f64().unwrap() > 0.0);
     assert!(row["recording_bytes"].as_u64().unwrap() > 0);
     assert!(row["peak_rss_mib"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn lockstep_bench_of_a_sparse_fleet_runs_and_says_which_fleet() {
+    let dir = Scratch::new("bench-sparse");
+    let json = dir.path("b.json");
+    let args = [
+        "bench",
+        "--robots",
+        "10",
+        "--ticks",
+        "5",
+        "--repeats",
+        "1",
+        "--fleet",
+        "sparse",
+        "--json",
+    ];
+    let out = run("sim-mesh", &[&args[..], &[json.to_str().unwrap()]].concat());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    assert_eq!(rows[0]["fleet"], "sparse");
+    assert!(rows[0]["steps_per_s_median"].as_f64().unwrap() > 0.0);
 }
 
 #[test]

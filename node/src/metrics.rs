@@ -50,10 +50,11 @@ pub fn heading_spread_rad(poses: &[Pose]) -> f64 {
 
 /// The smallest centre-to-centre distance between two of `positions`, m, using `grid`
 /// (built over the same positions) for the pairs closer than its cell size; when no
-/// pair is that close, over grids of cells four times as wide in turn, until one finds
-/// a pair (each step is linear in the robots, where comparing all pairs was quadratic:
-/// 1 000 robots spread wider than the cell took 10 000 instructions a robot a tick).
-/// `None` for fewer than two robots.
+/// pair is that close, over a grid of cells four times as wide in turn until one finds
+/// a pair (each step linear in the robots), up to the diagonal of the box of the finite
+/// positions; past it, or with no such box or a cell size that is not positive, over
+/// all pairs. Positions that are not finite are in no pair. `None` for fewer than two
+/// robots.
 pub fn min_separation_m(positions: &[Vector2<f64>], grid: &Grid) -> Option<f64> {
     if positions.len() < 2 {
         return None;
@@ -65,16 +66,19 @@ pub fn min_separation_m(positions: &[Vector2<f64>], grid: &Grid) -> Option<f64> 
     };
     let mut radius_m = grid.cell_size_m();
     let mut best = closest_within(grid, radius_m);
-    // Past the diagonal of the positions' box every pair is within the radius; a box
-    // that is not finite (a position at infinity) leaves it to all pairs.
-    let (lo, hi) = positions.iter().fold(
-        (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY)),
-        |(lo, hi), p| (lo.inf(p), hi.sup(p)),
-    );
-    let diagonal_m = (hi - lo).norm();
-    while !best.is_finite() && radius_m > 0.0 && diagonal_m.is_finite() && radius_m <= diagonal_m {
-        radius_m *= 4.0;
-        best = closest_within(&Grid::build(positions, radius_m), radius_m);
+    if !best.is_finite() {
+        // `f64::min` and `max` pass over NaN, so the box is that of the finite positions.
+        let (lo, hi) = positions.iter().fold(
+            (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.zip_map(p, f64::min), hi.zip_map(p, f64::max)),
+        );
+        let diagonal_m = (hi - lo).norm();
+        let mut wider = Grid::default();
+        while !best.is_finite() && radius_m > 0.0 && diagonal_m.is_finite() && radius_m <= diagonal_m {
+            radius_m *= 4.0;
+            wider.rebuild(positions, radius_m);
+            best = closest_within(&wider, radius_m);
+        }
     }
     if best.is_finite() {
         return Some(best);
@@ -138,7 +142,7 @@ mod tests {
     }
 
     #[test]
-    fn min_separation_with_a_position_that_is_not_finite_compares_all_pairs() {
+    fn min_separation_leaves_out_a_position_that_is_not_finite() {
         let positions = [
             Vector2::new(0.0, 0.0),
             Vector2::new(f64::NAN, 0.0),
@@ -146,5 +150,11 @@ mod tests {
         ];
         let grid = Grid::build(&positions, 1.0);
         assert_eq!(min_separation_m(&positions, &grid), Some(5.0));
+        let positions = [
+            Vector2::new(f64::NAN, 0.0),
+            Vector2::new(0.0, 0.0),
+            Vector2::new(5.0, 0.0),
+        ];
+        assert_eq!(min_separation_m(&positions, &Grid::build(&positions, 1.0)), Some(5.0));
     }
 }

@@ -5,10 +5,10 @@
 //! on a radio whose range gives about six robots within it (`spacing = range ·
 //! sqrt(π/6)`), so avoidance and the links kept are live (the default); or sparse, a
 //! fixed graph of degree up to six (each robot linked to its lattice neighbours right,
-//! below and below right, and to those that link to it) on a lattice wider than the
-//! sensing radius, so no robot ever has a body to avoid: the law's consensus,
-//! references and regulation alone, as a vectorised prototype of the law would run
-//! them. Each size runs `ticks` control ticks, `repeats` times; the figure is
+//! below and below right, and to those that link to it) on a lattice wide enough that
+//! the robots start, and stay while they form, beyond each other's sensing radius (a
+//! test runs it), so none has a body to avoid: the law's consensus, references and
+//! regulation alone, as a vectorised prototype of the law would run them. Each size runs `ticks` control ticks, `repeats` times; the figure is
 //! robot-control-steps per second (robots × ticks / wall time of the run, set-up
 //! excluded), reported as the median with the min-max spread. With a recording folder,
 //! each run is followed by one that records into an `.rrd` file there; the median over
@@ -42,7 +42,8 @@ pub enum Fleet {
 
 impl fmt::Display for Fleet {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
+        // `pad`, so that a width in the table's format applies.
+        f.pad(match self {
             Fleet::Radio => "radio",
             Fleet::Sparse => "sparse",
         })
@@ -103,7 +104,7 @@ pub fn fleet(kind: Fleet, robots: usize, ticks: u64, seed: u64) -> Scenario {
         offsets_m.push(slot);
     }
     Scenario {
-        name: format!("bench-{robots}"),
+        name: format!("bench-{kind}-{robots}"),
         duration_s: ticks as f64 * 0.1,
         control_period_s: 0.1,
         integration_step_s: 0.1,
@@ -280,6 +281,18 @@ mod tests {
                 .map(|(i, j)| (starts[i] - starts[j]).norm())
                 .fold(f64::INFINITY, f64::min);
             assert!(closest > sc.gains.sensing_radius_m, "{robots} robots: {closest} m");
+        }
+    }
+
+    #[test]
+    fn a_sparse_fleet_forms_with_no_robot_ever_in_another_s_sensing_radius() {
+        for seed in [1, 2] {
+            let sc = fleet(Fleet::Sparse, 100, 300, seed);
+            let report = run_with(&sc, &mut NoObserver, RunOptions::default()).expect("no observer to fail");
+            let closest = report.min_separation_m.expect("100 robots");
+            assert!(closest > sc.gains.sensing_radius_m, "seed {seed}: {closest} m");
+            assert_eq!(report.avoidance_time_fraction, 0.0, "seed {seed}");
+            assert!(report.converged_at_s.is_some(), "seed {seed}: formed within 30 s");
         }
     }
 }

@@ -158,7 +158,9 @@ pub fn bump(s: f64, gains: &Gains) -> f64 {
 /// the peak `k_0 e^{−τ}` within [`Gains::full_drift_spread_m`], falling as
 /// `full_drift_spread_m / spread_m` beyond, to no less than
 /// [`Gains::min_drift_fraction`] of the peak (`peak_mps`, [`Gains::peak_feed_forward_mps`],
-/// worked out once a command by the caller: it takes an `exp`).
+/// worked out by the caller, once for the speed cap and the drift: it takes an `exp`; on a
+/// radio of limited range the links work it out again for their slack,
+/// `connectivity::held_slack_m`).
 pub fn drift_mps(spread_m: f64, peak_mps: f64, gains: &Gains) -> f64 {
     let fraction = if spread_m > gains.full_drift_spread_m {
         (gains.full_drift_spread_m / spread_m).max(gains.min_drift_fraction)

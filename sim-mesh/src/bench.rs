@@ -24,7 +24,6 @@ use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
-use std::fmt;
 use std::time::Instant;
 
 /// Radio range of the generated fleet, m.
@@ -40,15 +39,19 @@ pub enum Fleet {
     Sparse,
 }
 
-impl fmt::Display for Fleet {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        // `pad`, so that a width in the table's format applies.
-        f.pad(match self {
+impl Fleet {
+    /// The name `--fleet` takes.
+    pub fn as_str(self) -> &'static str {
+        match self {
             Fleet::Radio => "radio",
             Fleet::Sparse => "sparse",
-        })
+        }
     }
 }
+
+/// How far a robot starts from its lattice slot along each axis, at most, as a share of
+/// the spacing.
+const JITTER_FRACTION: f64 = 0.3;
 
 /// One size's measurement.
 #[derive(Debug, Clone, Serialize)]
@@ -85,16 +88,17 @@ pub fn fleet(kind: Fleet, robots: usize, ticks: u64, seed: u64) -> Scenario {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let spacing_m = match kind {
         Fleet::Radio => RADIO_RANGE_M * (std::f64::consts::PI / 6.0).sqrt(),
-        // Jittered by at most 0.3 of the spacing each, two robots stay 0.4 of it apart:
-        // beyond the sensing radius.
-        Fleet::Sparse => 1.25 * Gains::default().sensing_radius_m / 0.4,
+        // Two robots jittered towards each other start `1 − 2 · JITTER_FRACTION` of the
+        // spacing apart: a quarter beyond the sensing radius.
+        Fleet::Sparse => 1.25 * Gains::default().sensing_radius_m / (1.0 - 2.0 * JITTER_FRACTION),
     };
     let side = (robots as f64).sqrt().ceil() as usize;
     let mut members = Vec::with_capacity(robots);
     let mut offsets_m = Vec::with_capacity(robots);
     for k in 0..robots {
         let slot = Vector2::new((k % side) as f64, (k / side) as f64) * spacing_m;
-        let jitter = Vector2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3)) * spacing_m;
+        let j = JITTER_FRACTION;
+        let jitter = Vector2::new(rng.random_range(-j..j), rng.random_range(-j..j)) * spacing_m;
         let id = RobotId::new(&format!("b{k}")).unwrap_or_else(|_| unreachable!("b<number> is a valid id"));
         members.push(Robot {
             id,
@@ -104,7 +108,7 @@ pub fn fleet(kind: Fleet, robots: usize, ticks: u64, seed: u64) -> Scenario {
         offsets_m.push(slot);
     }
     Scenario {
-        name: format!("bench-{kind}-{robots}"),
+        name: format!("bench-{}-{robots}", kind.as_str()),
         duration_s: ticks as f64 * 0.1,
         control_period_s: 0.1,
         integration_step_s: 0.1,
@@ -194,7 +198,7 @@ pub fn measure(
     record_dir: Option<&std::path::Path>,
 ) -> Result<BenchRow, crate::run::ObserverError> {
     let scenario = fleet(kind, robots, ticks, 1);
-    let path = record_dir.map(|dir| dir.join(format!("bench-{kind}-{robots}.rrd")));
+    let path = record_dir.map(|dir| dir.join(format!("{}.rrd", scenario.name)));
     // With a recording, each run without one is paired with one that records, run
     // right after it, so that the machine's drift over the runs cancels in each pair's
     // difference.
@@ -239,7 +243,7 @@ pub fn table(rows: &[BenchRow]) -> String {
         let bytes = r.recording_bytes.map_or("-".to_owned(), |v| v.to_string());
         out += &format!(
             "{:<6}  {:>6}  {:>7}  {:>5}  {:>4}  {:>22.0}  {:>10.0}..{:<10.0}  {:>13.0}  {:>23}  {:>9}  {:>12.1}\n",
-            r.fleet,
+            r.fleet.as_str(),
             r.robots,
             r.threads,
             r.ticks,
@@ -260,6 +264,8 @@ pub fn table(rows: &[BenchRow]) -> String {
 mod tests {
     use super::*;
     use crate::sweep::graphs::components;
+    use mesh_node::metrics::min_separation_m;
+    use mesh_node::spatial::Grid;
 
     #[test]
     fn a_sparse_fleet_is_connected_with_degree_at_most_six_and_nothing_in_sensing_range() {
@@ -276,11 +282,11 @@ mod tests {
             assert_eq!(components(&links), 1, "{robots} robots");
             assert!(links.iter().all(|l| l.len() <= 6), "{robots} robots");
             let starts: Vec<_> = sc.robots.iter().map(|r| r.start_m).collect();
-            let closest = (0..robots)
-                .flat_map(|i| (i + 1..robots).map(move |j| (i, j)))
-                .map(|(i, j)| (starts[i] - starts[j]).norm())
-                .fold(f64::INFINITY, f64::min);
-            assert!(closest > sc.gains.sensing_radius_m, "{robots} robots: {closest} m");
+            let closest = min_separation_m(&starts, &Grid::build(&starts, sc.gains.sensing_radius_m));
+            assert!(
+                closest.is_none_or(|d| d > sc.gains.sensing_radius_m),
+                "{robots} robots: {closest:?} m"
+            );
         }
     }
 

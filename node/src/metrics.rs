@@ -54,41 +54,71 @@ pub fn heading_spread_rad(poses: &[Pose]) -> f64 {
 /// a pair (each step linear in the robots), up to the diagonal of the box of the finite
 /// positions; past it, or with no such box or a cell size that is not positive, over
 /// all pairs. Positions that are not finite are in no pair. `None` for fewer than two
-/// robots.
+/// robots. Tick after tick, [`Separation`] gives the same numbers for less.
 pub fn min_separation_m(positions: &[Vector2<f64>], grid: &Grid) -> Option<f64> {
-    if positions.len() < 2 {
-        return None;
-    }
-    let closest_within = |grid: &Grid, radius_m: f64| {
-        let mut best = f64::INFINITY;
-        grid.for_each_pair_within(positions, radius_m, |_, _, d| best = best.min(d));
-        best
-    };
-    let mut radius_m = grid.cell_size_m();
-    let mut best = closest_within(grid, radius_m);
-    if !best.is_finite() {
-        // `f64::min` and `max` pass over NaN, so the box is that of the finite positions.
-        let (lo, hi) = positions.iter().fold(
-            (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY)),
-            |(lo, hi), p| (lo.zip_map(p, f64::min), hi.zip_map(p, f64::max)),
-        );
-        let diagonal_m = (hi - lo).norm();
-        let mut wider = Grid::default();
-        while !best.is_finite() && radius_m > 0.0 && diagonal_m.is_finite() && radius_m <= diagonal_m {
-            radius_m *= 4.0;
-            wider.rebuild(positions, radius_m);
-            best = closest_within(&wider, radius_m);
+    Separation::default().min_m(positions, grid)
+}
+
+/// [`min_separation_m`] tick after tick: it starts where the last search found its
+/// closest pair, in the wider grid it kept, so a fleet spread wider than the grid's
+/// cells is not searched from the cell size up again on every tick. Any radius within
+/// which a pair lies gives the closest pair exactly, so the numbers are the same.
+#[derive(Debug, Clone, Default)]
+pub struct Separation {
+    wider: Grid,
+    /// The radius, wider than the grid's cells, that the last search found a pair
+    /// within: the least of the cell size times a power of four that holds it.
+    found_within_m: Option<f64>,
+}
+
+impl Separation {
+    /// The smallest distance between two of `positions`, m, as [`min_separation_m`].
+    pub fn min_m(&mut self, positions: &[Vector2<f64>], grid: &Grid) -> Option<f64> {
+        if positions.len() < 2 {
+            return None;
         }
-    }
-    if best.is_finite() {
-        return Some(best);
-    }
-    for (i, p) in positions.iter().enumerate() {
-        for q in &positions[i + 1..] {
-            best = best.min((p - q).norm());
+        let closest_within = |grid: &Grid, radius_m: f64| {
+            let mut best = f64::INFINITY;
+            grid.for_each_pair_within(positions, radius_m, |_, _, d| best = best.min(d));
+            best
+        };
+        let cell_m = grid.cell_size_m();
+        let (mut radius_m, mut best) = match self.found_within_m.filter(|r| *r > cell_m) {
+            Some(r) => {
+                self.wider.rebuild(positions, r);
+                (r, closest_within(&self.wider, r))
+            }
+            None => (cell_m, closest_within(grid, cell_m)),
+        };
+        if !best.is_finite() {
+            // `f64::min` and `max` pass over NaN, so the box is that of the finite positions.
+            let (lo, hi) = positions.iter().fold(
+                (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY)),
+                |(lo, hi), p| (lo.zip_map(p, f64::min), hi.zip_map(p, f64::max)),
+            );
+            let diagonal_m = (hi - lo).norm();
+            while !best.is_finite() && radius_m > 0.0 && diagonal_m.is_finite() && radius_m <= diagonal_m {
+                radius_m *= 4.0;
+                self.wider.rebuild(positions, radius_m);
+                best = closest_within(&self.wider, radius_m);
+            }
         }
+        if best.is_finite() {
+            // A fleet that drew together is searched from a narrower radius next time.
+            while radius_m / 4.0 >= best && radius_m / 4.0 > cell_m {
+                radius_m /= 4.0;
+            }
+            self.found_within_m = (radius_m > cell_m).then_some(radius_m);
+            return Some(best);
+        }
+        self.found_within_m = None;
+        for (i, p) in positions.iter().enumerate() {
+            for q in &positions[i + 1..] {
+                best = best.min((p - q).norm());
+            }
+        }
+        Some(best)
     }
-    Some(best)
 }
 
 #[cfg(test)]
@@ -139,6 +169,33 @@ mod tests {
         assert!(all_pairs > 1.0);
         let grid = Grid::build(&positions, 1.0);
         assert_eq!(min_separation_m(&positions, &grid), Some(all_pairs));
+    }
+
+    #[test]
+    fn separation_tick_after_tick_is_that_of_a_fresh_search() {
+        // A lattice 7 m apart that draws together to 0.5 m and spreads out again, with a
+        // grid of 1 m cells: the search kept from tick to tick starts at radii that are
+        // too wide, then too narrow, and still gives the fresh search's numbers.
+        let lattice = |spacing_m: f64| -> Vec<Vector2<f64>> {
+            (0..100)
+                .map(|k| {
+                    let jitter = ((k * 7919) % 1000) as f64 / 1000.0;
+                    Vector2::new((k % 10) as f64, (k / 10) as f64 + 0.1 * jitter) * spacing_m
+                })
+                .collect()
+        };
+        let mut kept = Separation::default();
+        for spacing_m in [7.0, 7.0, 30.0, 0.5, 0.5, 3.0, 12.0, 0.2, 40.0] {
+            let positions = lattice(spacing_m);
+            let grid = Grid::build(&positions, 1.0);
+            let fresh = min_separation_m(&positions, &grid);
+            assert_eq!(kept.min_m(&positions, &grid), fresh, "{spacing_m} m apart");
+            let all_pairs = (0..positions.len())
+                .flat_map(|i| (i + 1..positions.len()).map(move |j| (i, j)))
+                .map(|(i, j)| (positions[i] - positions[j]).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert_eq!(fresh, Some(all_pairs), "{spacing_m} m apart");
+        }
     }
 
     #[test]

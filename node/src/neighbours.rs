@@ -134,6 +134,10 @@ impl Entry {
 #[derive(Debug, Clone)]
 pub struct NeighbourTable {
     entries: Vec<Entry>,
+    /// Where the next lookup looks first: after the entry found last. Peers' states
+    /// tend to come in the same order tick after tick (in lockstep, in id order), so a
+    /// lookup mostly finds its peer there without a search.
+    next_at: usize,
     timeout_s: f64,
     max_range_m: Option<f64>,
 }
@@ -144,13 +148,24 @@ impl NeighbourTable {
     pub fn new(timeout_s: f64, max_range_m: Option<f64>) -> Self {
         Self {
             entries: Vec::new(),
+            next_at: 0,
             timeout_s,
             max_range_m,
         }
     }
 
     fn slot(&mut self, id: RobotId) -> &mut Entry {
-        let at = match self.entries.binary_search_by(|e| e.id.cmp(&id)) {
+        // Past the last entry, the order starts again at the first.
+        let hint = if self.next_at < self.entries.len() {
+            self.next_at
+        } else {
+            0
+        };
+        let found = match self.entries.get(hint) {
+            Some(e) if e.id == id => Ok(hint),
+            _ => self.entries.binary_search_by(|e| e.id.cmp(&id)),
+        };
+        let at = match found {
             Ok(at) => at,
             Err(at) => {
                 self.entries.insert(
@@ -168,6 +183,7 @@ impl NeighbourTable {
                 at
             }
         };
+        self.next_at = at + 1;
         &mut self.entries[at]
     }
 
@@ -419,6 +435,47 @@ mod tests {
         assert_eq!(order, ["r1", "r2", "r3"]);
         t.set_reachable_exactly(&[id("r2")]);
         assert_eq!(t.neighbours(0.0, Vector2::zeros()).count(), 1);
+    }
+
+    #[test]
+    fn a_state_lands_on_its_own_peer_in_any_order_repeated_or_after_a_prune() {
+        // Lookups start where the last one ended (`NeighbourTable::next_at`): in order,
+        // out of order, with new peers among known ones and entries pruned between.
+        let mut t = NeighbourTable::new(0.3, None);
+        let orders: [&[&str]; 6] = [
+            &["a", "b", "c", "d"],
+            &["a", "b", "c", "d"],
+            &["d", "c", "b", "a"],
+            &["b", "d", "aa", "e"],
+            &["c", "a", "e", "bb"],
+            &["e", "e", "a", "d"],
+        ];
+        for (k, order) in orders.iter().enumerate() {
+            let now_s = k as f64;
+            for name in *order {
+                // Each peer's position says who it is and when it was heard.
+                let x_m = name.len() as f64 * 100.0 + f64::from(name.as_bytes()[0]) + 0.1 * now_s;
+                t.record(id(name), PeerState::standing_at(x_m), Relayed::default(), now_s);
+            }
+            t.set_reachable_exactly(&order.iter().map(|n| id(n)).collect::<Vec<_>>());
+            let mut expected: Vec<&str> = order.to_vec();
+            expected.sort_unstable();
+            expected.dedup();
+            let heard: Vec<(String, f64)> = t
+                .neighbours(now_s, Vector2::zeros())
+                .map(|h| (h.id.to_string(), h.state.pose.position_m.x))
+                .collect();
+            let want: Vec<(String, f64)> = expected
+                .iter()
+                .map(|n| {
+                    let x_m = n.len() as f64 * 100.0 + f64::from(n.as_bytes()[0]) + 0.1 * now_s;
+                    ((*n).to_owned(), x_m)
+                })
+                .collect();
+            assert_eq!(heard, want, "tick {k}");
+            t.prune(now_s + 0.5);
+            assert_eq!(t.len(), expected.len(), "only this tick's peers outlive the prune");
+        }
     }
 
     #[test]

@@ -6,7 +6,7 @@ use crate::report::{ConvergenceTracker, FinalPose, FormationReport, Report};
 use crate::scenario::Scenario;
 use mesh_node::control::{Command, Mode, Objective};
 use mesh_node::fleet::{FormationView, Measures};
-use mesh_node::metrics::min_separation_m;
+use mesh_node::metrics::Separation;
 use mesh_node::spatial::Grid;
 use mesh_node::{Pose, RobotId};
 use nalgebra::Vector2;
@@ -24,6 +24,8 @@ pub struct RunMetrics {
     segment: ConvergenceTracker,
     min_separation_m: Option<f64>,
     closest_now_m: Option<f64>,
+    /// The search for the closest pair, kept from check to check.
+    separation: Separation,
     in_contact: BTreeSet<(usize, usize)>,
     collisions: u64,
     robot_ticks: u64,
@@ -41,6 +43,7 @@ impl RunMetrics {
             segment: ConvergenceTracker::default(),
             min_separation_m: None,
             closest_now_m: None,
+            separation: Separation::default(),
             in_contact: BTreeSet::new(),
             collisions: 0,
             robot_ticks: 0,
@@ -83,7 +86,7 @@ impl RunMetrics {
 
     /// Checks separation and contacts at `positions`; `grid` must be built over them.
     pub fn separation(&mut self, positions: &[Vector2<f64>], grid: &Grid) {
-        let closest = min_separation_m(positions, grid);
+        let closest = self.separation.min_m(positions, grid);
         self.closest_now_m = closest;
         self.min_separation_m = match (self.min_separation_m, closest) {
             (Some(a), Some(b)) => Some(a.min(b)),

@@ -12,7 +12,7 @@ use mesh_node::controller::Formation;
 use mesh_node::digest::FleetTable;
 use mesh_node::fleet::{FleetView, FormationView, Measures};
 use mesh_node::keys::Fleet;
-use mesh_node::metrics::min_separation_m;
+use mesh_node::metrics::Separation;
 use mesh_node::spatial::Grid;
 use mesh_node::watch::{Watch, Watched};
 use mesh_node::wire::StateMsg;
@@ -100,6 +100,7 @@ pub struct Observer {
     started: Instant,
     watch: Watch,
     grid: Grid,
+    separation: Separation,
 }
 
 fn lock(shared: &Mutex<Shared>) -> std::sync::MutexGuard<'_, Shared> {
@@ -124,6 +125,7 @@ impl Observer {
             started,
             watch,
             grid: Grid::default(),
+            separation: Separation::default(),
         })
     }
 
@@ -211,7 +213,7 @@ impl Observer {
             commands: &commands,
             links: &[],
             formation,
-            measures: Measures::of(&poses, &formation, min_separation_m(&positions, &self.grid)),
+            measures: Measures::of(&poses, &formation, self.separation.min_m(&positions, &self.grid)),
         };
         f(&view)
     }

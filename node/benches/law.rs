@@ -9,7 +9,7 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use mesh_node::control::lineage::Lineage;
 use mesh_node::control::spread::{Extent, Extreme};
 use mesh_node::control::way_round::{Probe, WayRoundNews};
-use mesh_node::control::{Gains, LawInput, LawState, Neighbour, Objective, Obstacle, Pose, command};
+use mesh_node::control::{Facing, Gains, LawInput, LawState, Neighbour, Objective, Obstacle, Pose, command};
 use nalgebra::Vector2;
 use std::hint::black_box;
 use std::sync::Arc;
@@ -85,7 +85,9 @@ fn bench(c: &mut Criterion) {
             ("radio", Vec::new(), radio, &news[..]),
         ] {
             let input = LawInput {
-                pose: Pose::new(0.0, 0.0, 0.1),
+                // Its heading's unit vector comes worked out, as the controller hands
+                // it (`mesh_node::controller::Controller::step_facing`).
+                facing: Facing::new(Pose::new(0.0, 0.0, 0.1)),
                 offset_m: Vector2::new(0.5, 0.5),
                 tag: 99,
                 neighbours: &ns,

@@ -496,10 +496,17 @@ impl Controller {
     /// ran. And a neighbour's speed is compared with this robot's own when the state was
     /// heard (`mesh_node::control::Neighbour::own_speed_when_heard_mps`).
     pub fn step(&mut self, now_s: f64, pose: Pose) -> Command {
-        LAW_BUFFERS.with_borrow_mut(|buffers| self.step_into(now_s, pose, buffers))
+        self.step_facing(now_s, Facing::new(pose))
     }
 
-    fn step_into(&mut self, now_s: f64, pose: Pose, buffers: &mut LawBuffers) -> Command {
+    /// [`step`](Self::step) with the pose's heading unit vector worked out by the
+    /// caller, which needs it too (the node core, for the state it sends).
+    pub fn step_facing(&mut self, now_s: f64, facing: Facing) -> Command {
+        LAW_BUFFERS.with_borrow_mut(|buffers| self.step_into(now_s, facing, buffers))
+    }
+
+    fn step_into(&mut self, now_s: f64, facing: Facing, buffers: &mut LawBuffers) -> Command {
+        let pose = facing.pose;
         self.table.prune(now_s);
         let gains = &self.config.gains;
         let LawBuffers {
@@ -677,10 +684,10 @@ impl Controller {
                 self.law_state.restart();
                 Command::still(Mode::Stopped)
             }
-            (false, None) => self.smooth(pose, Command::still(Mode::Hold), buffers),
+            (false, None) => self.smooth(&facing, Command::still(Mode::Hold), buffers),
             (false, Some(offset_m)) => {
                 let input = LawInput {
-                    pose,
+                    facing,
                     offset_m,
                     tag: self.tag,
                     neighbours: &buffers.neighbours,
@@ -695,7 +702,7 @@ impl Controller {
                     route_m,
                 };
                 let target = wheels::saturate(command(&input, &mut self.law_state, gains), &self.config.drive);
-                self.smooth(pose, target, buffers)
+                self.smooth(&facing, target, buffers)
             }
         };
         self.last = cmd;
@@ -709,17 +716,17 @@ impl Controller {
     /// acceleration limits (`mesh_node::control::smoothing`), saturated, and braked at
     /// once where the safety layer (or a needed link, `mesh_node::control::connectivity`)
     /// allows less speed for it.
-    fn smooth(&self, pose: Pose, target: Command, buffers: &LawBuffers) -> Command {
+    fn smooth(&self, facing: &Facing, target: Command, buffers: &LawBuffers) -> Command {
         let (drive, gains, period_s) = (&self.config.drive, &self.config.gains, self.config.period_s);
         let mut c = wheels::saturate(smoothing::limit_rate(&self.last, &target, drive, period_s), drive);
-        let facing = Facing::new(pose);
-        c.v_mps = safety::limit_speed(&facing, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
+        c.v_mps = safety::limit_speed(facing, c.v_mps, c.w_radps, &buffers.obstacles, gains, period_s);
+        let position_m = facing.pose.position_m;
         let drift_mps = self.law_state.drift_mps();
         // How far it is from its slot, by the reference the law left on this tick.
-        let own_error_m = self.slot_error_m(pose.position_m);
+        let own_error_m = self.slot_error_m(position_m);
         let links = connectivity::Links::new(
             self.tag,
-            pose.position_m,
+            position_m,
             own_error_m,
             &buffers.neighbours,
             &buffers.lately,
@@ -728,8 +735,8 @@ impl Controller {
         )
         .released(self.law_state.way_round.released())
         .held(self.trading_with());
-        let needed = connectivity::needed_links(pose.position_m, drift_mps, &links, gains, period_s);
-        c.v_mps = connectivity::limit_speed(&facing, c.v_mps, c.w_radps, &needed, gains, period_s);
+        let needed = connectivity::needed_links(position_m, drift_mps, &links, gains, period_s);
+        c.v_mps = connectivity::limit_speed(facing, c.v_mps, c.w_radps, &needed, gains, period_s);
         c
     }
 }

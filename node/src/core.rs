@@ -22,7 +22,7 @@
 
 use crate::RobotId;
 use crate::authority::{Authority, CommandKind};
-use crate::control::{Command, Mode, Obstacle, Pose};
+use crate::control::{Command, Facing, Mode, Obstacle, Pose};
 use crate::controller::{Controller, ControllerConfig, Formation, SharedFormation};
 use crate::digest::{DIGEST_PERIOD_S, FleetTable};
 use crate::inbox::{Arrived, Counts, Inbox, Rejected};
@@ -162,7 +162,7 @@ pub type StateFilter = Box<dyn FnMut(&StateMsg) -> bool + Send>;
 /// ([`NodeCore::handle_state`]): already decoded, with the unit vector of its heading
 /// worked out once, by the sender, for all of them (every robot hearing it needs that
 /// vector, for the peer's body and for carrying its pose forward).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TypedState {
     msg: StateMsg,
     heading_unit: Vector2<f64>,
@@ -174,6 +174,20 @@ impl TypedState {
         let heading_unit = msg.pose.heading_unit();
         Self { msg, heading_unit }
     }
+
+    /// The state `msg` of a robot whose pose, the one `msg` carries, has its heading's
+    /// unit vector worked out in `facing` already.
+    fn sent(msg: StateMsg, facing: &Facing) -> Self {
+        Self {
+            msg,
+            heading_unit: facing.heading_unit,
+        }
+    }
+
+    /// The state itself.
+    pub fn msg(&self) -> &StateMsg {
+        &self.msg
+    }
 }
 
 /// What the core asks its driver to do.
@@ -181,11 +195,12 @@ impl TypedState {
 pub enum Output {
     /// Command the base now, between ticks (a stop halts at once).
     Command(Command),
-    /// Publish this state (once per tick with a pose). Boxed: unboxed it made every
+    /// Publish this state (once per tick with a pose), with its heading's unit vector
+    /// worked out (a simulated transport hands it on so). Boxed: unboxed it made every
     /// output, and so every core's queue, four times the size of the next largest
     /// (about 1 kB more per robot, the most of any part at 100 000 robots), for one
     /// small allocation a tick.
-    State(Box<StateMsg>),
+    State(Box<TypedState>),
     /// Put these bytes on this robot's `relay/stop` key, at once: a newer stop or resume
     /// passed on to the neighbours (exactly as it arrived when it came signed).
     RelayStop(Vec<u8>),
@@ -611,7 +626,8 @@ impl NodeCore {
         let Some(pose) = external.or(base_pose) else {
             return Command::still(self.controller.last_command().mode);
         };
-        let cmd = self.controller.step(now_s, pose);
+        let facing = Facing::new(pose);
+        let cmd = self.controller.step_facing(now_s, facing);
         self.track_neighbours(now_s, pose);
         self.seq += 1;
         self.last_tick = Some((now_s, pose));
@@ -661,7 +677,8 @@ impl NodeCore {
             self.outputs
                 .push_back(Output::Digest(self.fleet.next_digest(own, now_s)));
         }
-        self.outputs.push_back(Output::State(Box::new(state)));
+        self.outputs
+            .push_back(Output::State(Box::new(TypedState::sent(state, &facing))));
         cmd
     }
 
@@ -783,9 +800,9 @@ mod tests {
                         match out {
                             Output::Command(c) => self.commanded[k].push(c),
                             Output::State(m) => {
-                                let bytes = wire::encode_state(&m);
+                                let bytes = wire::encode_state(m.msg());
                                 for j in self.links(k) {
-                                    let key_id = m.id.to_string();
+                                    let key_id = m.msg().id.to_string();
                                     self.cores[j].handle(
                                         self.t_s,
                                         Incoming::State {

@@ -138,7 +138,7 @@ impl<B: Base, C: Clock> Node<B, C> {
         while let Some(out) = self.core.poll_output() {
             match out {
                 Output::Command(c) => self.base.command(c.v_mps, c.w_radps),
-                Output::State(m) => self.link.publish_state(wire::encode_state(&m)).await?,
+                Output::State(m) => self.link.publish_state(wire::encode_state(m.msg())).await?,
                 Output::RelayStop(bytes) => self.link.publish_relay_stop(bytes).await?,
                 Output::Digest(d) => self.link.publish_digest(wire::encode_digest(&d)).await?,
                 Output::QueryFormation => self.link.spawn_formation_query(Duration::from_secs_f64(

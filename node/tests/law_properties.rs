@@ -5,8 +5,8 @@
 use mesh_node::control::avoidance::AvoidanceState;
 use mesh_node::control::lineage::Lineage;
 use mesh_node::control::{
-    Command, DriveLimits, Extent, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose, command,
-    wheels::WheelSpeeds,
+    Command, DriveLimits, Extent, Facing, Gains, LawInput, LawState, Mode, Neighbour, Objective, Obstacle, Pose,
+    command, wheels::WheelSpeeds,
 };
 use nalgebra::Vector2;
 use proptest::prelude::*;
@@ -68,7 +68,7 @@ fn run(
     state: &mut LawState,
 ) -> Command {
     let input = LawInput {
-        pose: me,
+        facing: Facing::new(me),
         offset_m: Vector2::new(0.5, -0.5),
         tag: 3,
         neighbours,

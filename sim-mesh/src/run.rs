@@ -167,9 +167,9 @@ impl TickInputs<'_> {
             match o {
                 Output::State(m) => {
                     if self.delivery == Delivery::Encoded {
-                        out.encoded = mesh_node::wire::encode_state(&m);
+                        out.encoded = mesh_node::wire::encode_state(m.msg());
                     }
-                    out.state = Some(TypedState::new(*m));
+                    out.state = Some(*m);
                 }
                 Output::QueryFormation => out.asking = true,
                 // No operator stops in a scenario, no one reads digests.

@@ -22,8 +22,10 @@ use std::sync::Arc;
 /// Everything the law reads on one tick.
 #[derive(Debug, Clone, Copy)]
 pub struct LawInput<'a> {
-    /// The robot's pose, world frame.
-    pub pose: Pose,
+    /// The robot's pose, world frame, with its heading's unit vector (worked out once
+    /// by the caller, which needs it too: for its own speed checks and the state it
+    /// sends, as a neighbour's comes worked out by its sender).
+    pub facing: Facing,
     /// The robot's formation offset `o_i`, m, world frame.
     pub offset_m: Vector2<f64>,
     /// The robot's tag ([`heading_reference::tag_of`] of its id): its tie-breaker
@@ -78,7 +80,7 @@ pub struct LawInput<'a> {
 ///
 /// The linear speed then passes the [`super::safety`] layer.
 pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Command {
-    let me = &input.pose;
+    let me = &input.facing.pose;
     let offset_finite = input.offset_m.x.is_finite() && input.offset_m.y.is_finite();
     let period_ok = input.period_s.is_finite() && input.period_s > 0.0;
     if !(me.is_finite() && offset_finite && input.t_s.is_finite() && period_ok) {
@@ -126,10 +128,8 @@ pub fn command(input: &LawInput<'_>, state: &mut LawState, gains: &Gains) -> Com
 
 /// The formation objective, towards the heading of the heading reference `reference`.
 fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState, gains: &Gains) -> Command {
-    let me = &input.pose;
+    let (me, facing) = (&input.facing.pose, input.facing);
     let heading_unit = heading_reference::heading_unit(reference, me.heading_rad);
-    // The robot's own heading's unit vector, once for the tick.
-    let facing = Facing::new(*me);
     let virtual_me = Pose {
         position_m: virtual_position(me.position_m, input.offset_m),
         ..*me
@@ -353,7 +353,7 @@ mod tests {
         objective: Objective,
     ) -> LawInput<'a> {
         LawInput {
-            pose,
+            facing: Facing::new(pose),
             offset_m: Vector2::zeros(),
             tag: 0,
             neighbours,

@@ -442,6 +442,8 @@ mod tests {
         // Lookups start where the last one ended (`NeighbourTable::next_at`): in order,
         // out of order, with new peers among known ones and entries pruned between.
         let mut t = NeighbourTable::new(0.3, None);
+        // Each peer's position says who it is and when it was heard.
+        let place_m = |name: &str, now_s: f64| name.len() as f64 * 100.0 + f64::from(name.as_bytes()[0]) + 0.1 * now_s;
         let orders: [&[&str]; 6] = [
             &["a", "b", "c", "d"],
             &["a", "b", "c", "d"],
@@ -453,9 +455,12 @@ mod tests {
         for (k, order) in orders.iter().enumerate() {
             let now_s = k as f64;
             for name in *order {
-                // Each peer's position says who it is and when it was heard.
-                let x_m = name.len() as f64 * 100.0 + f64::from(name.as_bytes()[0]) + 0.1 * now_s;
-                t.record(id(name), PeerState::standing_at(x_m), Relayed::default(), now_s);
+                t.record(
+                    id(name),
+                    PeerState::standing_at(place_m(name, now_s)),
+                    Relayed::default(),
+                    now_s,
+                );
             }
             t.set_reachable_exactly(&order.iter().map(|n| id(n)).collect::<Vec<_>>());
             let mut expected: Vec<&str> = order.to_vec();
@@ -465,13 +470,7 @@ mod tests {
                 .neighbours(now_s, Vector2::zeros())
                 .map(|h| (h.id.to_string(), h.state.pose.position_m.x))
                 .collect();
-            let want: Vec<(String, f64)> = expected
-                .iter()
-                .map(|n| {
-                    let x_m = n.len() as f64 * 100.0 + f64::from(n.as_bytes()[0]) + 0.1 * now_s;
-                    ((*n).to_owned(), x_m)
-                })
-                .collect();
+            let want: Vec<(String, f64)> = expected.iter().map(|n| ((*n).to_owned(), place_m(n, now_s))).collect();
             assert_eq!(heard, want, "tick {k}");
             t.prune(now_s + 0.5);
             assert_eq!(t.len(), expected.len(), "only this tick's peers outlive the prune");

@@ -159,6 +159,8 @@ struct Routes {
     targets: Vec<usize>,
     /// This robot's hop counts, from its last tick: one a slot.
     hops: Hops,
+    /// Whether the robot makes way to its slot while routed.
+    headway: route::Headway,
 }
 
 impl Routes {
@@ -173,6 +175,7 @@ impl Routes {
             index,
             targets: route::nearest_slots(&offsets_m, index),
             hops: Hops::from(vec![route::UNKNOWN; offsets_m.len()]),
+            headway: route::Headway::default(),
         })
     }
 }
@@ -421,16 +424,17 @@ impl Controller {
             .filter(|_| formation.objective == Objective::Formation && formation.offsets_m.len() <= route::SLOTS_MAX)
     }
 
-    /// This tick's routes, for a routed formation ([`Self::routed`]) on a radio of
-    /// `range_m`: the robot's hop counts from its neighbours' (`heard`, in the order of
-    /// `neighbours`), and, when its slot lies farther than twice its reach, the
-    /// neighbour it heads for.
+    /// This tick's routes at `now_s`, for a routed formation ([`Self::routed`]) on a
+    /// radio of `range_m`: the robot's hop counts from its neighbours' (`heard`, in the
+    /// order of `neighbours`), and, when its slot lies farther than twice its reach, the
+    /// neighbour it heads for (`route::next_hop`, stuck or not by `route::Headway`).
     fn route(
         &mut self,
         range_m: f64,
         position_m: Vector2<f64>,
         neighbours: &[Neighbour],
         heard: &[Option<Hops>],
+        now_s: f64,
     ) -> Option<Vector2<f64>> {
         let gains = &self.config.gains;
         let formation = self.formation.formation();
@@ -443,15 +447,16 @@ impl Controller {
         let reach_m = range_m - gains.link_margin_m;
         let reference_m = self.law_state.formation_reference.map(|r| r.point_m);
         let slot_m = reference_m.zip(self.held_offset_m()).map(|(r, o)| r + o);
-        let next_m = slot_m
-            .filter(|_| self.slot_error_m(position_m) > 2.0 * reach_m)
-            .and_then(|slot_m| {
-                let with_counts = neighbours
-                    .iter()
-                    .zip(heard)
-                    .filter_map(|(n, h)| Some((&h.as_ref()?[..], n.pose.position_m)));
-                route::next_hop(&routes.hops, &routes.targets, slot_m, with_counts)
-            });
+        let error_m = self.slot_error_m(position_m);
+        let routed = error_m > 2.0 * reach_m;
+        let stuck = routes.headway.stuck(error_m, routed, now_s);
+        let next_m = slot_m.filter(|_| routed).and_then(|slot_m| {
+            let with_counts = neighbours
+                .iter()
+                .zip(heard)
+                .filter_map(|(n, h)| Some((&h.as_ref()?[..], n.pose.position_m)));
+            route::next_hop(&routes.hops, &routes.targets, slot_m, with_counts, stuck)
+        });
         self.routes = Some(routes);
         next_m
     }
@@ -668,7 +673,7 @@ impl Controller {
         // (`Self::hops`), and its next counts come from its neighbours' alone.
         let route_m = match routing {
             Some(range_m) if !self.stopped && own_offset_m.is_some() => {
-                self.route(range_m, pose.position_m, neighbours, hops)
+                self.route(range_m, pose.position_m, neighbours, hops, now_s)
             }
             Some(_) => None,
             None => {
@@ -733,6 +738,7 @@ impl Controller {
             gains,
             period_s,
         )
+        .witnesses_not_freed(&buffers.way_round)
         .released(self.law_state.way_round.released())
         .held(self.trading_with());
         let needed = connectivity::needed_links(position_m, drift_mps, &links, gains, period_s);

@@ -8,6 +8,14 @@
 //! keep, and robots hang in taut chains across the gap for the whole run
 //! (docs/robustness.md). Along the fleet, it goes the way its links can follow.
 //!
+//! Within a hop of both holders a robot drives straight at its slot. Within a hop of
+//! one only, it does so too until it is stuck ([`Headway`]: no nearer its slot by
+//! [`HEADWAY_M`] for [`STUCK_S`]), then heads for the other: a branch of robots of
+//! consecutive slots hanging inside a ring, each within a hop of its branch mates,
+//! holds the ring open otherwise, and taken at once that way sends the robots of small
+//! rings the long way round a ring already formed, where they stick between robots at
+//! their slots (docs/control-law.md, "Along the fleet").
+//!
 //! Each robot keeps its hop count to the holder of every slot of the formation, by the
 //! slot's place in the formation's order ([`Hops`], a distance vector): 0 for the slot it
 //! holds, otherwise one more than the fewest any neighbour says, [`UNKNOWN`] when no
@@ -79,16 +87,62 @@ fn fewest(hops: &[u8], targets: &[usize]) -> u8 {
         .unwrap_or(UNKNOWN)
 }
 
+/// How long a robot routed to its slot may make no way to it before it is routed to
+/// the farther of its nearest slots' holders, s ([`next_hop`]).
+pub const STUCK_S: f64 = 10.0;
+/// How much nearer its slot a routed robot must come to have made way, m.
+pub const HEADWAY_M: f64 = 0.1;
+
+/// Whether a robot routed to its slot makes way to it: the nearest it has come while
+/// routed, and when it last came [`HEADWAY_M`] nearer.
+#[derive(Debug, Clone, Copy)]
+pub struct Headway {
+    nearest_m: f64,
+    nearer_at_s: f64,
+}
+
+impl Default for Headway {
+    fn default() -> Self {
+        Self {
+            nearest_m: f64::INFINITY,
+            nearer_at_s: f64::NEG_INFINITY,
+        }
+    }
+}
+
+impl Headway {
+    /// Records the robot `error_m` from its slot at `now_s`, `routed` or not, and says
+    /// whether it is stuck: routed, and no nearer by [`HEADWAY_M`] for [`STUCK_S`]. A
+    /// robot not routed is never stuck, and its time starts again when it is routed.
+    pub fn stuck(&mut self, error_m: f64, routed: bool, now_s: f64) -> bool {
+        if !routed || error_m < self.nearest_m - HEADWAY_M {
+            (self.nearest_m, self.nearer_at_s) = (error_m, now_s);
+        }
+        now_s - self.nearer_at_s >= STUCK_S
+    }
+}
+
 /// Which of `neighbours` (their counts, of this formation's length, and where they are)
 /// is one hop nearer to `targets` than this robot (`own`): the nearest to them by hops,
 /// of those the one nearest `slot_m`; `None` when this robot is within a hop of them or
-/// no neighbour is nearer.
+/// no neighbour is nearer. A robot `stuck` ([`Headway`]) within a hop of one of the
+/// targets' holders is routed to the others, those two or more hops away.
 pub fn next_hop<'a>(
     own: &[u8],
     targets: &[usize],
     slot_m: Vector2<f64>,
     neighbours: impl Iterator<Item = (&'a [u8], Vector2<f64>)>,
+    stuck: bool,
 ) -> Option<Vector2<f64>> {
+    let far: Vec<usize>;
+    let targets = if stuck && fewest(own, targets) < 2 {
+        far = (targets.iter().copied())
+            .filter(|&k| own.get(k).is_some_and(|&h| (2..UNKNOWN).contains(&h)))
+            .collect();
+        &far[..]
+    } else {
+        targets
+    };
     let mine = fewest(own, targets);
     if mine < 2 || mine == UNKNOWN {
         return None;
@@ -175,19 +229,66 @@ mod tests {
             ]
             .into_iter()
         };
-        assert_eq!(next_hop(&own, &targets, slot_m, neighbours()), Some(b));
-        // Within a hop of the slot's nearest holders: straight on, though a neighbour
-        // holds one of them.
+        // Stuck or not, the way to the nearer of the two holders.
+        for stuck in [false, true] {
+            assert_eq!(next_hop(&own, &targets, slot_m, neighbours(), stuck), Some(b));
+        }
         let holder: Vec<u8> = vec![9, 9, 9, 0, 9, 1, 9, 9];
         let with_holder = || neighbours().chain([(&holder[..], c)]);
         let two_hops: Vec<u8> = vec![9, 9, 9, 2, 9, 5, 9, 9];
-        assert_eq!(next_hop(&two_hops, &targets, slot_m, with_holder()), Some(c));
+        assert_eq!(next_hop(&two_hops, &targets, slot_m, with_holder(), false), Some(c));
+        // Within a hop of one of the nearest slots' holders, not of the other: straight
+        // on, though a neighbour holds one of them; once stuck, the way to the other
+        // (the neighbour a hop from slot 5's holder, or else the one nearer it by hops).
         let close: Vec<u8> = vec![9, 9, 9, 1, 9, 5, 9, 9];
-        assert_eq!(next_hop(&close, &targets, slot_m, with_holder()), None);
+        assert_eq!(next_hop(&close, &targets, slot_m, with_holder(), false), None);
+        assert_eq!(next_hop(&close, &targets, slot_m, with_holder(), true), Some(c));
+        assert_eq!(next_hop(&close, &targets, slot_m, neighbours(), true), Some(b));
+        // Within a hop of both, or of one with the other unknown: straight on, stuck or
+        // not.
+        let between: Vec<u8> = vec![9, 9, 9, 1, 9, 1, 9, 9];
+        let one_known: Vec<u8> = vec![9, 9, 9, 1, 9, UNKNOWN, 9, 9];
+        for stuck in [false, true] {
+            assert_eq!(next_hop(&between, &targets, slot_m, with_holder(), stuck), None);
+            assert_eq!(next_hop(&one_known, &targets, slot_m, with_holder(), stuck), None);
+        }
         // With no one nearer, or nothing known: straight on.
         let lost = vec![UNKNOWN; 8];
-        assert_eq!(next_hop(&lost, &targets, slot_m, neighbours()), None);
+        assert_eq!(next_hop(&lost, &targets, slot_m, neighbours(), false), None);
         let nearest: Vec<u8> = vec![9, 9, 9, 2, 9, 3, 9, 9];
-        assert_eq!(next_hop(&nearest, &targets, slot_m, neighbours()), None);
+        assert_eq!(next_hop(&nearest, &targets, slot_m, neighbours(), false), None);
+    }
+
+    #[test]
+    fn a_routed_robot_is_stuck_after_ten_seconds_without_coming_a_tenth_of_a_metre_nearer() {
+        let mut headway = Headway::default();
+        // Routed at 30 m from its slot, it creeps nearer by less than 0.1 m in 10 s.
+        let creeping = |t_s: f64| 30.0 - 0.009 * t_s;
+        let stuck_at = |headway: &mut Headway, from_s: f64, error_m: &dyn Fn(f64) -> f64| {
+            (0..400)
+                .map(|k| from_s + 0.1 * f64::from(k))
+                .find(|&t_s| headway.stuck(error_m(t_s), true, t_s))
+        };
+        let t_s = stuck_at(&mut headway, 0.0, &creeping).expect("stuck");
+        assert!((t_s - STUCK_S).abs() < 1e-9, "stuck at {t_s} s");
+        assert!(headway.stuck(creeping(t_s + 0.1), true, t_s + 0.1), "still stuck");
+        // A tenth of a metre nearer: making way again, for another 10 s.
+        let nearer_s = t_s + 0.2;
+        assert!(!headway.stuck(29.5, true, nearer_s));
+        assert!(!headway.stuck(29.5, true, nearer_s + STUCK_S - 0.1));
+        assert!(headway.stuck(29.5, true, nearer_s + STUCK_S));
+        // One making way at 0.1 m/s: never stuck. One driven back: stuck 10 s after it
+        // was nearest.
+        let mut headway = Headway::default();
+        assert_eq!(stuck_at(&mut headway, 0.0, &|t_s| 30.0 - 0.1 * t_s), None);
+        let mut headway = Headway::default();
+        let back = stuck_at(&mut headway, 0.0, &|t_s| 30.0 + 0.1 * t_s).expect("stuck");
+        assert!((back - STUCK_S).abs() < 1e-9);
+        // Not routed (at its slot's reach): never stuck, and its time starts again when
+        // it is routed once more.
+        assert!(!headway.stuck(30.0, false, 50.0));
+        assert!(!headway.stuck(30.0, true, 50.1));
+        assert!(!headway.stuck(30.0, true, 50.0 + STUCK_S - 0.1));
+        assert!(headway.stuck(30.0, true, 50.0 + STUCK_S));
     }
 }

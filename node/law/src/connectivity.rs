@@ -37,7 +37,9 @@
 //!
 //! A link that is the longest of a cycle of taut links may open too: the ring joins its
 //! ends some other way, which a robot learns by probes sent round it
-//! ([`super::way_round`]); such a link is *released* and left out here.
+//! ([`super::way_round`]); such a link is *released* and left out here. Nor is a link
+//! bypassed by way of one that a way round has freed ([`Links::witnesses_not_freed`]):
+//! the two could open together.
 //!
 //! **Decision (twenty-fifth session): a link is taut where it holds its end.** A robot
 //! whose neighbour drives away along their link with the fleet's drift keeps pace only
@@ -70,8 +72,9 @@ use super::gains::Gains;
 use super::orca::Line;
 use super::safety::allowed_closing_mps;
 use super::types::{Facing, Neighbour};
-use super::way_round::{self, Rank};
+use super::way_round::{self, Rank, WayRoundNews};
 use nalgebra::Vector2;
+use std::sync::Arc;
 
 /// A robot's links on a radio of limited range, worked out once a tick: to its
 /// neighbours and to the peers it lost lately (heard within [`Gains::link_memory_s`],
@@ -88,6 +91,9 @@ pub struct Links<'a> {
     released: &'a [u32],
     /// A robot whose link is kept whatever the relative neighbourhood graph says.
     held: Option<u32>,
+    /// The radio's range, m, and the length from which a link counts as taut.
+    range_m: f64,
+    taut_m: f64,
 }
 
 /// One link of [`Links`].
@@ -106,6 +112,24 @@ struct Link {
     bypassed: bool,
 }
 
+/// Whether a link other than `linked[j]`, in `range_m` of both its ends and not
+/// `freed` (by its index), links to both ends of `linked[j]` with links of lower rank
+/// (`way_round::rank`, the order the way round lets links open by: by length below
+/// `taut_m`, where a link counts as taut): then `linked[j]` is not an edge of the
+/// relative neighbourhood graph under that order, nor of its minimum spanning tree, and
+/// may open.
+fn bypassed(linked: &[Link], j: usize, range_m: f64, taut_m: f64, freed: impl Fn(usize) -> bool) -> bool {
+    let l_j = &linked[j];
+    linked.iter().enumerate().any(|(k, l_k)| {
+        l_k.distance_m <= range_m && l_k.rank < l_j.rank && {
+            let d_kj = (l_k.position_m - l_j.position_m).norm();
+            d_kj <= range_m
+                && way_round::rank(d_kj >= taut_m, d_kj, l_k.error_m + l_j.error_m, l_k.tag, l_j.tag) < l_j.rank
+                && !freed(k)
+        }
+    })
+}
+
 impl<'a> Links<'a> {
     /// The links of robot `me`, at `me_m` and `own_error_m` from its slot, to its
     /// `neighbours` and the peers it lost `lately`, none released, for a control period
@@ -122,12 +146,7 @@ impl<'a> Links<'a> {
         let Some(range_m) = gains.link_range_m else {
             return Self::default();
         };
-        // The link to `j` may open when some `k` in range of both ends is linked to
-        // both by links of lower rank (`way_round::rank`, the order the way round lets
-        // links open by: by length below taut): it is not an edge of the relative
-        // neighbourhood graph under that order, nor of its minimum spanning tree.
         let taut_m = range_m - gains.link_margin_m - held_slack_m(gains, period_s) - way_round::TAUT_BAND_M;
-        let rank = |d_m: f64, weight_m: f64, a: u32, b: u32| way_round::rank(d_m >= taut_m, d_m, weight_m, a, b);
         let mut linked: Vec<Link> = (neighbours.iter().chain(lately))
             .map(|n| {
                 let (error_m, distance_m) = (way_round::error_m(n), (n.pose.position_m - me_m).norm());
@@ -136,19 +155,13 @@ impl<'a> Links<'a> {
                     tag: n.tag,
                     error_m,
                     distance_m,
-                    rank: rank(distance_m, own_error_m + error_m, me, n.tag),
+                    rank: way_round::rank(distance_m >= taut_m, distance_m, own_error_m + error_m, me, n.tag),
                     bypassed: false,
                 }
             })
             .collect();
         for j in 0..linked.len() {
-            let l_j = linked[j];
-            linked[j].bypassed = linked.iter().any(|l_k| {
-                l_k.distance_m <= range_m && l_k.rank < l_j.rank && {
-                    let d_kj = (l_k.position_m - l_j.position_m).norm();
-                    d_kj <= range_m && rank(d_kj, l_k.error_m + l_j.error_m, l_k.tag, l_j.tag) < l_j.rank
-                }
-            });
+            linked[j].bypassed = bypassed(&linked, j, range_m, taut_m, |_| false);
         }
         Self {
             neighbours,
@@ -157,7 +170,33 @@ impl<'a> Links<'a> {
             own_error_m,
             released: &[],
             held: None,
+            range_m,
+            taut_m,
         }
+    }
+
+    /// The same links, none bypassed by way of a link that a way round has freed: one
+    /// whose two ends both said they are ready to let it open (`said`, the news of each
+    /// of [`Self::neighbours`], in their order). Such a link may open while the link it
+    /// bypasses is what is left of the way round, and the two opening together part the
+    /// fleet.
+    pub fn witnesses_not_freed(mut self, said: &[Option<Arc<WayRoundNews>>]) -> Self {
+        let ready = |k: usize, tag: u32| {
+            said.get(k)
+                .and_then(|n| n.as_deref())
+                .is_some_and(|n| n.ready().contains(&tag))
+        };
+        if said.iter().flatten().all(|n| n.ready().is_empty()) {
+            return self;
+        }
+        for j in 0..self.linked.len() {
+            if self.linked[j].bypassed {
+                let tag_j = self.linked[j].tag;
+                let freed = |k: usize| ready(k, tag_j) && ready(j, self.linked[k].tag);
+                self.linked[j].bypassed = bypassed(&self.linked, j, self.range_m, self.taut_m, freed);
+            }
+        }
+        self
     }
 
     /// The same links, those to the robots tagged `released` released.
@@ -386,6 +425,31 @@ mod tests {
             link_range_m: Some(3.0),
             ..Gains::default()
         }
+    }
+
+    #[test]
+    fn a_link_bypassed_only_by_way_of_a_link_that_a_way_round_freed_is_kept() {
+        // Robot 99 at the origin, robot 1 close by, robot 2 taut at 2.8 m and 2.3 m from
+        // robot 1: the link to 2 is bypassed by way of 1 (a triangle's longest side).
+        let g = ranged();
+        let n = |tag: u32, x: f64, y: f64| Neighbour {
+            tag,
+            ..Neighbour::new(Pose::new(x, y, 0.0), Vector2::zeros())
+        };
+        let ns = [n(1, 0.5, 0.3), n(2, 2.8, 0.0)];
+        let ready = |of: &[u32]| Some(Arc::new(WayRoundNews::new(&[], &[], of)));
+        let links = |said: &[Option<Arc<WayRoundNews>>]| {
+            Links::new(99, Vector2::zeros(), 0.0, &ns, &[], &g, 0.1).witnesses_not_freed(said)
+        };
+        assert!(!links(&[]).kept(1), "bypassed by way of robot 1");
+        // Both ends of the link 1-2 ready to let it open: it is freed, and the link to 2
+        // is what is left of the way between them.
+        assert!(links(&[ready(&[2]), ready(&[1])]).kept(1));
+        // One end alone ready: the link 1-2 stays, and bypasses the link to 2.
+        assert!(!links(&[ready(&[2]), ready(&[])]).kept(1));
+        assert!(!links(&[None, ready(&[1])]).kept(1));
+        // The link to 1, bypassed by nothing, is kept throughout.
+        assert!(links(&[ready(&[2]), ready(&[1])]).kept(0));
     }
 
     #[test]

@@ -154,7 +154,8 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
         input.lately,
         gains,
         input.period_s,
-    );
+    )
+    .witnesses_not_freed(input.way_round);
     state
         .way_round
         .update(input.tag, &links, input.way_round, gains, input.t_s);

@@ -70,7 +70,10 @@
 //! none of those links, relays nothing, and its neighbours release no link to it.
 //! Measured on the sweep's radio class (docs/robustness.md), not proved: states a tick
 //! apart, ranks that change as robots move, and links that a third robot bypasses while
-//! a probe is on its way, are outside the argument above.
+//! a probe is on its way, are outside the argument above. One way of the last kind is
+//! closed: no link is bypassed by way of a link whose two ends both say they are ready
+//! to let it open ([`Links::witnesses_not_freed`]); such a link may open while the link
+//! it bypasses is what is left of its way round, and a fleet parted so.
 
 use super::connectivity::Links;
 use super::consensus::virtual_position;

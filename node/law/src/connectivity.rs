@@ -181,18 +181,14 @@ impl<'a> Links<'a> {
     /// bypasses is what is left of the way round, and the two opening together part the
     /// fleet.
     pub fn witnesses_not_freed(mut self, said: &[Option<Arc<WayRoundNews>>]) -> Self {
-        let ready = |k: usize, tag: u32| {
-            said.get(k)
-                .and_then(|n| n.as_deref())
-                .is_some_and(|n| n.ready().contains(&tag))
-        };
-        if said.iter().flatten().all(|n| n.ready().is_empty()) {
-            return self;
-        }
+        let ready = |k: usize| said.get(k).and_then(|n| n.as_deref()).map_or(&[][..], |n| n.ready());
         for j in 0..self.linked.len() {
-            if self.linked[j].bypassed {
+            // Only a link whose far end is ready to let a link to another of these
+            // robots open can be left for a freed one.
+            let ready_j = ready(j);
+            if self.linked[j].bypassed && ready_j.iter().any(|t| self.linked.iter().any(|l| l.tag == *t)) {
                 let tag_j = self.linked[j].tag;
-                let freed = |k: usize| ready(k, tag_j) && ready(j, self.linked[k].tag);
+                let freed = |k: usize| ready(k).contains(&tag_j) && ready_j.contains(&self.linked[k].tag);
                 self.linked[j].bypassed = bypassed(&self.linked, j, self.range_m, self.taut_m, freed);
             }
         }

@@ -449,13 +449,13 @@ impl Controller {
         let slot_m = reference_m.zip(self.held_offset_m()).map(|(r, o)| r + o);
         let error_m = self.slot_error_m(position_m);
         let routed = error_m > 2.0 * reach_m;
-        let stuck = routes.headway.stuck(error_m, routed, now_s);
+        let detour_hops = (routes.headway.stuck(error_m, routed, now_s)).then(|| route::detour_hops(error_m, reach_m));
         let next_m = slot_m.filter(|_| routed).and_then(|slot_m| {
             let with_counts = neighbours
                 .iter()
                 .zip(heard)
                 .filter_map(|(n, h)| Some((&h.as_ref()?[..], n.pose.position_m)));
-            route::next_hop(&routes.hops, &routes.targets, slot_m, with_counts, stuck)
+            route::next_hop(&routes.hops, &routes.targets, slot_m, with_counts, detour_hops)
         });
         self.routes = Some(routes);
         next_m

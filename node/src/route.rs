@@ -14,7 +14,11 @@
 //! consecutive slots hanging inside a ring, each within a hop of its branch mates,
 //! holds the ring open otherwise, and taken at once that way sends the robots of small
 //! rings the long way round a ring already formed, where they stick between robots at
-//! their slots (docs/control-law.md, "Along the fleet").
+//! their slots (docs/control-law.md, "Along the fleet"). A stuck robot goes by no
+//! detour of more than [`DETOUR`] times the hops of the way straight to its slot: two
+//! robots of neighbouring slots, each stuck beside the other in a closed ring, had
+//! their farther holders at the two ends of the gap they leave, one of them the long
+//! way round the ring (the gap is unlinked), and pulled apart.
 //!
 //! Each robot keeps its hop count to the holder of every slot of the formation, by the
 //! slot's place in the formation's order ([`Hops`], a distance vector): 0 for the slot it
@@ -77,6 +81,18 @@ pub fn nearest_slots(offsets_m: &[Vector2<f64>], of: usize) -> Vec<usize> {
     others.into_iter().take(2).map(|(_, k)| k).collect()
 }
 
+/// How many times the hops of the way straight to its slot (its distance over its
+/// reach) a stuck robot's way to a farther holder may take ([`next_hop`]).
+pub const DETOUR: f64 = 2.0;
+
+/// The most hops a stuck robot `error_m` from its slot, on a radio of reach `reach_m`,
+/// goes by to a farther holder ([`DETOUR`]).
+pub fn detour_hops(error_m: f64, reach_m: f64) -> u8 {
+    let hops = (DETOUR * error_m / reach_m).clamp(0.0, f64::from(HOPS_MAX));
+    // In range and whole after the clamp and floor.
+    hops.floor() as u8
+}
+
 /// The fewest hops `hops` says to any of `targets`.
 fn fewest(hops: &[u8], targets: &[usize]) -> u8 {
     targets
@@ -125,23 +141,25 @@ impl Headway {
 /// Which of `neighbours` (their counts, of this formation's length, and where they are)
 /// is one hop nearer to `targets` than this robot (`own`): the nearest to them by hops,
 /// of those the one nearest `slot_m`; `None` when this robot is within a hop of them or
-/// no neighbour is nearer. A robot `stuck` ([`Headway`]) within a hop of one of the
-/// targets' holders is routed to the others, those two or more hops away.
+/// no neighbour is nearer. A robot stuck ([`Headway`]; `detour_hops` is then the most
+/// hops it goes by, [`detour_hops`]) within a hop of one of the targets' holders is
+/// routed to the others, those two or more hops away but no more than `detour_hops`.
 pub fn next_hop<'a>(
     own: &[u8],
     targets: &[usize],
     slot_m: Vector2<f64>,
     neighbours: impl Iterator<Item = (&'a [u8], Vector2<f64>)>,
-    stuck: bool,
+    detour_hops: Option<u8>,
 ) -> Option<Vector2<f64>> {
     let far: Vec<usize>;
-    let targets = if stuck && fewest(own, targets) < 2 {
-        far = (targets.iter().copied())
-            .filter(|&k| own.get(k).is_some_and(|&h| (2..UNKNOWN).contains(&h)))
-            .collect();
-        &far[..]
-    } else {
-        targets
+    let targets = match detour_hops {
+        Some(most) if fewest(own, targets) < 2 => {
+            far = (targets.iter().copied())
+                .filter(|&k| own.get(k).is_some_and(|h| (2..=most).contains(h)))
+                .collect();
+            &far[..]
+        }
+        _ => targets,
     };
     let mine = fewest(own, targets);
     if mine < 2 || mine == UNKNOWN {
@@ -231,32 +249,70 @@ mod tests {
         };
         // Stuck or not, the way to the nearer of the two holders.
         for stuck in [false, true] {
-            assert_eq!(next_hop(&own, &targets, slot_m, neighbours(), stuck), Some(b));
+            assert_eq!(
+                next_hop(&own, &targets, slot_m, neighbours(), stuck.then_some(20)),
+                Some(b)
+            );
         }
         let holder: Vec<u8> = vec![9, 9, 9, 0, 9, 1, 9, 9];
         let with_holder = || neighbours().chain([(&holder[..], c)]);
         let two_hops: Vec<u8> = vec![9, 9, 9, 2, 9, 5, 9, 9];
-        assert_eq!(next_hop(&two_hops, &targets, slot_m, with_holder(), false), Some(c));
+        assert_eq!(next_hop(&two_hops, &targets, slot_m, with_holder(), None), Some(c));
         // Within a hop of one of the nearest slots' holders, not of the other: straight
         // on, though a neighbour holds one of them; once stuck, the way to the other
         // (the neighbour a hop from slot 5's holder, or else the one nearer it by hops).
         let close: Vec<u8> = vec![9, 9, 9, 1, 9, 5, 9, 9];
-        assert_eq!(next_hop(&close, &targets, slot_m, with_holder(), false), None);
-        assert_eq!(next_hop(&close, &targets, slot_m, with_holder(), true), Some(c));
-        assert_eq!(next_hop(&close, &targets, slot_m, neighbours(), true), Some(b));
+        assert_eq!(next_hop(&close, &targets, slot_m, with_holder(), None), None);
+        assert_eq!(next_hop(&close, &targets, slot_m, with_holder(), Some(20)), Some(c));
+        assert_eq!(next_hop(&close, &targets, slot_m, neighbours(), Some(20)), Some(b));
         // Within a hop of both, or of one with the other unknown: straight on, stuck or
         // not.
         let between: Vec<u8> = vec![9, 9, 9, 1, 9, 1, 9, 9];
         let one_known: Vec<u8> = vec![9, 9, 9, 1, 9, UNKNOWN, 9, 9];
         for stuck in [false, true] {
-            assert_eq!(next_hop(&between, &targets, slot_m, with_holder(), stuck), None);
-            assert_eq!(next_hop(&one_known, &targets, slot_m, with_holder(), stuck), None);
+            assert_eq!(
+                next_hop(&between, &targets, slot_m, with_holder(), stuck.then_some(20)),
+                None
+            );
+            assert_eq!(
+                next_hop(&one_known, &targets, slot_m, with_holder(), stuck.then_some(20)),
+                None
+            );
         }
         // With no one nearer, or nothing known: straight on.
         let lost = vec![UNKNOWN; 8];
-        assert_eq!(next_hop(&lost, &targets, slot_m, neighbours(), false), None);
+        assert_eq!(next_hop(&lost, &targets, slot_m, neighbours(), None), None);
         let nearest: Vec<u8> = vec![9, 9, 9, 2, 9, 3, 9, 9];
-        assert_eq!(next_hop(&nearest, &targets, slot_m, neighbours(), false), None);
+        assert_eq!(next_hop(&nearest, &targets, slot_m, neighbours(), None), None);
+    }
+
+    #[test]
+    fn a_stuck_robot_goes_by_no_detour_of_more_than_twice_the_hops_straight_to_its_slot() {
+        // Slot 4's holder, stuck beside slot 3's holder, slot 5's holder 30 hops away
+        // (the long way round a ring whose gap is unlinked).
+        let offsets: Vec<Vector2<f64>> = (0..8).map(|k| Vector2::new(f64::from(k), 0.0)).collect();
+        let targets = nearest_slots(&offsets, 4);
+        let slot_m = Vector2::new(10.0, 0.0);
+        let towards_5: Vec<u8> = vec![9, 9, 9, 2, 9, 29, 9, 9];
+        let e = Vector2::new(5.0, 0.0);
+        let neighbours = || [(&towards_5[..], e)].into_iter();
+        let beside: Vec<u8> = vec![9, 9, 9, 1, 9, 30, 9, 9];
+        assert_eq!(next_hop(&beside, &targets, slot_m, neighbours(), Some(30)), Some(e));
+        assert_eq!(next_hop(&beside, &targets, slot_m, neighbours(), Some(29)), None);
+        // 10 m from its slot on a reach of 1.5 m: 13 hops at most.
+        assert_eq!(detour_hops(10.0, 1.5), 13);
+        assert_eq!(
+            next_hop(&beside, &targets, slot_m, neighbours(), Some(detour_hops(10.0, 1.5))),
+            None
+        );
+        assert_eq!(
+            next_hop(&beside, &targets, slot_m, neighbours(), Some(detour_hops(22.5, 1.5))),
+            Some(e)
+        );
+        assert_eq!(detour_hops(0.0, 1.5), 0);
+        assert_eq!(detour_hops(1e6, 1.5), HOPS_MAX);
+        // Not stuck: straight on, whatever the detour.
+        assert_eq!(next_hop(&beside, &targets, slot_m, neighbours(), None), None);
     }
 
     #[test]

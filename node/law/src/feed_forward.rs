@@ -51,10 +51,10 @@
 //! where its bump is (the state's optional `bump` field, seconds since it started,
 //! negative while the start is ahead; [`super::types::Neighbour::bump_started_s`]) and takes the latest start
 //! among its neighbours, a max-consensus: a fleet falls from the peak together, and
-//! not before its last robot has settled. Starts within [`Gains::bump_sync_s`] of each
-//! other are left alone, so a state's delay on the way (which makes every start look
-//! that much later) cannot move the starts later and later around a cycle of the
-//! graph. A neighbour that does not say where its bump is (a client of the wire
+//! not before its last robot has settled. Copies of one start within
+//! [`Gains::bump_sync_s`] of each other are taken as one (below), so a state's delay on
+//! the way (which makes every start look that much later) cannot move the starts later
+//! and later around a cycle of the graph. A neighbour that does not say where its bump is (a client of the wire
 //! contract without the field) does not hold this robot's bump. With this, fig4, fig7
 //! and fig12 in lockstep come to rest 10, 11 and 5 s after they converge, and fig12 on
 //! zenoh 6 to 9 s after.
@@ -66,14 +66,28 @@
 //! a tick or two of each other, set starts a fraction of the tolerance apart, and the
 //! line formed, fell apart by `ε_reform` and went back to the peak every 18 s for the
 //! whole run. So each start carries the tag of the robot that set it (its origin, the
-//! state's `bori` field), and within the tolerance a robot takes a neighbour's start of
-//! a lower origin, or of its own origin and earlier ([`BumpStart::precedes`]): copies
-//! of one origin's start arrive later by their delay on the way, never earlier, so the
-//! earliest of them is the origin's own, and a min-consensus on it cannot creep. (Of
-//! one origin only the lower origin used to count, and a fleet of 50 on a switching
-//! graph held one origin's start at two values 0.2 s apart: 7 cm apart at the peak, it
-//! fell apart by `ε_reform` as its bump fell.) The fleet ends on one start; that line
-//! converges at 12.9 s and rests at 28.4 s.
+//! state's `bori` field). Copies of one origin's start arrive later by their delay on
+//! the way, never earlier, so the earliest of them is the origin's own: within the
+//! tolerance a robot takes an earlier copy of the start it holds (a min-consensus on
+//! it, which cannot creep), and a later copy only beyond the tolerance (the origin set
+//! its start anew). (Of one origin only the lower origin used to count, and a fleet of
+//! 50 on a switching graph held one origin's start at two values 0.2 s apart: 7 cm
+//! apart at the peak, it fell apart by `ε_reform` as its bump fell.) The fleet ends on
+//! one start; that line converges at 12.9 s and rests at 28.4 s.
+//!
+//! **Decision (one order for every pair of starts, 2026-12-25):** a start of another
+//! origin is taken when it is later at all ([`FeedForward::start_to_take`]): between
+//! origins no delay is at stake, and the max is one order, the same at every robot. The
+//! rule before took, within the tolerance, a start of a lower origin, later or
+//! earlier; with three starts each within the tolerance of the next and the outer two
+//! beyond it, of origins in the order of their starts, each was taken in place of
+//! another (the latest in place of the earliest, beyond the tolerance; the middle one
+//! in place of the latest and the earliest in place of the middle one, lower origins
+//! within it), and on a ring of 100 robots the three went round the ring, chasing each
+//! other, through the whole bump: each robot's `v_d` jumped by up to 0.04 m/s as a
+//! start went by, neighbours came apart, the spread of some rose past `ε_reform`, they
+//! went back to the peak and drove into the robots ahead (`radio-100-004` of seed 3,
+//! formed at 270 s and apart again at 299 s).
 //!
 //! **Decision (the start waits for the news to go there and back):** the start is set
 //! `max(bump_delay_s, 2 h T)` ahead, `h` the most hops any extreme of the robot's spread
@@ -130,14 +144,6 @@ pub struct BumpStart {
     pub origin: u32,
 }
 
-impl BumpStart {
-    /// Whether this start goes before the start `start_s` of origin `origin` within the
-    /// tolerance: of a lower origin, or of the same origin and earlier.
-    pub fn precedes(&self, origin: u32, start_s: f64) -> bool {
-        self.origin < origin || (self.origin == origin && self.start_s < start_s)
-    }
-}
-
 /// How far ahead a start is set for news of the fleet `age_s` old, s: long enough for
 /// the news to go there and back, and at least `bump_delay_s`.
 fn ahead_s(age_s: f64, gains: &Gains) -> f64 {
@@ -179,13 +185,9 @@ pub struct Progress {
     /// The largest difference between a neighbour's last commanded linear speed and
     /// the robot's own when that state was heard, m/s.
     pub speed_gap_mps: f64,
-    /// The latest bump start among the neighbours that say where their bump is, on
-    /// the law's clock (a neighbour at the peak: `bump_delay_s` after its state was
-    /// heard, set by itself).
-    pub latest_neighbour_start: Option<BumpStart>,
-    /// The neighbours' bump start of the lowest origin, the earliest of that origin's
-    /// ([`BumpStart::precedes`]).
-    pub lowest_origin_start: Option<BumpStart>,
+    /// The neighbour's bump start the robot takes in place of the one it holds, on the
+    /// law's clock ([`FeedForward::start_to_take`]).
+    pub neighbour_start: Option<BumpStart>,
     /// This robot's tag: the origin of a start it sets.
     pub tag: u32,
     /// How long the news of the fleet's farthest robots took to reach this one, s
@@ -203,15 +205,8 @@ impl FeedForward {
     pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, peak_mps: f64, gains: &Gains) -> f64 {
         match (progress, self.bump_started_s) {
             (Some(p), Some(_)) if p.spread_m >= gains.reform_tolerance_m => self.bump_started_s = None,
-            (Some(p), Some(t0)) => {
-                let finite = |b: &BumpStart| b.start_s.is_finite();
-                let later = p
-                    .latest_neighbour_start
-                    .filter(|b| finite(b) && b.start_s > t0 + gains.bump_sync_s);
-                let lower = p.lowest_origin_start.filter(|b| {
-                    finite(b) && b.precedes(self.origin, t0) && (b.start_s - t0).abs() <= gains.bump_sync_s
-                });
-                if let Some(b) = later.or(lower) {
+            (Some(p), Some(_)) => {
+                if let Some(b) = p.neighbour_start {
                     self.bump_started_s = Some(b.start_s.min(t_s + ahead_s(p.window_age_s, gains)));
                     self.origin = b.origin;
                 }
@@ -229,6 +224,27 @@ impl FeedForward {
                 None => self.last_drift_mps.unwrap_or(peak_mps),
             },
         }
+    }
+
+    /// Of the neighbours' bump starts (`starts`, on the law's clock; a neighbour at the
+    /// peak: `bump_delay_s` after its state was heard, set by itself), the one this
+    /// timer takes in place of the start it holds, if it holds one: the latest of those
+    /// later than it (of the start's own origin, only beyond [`Gains::bump_sync_s`],
+    /// which its copies' delay on the way stays within), or else the earliest copy of
+    /// its own origin within the tolerance. One order for every pair of starts, so a
+    /// cycle of the graph cannot hold starts that chase each other round it.
+    pub fn start_to_take(&self, starts: impl Iterator<Item = BumpStart>, gains: &Gains) -> Option<BumpStart> {
+        let t0 = self.bump_started_s?;
+        let (mut later, mut earlier) = (None::<BumpStart>, None::<BumpStart>);
+        for b in starts.filter(|b| b.start_s.is_finite()) {
+            let same = b.origin == self.origin;
+            if b.start_s > t0 + if same { gains.bump_sync_s } else { 0.0 } {
+                later = Some(later.map_or(b, |l| if b.start_s > l.start_s { b } else { l }));
+            } else if same && b.start_s < t0 && t0 - b.start_s <= gains.bump_sync_s {
+                earlier = Some(earlier.map_or(b, |e| if b.start_s < e.start_s { b } else { e }));
+            }
+        }
+        later.or(earlier)
     }
 
     /// When the current bump starts or started, if one is scheduled, running or has
@@ -283,65 +299,105 @@ mod tests {
         Some(Progress {
             spread_m,
             speed_gap_mps: if speeds_agree { 0.0 } else { 1.0 },
-            latest_neighbour_start: None,
-            lowest_origin_start: None,
+            neighbour_start: None,
             tag: 5,
             news_age_s: 0.0,
             window_age_s: 10.0,
         })
     }
 
-    /// Formed, with speeds apart, and the latest neighbour bump started at `start_s`
-    /// by a robot of a higher tag than this one's.
-    fn neighbour_started(start_s: f64) -> Option<Progress> {
-        started_by(start_s, 9)
-    }
-
-    fn started_by(start_s: f64, origin: u32) -> Option<Progress> {
-        let b = Some(BumpStart { start_s, origin });
-        progress(0.0, false).map(|p| Progress {
-            latest_neighbour_start: b,
-            lowest_origin_start: b,
+    /// `v_d` from `ff` at `t_s`, formed with speeds apart, hearing one neighbour whose
+    /// bump starts at `start_s`, set by the robot of tag `origin`.
+    fn hear(ff: &mut FeedForward, start_s: f64, origin: u32, t_s: f64, g: &Gains) -> f64 {
+        let heard = BumpStart { start_s, origin };
+        let p = progress(0.0, false).map(|p| Progress {
+            neighbour_start: ff.start_to_take(std::iter::once(heard), g),
             ..p
-        })
+        });
+        speed(ff, p, t_s, g)
     }
 
     #[test]
-    fn a_start_within_the_tolerance_follows_the_lowest_origin() {
+    fn a_later_start_of_another_origin_is_taken_and_of_its_own_only_beyond_the_tolerance() {
         let g = immediate();
         let mut ff = settled_at(1.0, &g);
         assert_eq!((ff.bump_started_s(), ff.origin(0)), (Some(1.0), 5), "its own start");
         let close = 1.0 + 0.5 * g.bump_sync_s;
-        speed(&mut ff, started_by(close, 9), 1.1, &g);
-        assert_eq!(
-            ff.bump_started_s(),
-            Some(1.0),
-            "a higher origin within the tolerance changes nothing"
-        );
-        speed(&mut ff, started_by(close, 3), 1.2, &g);
+        hear(&mut ff, close, 3, 1.1, &g);
         assert_eq!(
             (ff.bump_started_s(), ff.origin(0)),
             (Some(close), 3),
-            "a lower one is taken"
+            "another origin's start, later by less than the tolerance, is taken"
         );
-        speed(&mut ff, started_by(close + 0.5 * g.bump_sync_s, 3), 1.3, &g);
+        hear(&mut ff, close + 0.5 * g.bump_sync_s, 3, 1.2, &g);
         assert_eq!(
             ff.bump_started_s(),
             Some(close),
-            "nor copies of it that came later on the way"
+            "not a copy of it that came later on the way"
         );
-        speed(&mut ff, started_by(close - 2.0 * g.bump_sync_s, 1), 1.4, &g);
+        hear(&mut ff, close - 0.1 * g.bump_sync_s, 1, 1.3, &g);
         assert_eq!(
             ff.bump_started_s(),
             Some(close),
-            "nor a lower origin outside the tolerance"
+            "nor an earlier start of another origin"
         );
         let earlier = close - 0.5 * g.bump_sync_s;
-        speed(&mut ff, started_by(earlier, 3), 1.5, &g);
+        hear(&mut ff, earlier, 3, 1.4, &g);
         assert_eq!(
             (ff.bump_started_s(), ff.origin(0)),
             (Some(earlier), 3),
-            "an earlier start of the same origin is taken: one origin, one start"
+            "an earlier copy of its own origin is taken: one origin, one start"
+        );
+        hear(&mut ff, earlier - 2.0 * g.bump_sync_s, 3, 1.5, &g);
+        assert_eq!(ff.bump_started_s(), Some(earlier), "but not one beyond the tolerance");
+        let moved = earlier + 2.0 * g.bump_sync_s;
+        hear(&mut ff, moved, 3, 1.6, &g);
+        assert_eq!(ff.bump_started_s(), Some(moved), "its origin's start moved on: taken");
+    }
+
+    #[test]
+    fn starts_that_chased_each_other_round_a_ring_agree_on_the_latest() {
+        // Three starts, each within the tolerance of the next, of origins in the
+        // order of their starts: the earliest of the lowest. Under the rule that took
+        // a lower origin's start within the tolerance, each was taken in place of
+        // another (the latest in place of the earliest, the middle one in place of the
+        // latest, the earliest in place of the middle one), and they went round a
+        // ring of 100 robots for as long as it ran.
+        let g = immediate();
+        let starts = [(1.0, 1), (1.0 + 0.4 * g.bump_sync_s, 2), (1.0 + 1.2 * g.bump_sync_s, 3)];
+        let n = 30;
+        let mut ring: Vec<FeedForward> = (0..n)
+            .map(|k| FeedForward {
+                bump_started_s: Some(starts[k % 3].0),
+                origin: starts[k % 3].1,
+                last_drift_mps: None,
+            })
+            .collect();
+        let mut t_s = 0.5;
+        for _ in 0..n {
+            let heard: Vec<[BumpStart; 2]> = (0..n)
+                .map(|k| {
+                    [ring[(k + n - 1) % n], ring[(k + 1) % n]].map(|f| BumpStart {
+                        start_s: f.bump_started_s.expect("set"),
+                        origin: f.origin,
+                    })
+                })
+                .collect();
+            for (ff, heard) in ring.iter_mut().zip(heard) {
+                let p = progress(0.0, true).map(|p| Progress {
+                    neighbour_start: ff.start_to_take(heard.into_iter(), &g),
+                    ..p
+                });
+                speed(ff, p, t_s, &g);
+            }
+            t_s += 0.01;
+        }
+        let latest = starts[2];
+        assert!(
+            ring.iter()
+                .all(|ff| (ff.bump_started_s(), ff.origin(0)) == (Some(latest.0), latest.1)),
+            "one start for the ring: {:?}",
+            ring.iter().map(|ff| ff.bump_started_s()).collect::<Vec<_>>()
         );
     }
 
@@ -443,31 +499,24 @@ mod tests {
         let mut ff = settled_at(0.0, &g);
         assert_eq!(ff.bump_s(2.0, &g), 2.0);
         let later = 1.5;
-        assert_eq!(
-            speed(&mut ff, neighbour_started(later), 3.0, &g),
-            g.k_0_mps * bump(3.0 - later, &g)
-        );
+        assert_eq!(hear(&mut ff, later, 9, 3.0, &g), g.k_0_mps * bump(3.0 - later, &g));
         assert_eq!(ff.bump_started_s(), Some(later));
-        speed(&mut ff, neighbour_started(0.5), 3.1, &g);
+        hear(&mut ff, 0.5, 9, 3.1, &g);
         assert_eq!(ff.bump_started_s(), Some(later), "an earlier start changes nothing");
-        speed(&mut ff, neighbour_started(later + 0.9 * g.bump_sync_s), 3.2, &g);
+        hear(&mut ff, later + 0.9 * g.bump_sync_s, 9, 3.2, &g);
         assert_eq!(
             ff.bump_started_s(),
             Some(later),
-            "a start within bump_sync_s changes nothing"
+            "a later copy of its own origin within bump_sync_s changes nothing"
         );
         let peak = g.peak_feed_forward_mps();
-        assert_eq!(
-            speed(&mut ff, neighbour_started(9.0), 3.3, &g),
-            peak,
-            "one at the peak holds it there"
-        );
+        assert_eq!(hear(&mut ff, 9.0, 9, 3.3, &g), peak, "one at the peak holds it there");
         assert_eq!(
             ff.bump_started_s(),
             Some(9.0),
             "a start ahead is taken, within twice the spread's window"
         );
-        speed(&mut ff, neighbour_started(f64::NAN), 5.0, &g);
+        hear(&mut ff, f64::NAN, 9, 5.0, &g);
         assert_eq!(
             ff.bump_started_s(),
             Some(9.0),
@@ -496,7 +545,7 @@ mod tests {
         assert!(ff.bump_s(2.0, &g) < 0.0, "the start is ahead");
         // A neighbour still at the peak with no start, heard at 2 s, says it could
         // start at the earliest a delay later.
-        assert_eq!(speed(&mut ff, neighbour_started(2.0 + g.bump_delay_s), 2.0, &g), peak);
+        assert_eq!(hear(&mut ff, 2.0 + g.bump_delay_s, 9, 2.0, &g), peak);
         assert_eq!(ff.bump_started_s(), Some(2.0 + g.bump_delay_s));
         let start = 2.0 + g.bump_delay_s;
         assert_eq!(speed(&mut ff, progress(0.0, true), start - 0.1, &g), peak, "not yet");
@@ -531,10 +580,10 @@ mod tests {
         let g = immediate();
         let mut ff = settled_at(1.0, &g);
         let far = 13.0;
-        speed(&mut ff, started_by(far, 9), 1.1, &g);
+        hear(&mut ff, far, 9, 1.1, &g);
         assert_eq!((ff.bump_started_s(), ff.origin(0)), (Some(far), 9));
         // Beyond twice the spread's window (10 s in `progress`) it is cut there.
-        speed(&mut ff, started_by(100.0, 9), 1.2, &g);
+        hear(&mut ff, 100.0, 9, 1.2, &g);
         assert_eq!(ff.bump_started_s(), Some(1.2 + 20.0));
     }
 }

@@ -49,11 +49,13 @@ pub struct Gains {
     /// sends the robot back to the feed-forward peak to form again (see
     /// [`super::feed_forward`]). Default 0.1 m; not below `formed_tolerance_m`.
     pub reform_tolerance_m: f64,
-    /// How much later, s, a neighbour's bump must have started than this robot's for
-    /// this robot to move its own start to it (see [`super::feed_forward`]). Default
-    /// 0.25 s, about the time in which the bump can fall by `κ`; starts closer than this
-    /// are taken as one. It must exceed twice the delay from a state's send to its
-    /// receipt, or bumps keep moving each other later and never end.
+    /// How much later, s, a neighbour's copy of the start this robot holds (one of the
+    /// same origin) must be for this robot to move its own start to it, and how much
+    /// earlier it may be to be taken as the origin's own (see [`super::feed_forward`];
+    /// a start of another origin is taken however little later it is). Default 0.25 s,
+    /// about the time in which the bump can fall by `κ`. It must exceed twice the delay
+    /// from a state's send to its receipt, or copies of one start keep moving each other
+    /// later round a cycle and the bump never ends.
     pub bump_sync_s: f64,
     /// How long after a robot finds the fleet formed its bump starts, s: the robots
     /// find it on different ticks, and agree on the latest start (the max-consensus of

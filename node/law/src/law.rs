@@ -179,10 +179,9 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
             .iter()
             .map(|n| (n.commanded_speed_mps - n.own_speed_when_heard_mps).abs())
             .fold(0.0, f64::max),
-        latest_neighbour_start: neighbour_starts(input.neighbours)
-            .reduce(|a, b| if b.start_s > a.start_s { b } else { a }),
-        lowest_origin_start: neighbour_starts(input.neighbours)
-            .reduce(|a, b| if b.precedes(a.origin, a.start_s) { b } else { a }),
+        neighbour_start: state
+            .feed_forward
+            .start_to_take(neighbour_starts(input.neighbours), gains),
         tag: input.tag,
         news_age_s,
         window_age_s: f64::from(gains.formed_window_hops) * input.period_s,

@@ -104,6 +104,18 @@
 //! window ahead ([`Progress::window_age_s`]), not cut to the robot's own delay: robots
 //! nearer the fleet's extremes have fresher news and shorter delays, and each one cut
 //! the fleet's start to its own, a staircase of one origin's start.
+//!
+//! **Decision (a robot alone waits the window, 2026-12-25):** the hops of the spread's
+//! extremes say how old the news of four robots is, not how long a start takes to
+//! reach the rest. On a switching graph whose robots are often alone (some 60 of 100
+//! on a given tick in the sweep's switching fleets of 100), a robot whose extremes came
+//! fresh set its start 3 s ahead, the start fell before the later start of a robot with
+//! older news reached its robots, they slowed down while the rest drove on, and the
+//! fleet came apart in its bump and went back to the peak, again and again for whole
+//! runs. So a robot that had no neighbour within the spread's window takes its news as
+//! old as the window ([`news_age_s`]): its start is set twice the window ahead (20 s at
+//! the defaults), as a start taken from a neighbour may be. A robot that always hears
+//! someone (a fixed graph, a radio) sets its start as before.
 
 //!
 //! **Decision (a spread-out fleet drifts slowly; beyond the paper):** at the peak the
@@ -142,6 +154,19 @@ pub struct BumpStart {
     pub start_s: f64,
     /// The tag of the robot that set it.
     pub origin: u32,
+}
+
+/// How old the news is that a start is set by, s ([`Progress::news_age_s`]): the age of
+/// the spread's extremes, `hops_age_s`, or, for a robot that had no neighbour
+/// `alone_ago_s` ago, within the spread's window (`window_age_s`), the window's whole
+/// age: on such a graph news waits for links, and the extremes' hops say nothing of
+/// how long a start takes to reach the robots this one has not heard.
+pub fn news_age_s(hops_age_s: f64, alone_ago_s: Option<f64>, window_age_s: f64) -> f64 {
+    if alone_ago_s.is_some_and(|ago_s| ago_s <= window_age_s) {
+        hops_age_s.max(window_age_s)
+    } else {
+        hops_age_s
+    }
 }
 
 /// How far ahead a start is set for news of the fleet `age_s` old, s: long enough for
@@ -191,7 +216,8 @@ pub struct Progress {
     /// This robot's tag: the origin of a start it sets.
     pub tag: u32,
     /// How long the news of the fleet's farthest robots took to reach this one, s
-    /// (their extremes' hops, a tick each).
+    /// (their extremes' hops, a tick each; the spread's window for a robot alone within
+    /// it: [`news_age_s`]).
     pub news_age_s: f64,
     /// How old the oldest news the spread keeps can be, s
     /// ([`Gains::formed_window_hops`] ticks): no start is taken from a neighbour
@@ -570,6 +596,14 @@ mod tests {
             15.0,
             "old news: twice as long as it took"
         );
+    }
+
+    #[test]
+    fn a_robot_alone_within_the_window_takes_its_news_as_old_as_the_window() {
+        assert_eq!(news_age_s(1.5, None, 10.0), 1.5, "never alone: the extremes' age");
+        assert_eq!(news_age_s(1.5, Some(10.1), 10.0), 1.5, "alone before the window");
+        assert_eq!(news_age_s(1.5, Some(10.0), 10.0), 10.0, "alone within it");
+        assert_eq!(news_age_s(1.5, Some(0.0), 10.0), 10.0, "alone now");
     }
 
     #[test]

@@ -61,7 +61,8 @@ pub struct Gains {
     /// find it on different ticks, and agree on the latest start (the max-consensus of
     /// [`super::feed_forward`]) before any of them slows down. Default 3 s, what news
     /// takes to go 15 hops and back at 10 Hz; longer when the news of the fleet's
-    /// farthest robots took longer to arrive (a hop a tick, [`super::spread`]).
+    /// farthest robots took longer to arrive (a hop a tick, [`super::spread`]), and twice
+    /// the spread's window for a robot alone within it ([`super::feed_forward::news_age_s`]).
     pub bump_delay_s: f64,
     /// Over how many hops the fleet's spread is relayed ([`super::spread`]): it must
     /// exceed the fleet's diameter in hops, and a robot that is no longer the farthest

@@ -5,7 +5,7 @@ use super::angle::wrap;
 use super::avoidance::{self, Decision};
 use super::connectivity::{self, Links, NeededLink};
 use super::consensus::virtual_position;
-use super::feed_forward::{BumpStart, Progress};
+use super::feed_forward::{self, BumpStart, Progress};
 use super::formation_reference;
 use super::gains::Gains;
 use super::heading_reference;
@@ -163,6 +163,10 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     let extent = estimate.extent;
     // How old the news of the fleet's farthest robots is: a hop a tick.
     let news_age_s = f64::from(extent.hops()) * input.period_s;
+    let window_age_s = f64::from(gains.formed_window_hops) * input.period_s;
+    if input.neighbours.is_empty() {
+        state.last_alone_s = Some(input.t_s);
+    }
     // Alone for a moment (a switching graph, a lost state): the consensus term is
     // zero and the robot drives on with the fleet's feed-forward; alone for longer, it
     // holds.
@@ -183,8 +187,8 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
             .feed_forward
             .start_to_take(neighbour_starts(input.neighbours), gains),
         tag: input.tag,
-        news_age_s,
-        window_age_s: f64::from(gains.formed_window_hops) * input.period_s,
+        news_age_s: feed_forward::news_age_s(news_age_s, state.last_alone_s.map(|s| input.t_s - s), window_age_s),
+        window_age_s,
     });
     let peak_mps = gains.peak_feed_forward_mps();
     let v_d = state.feed_forward.speed_mps(progress, input.t_s, peak_mps, gains);

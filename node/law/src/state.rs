@@ -26,6 +26,8 @@ pub struct LawState {
     pub extent: Option<Estimate>,
     /// When the robot last had a neighbour under the formation it holds, s.
     pub last_neighbour_s: Option<f64>,
+    /// When the robot last had no neighbour under the formation it holds, s.
+    pub last_alone_s: Option<f64>,
     /// The formation reference ([`super::formation_reference`]), if one has started.
     pub formation_reference: Option<FormationReference>,
     /// The lineage of the formation reference ([`super::lineage`]), if one has started.

@@ -449,7 +449,10 @@ impl Controller {
         let slot_m = reference_m.zip(self.held_offset_m()).map(|(r, o)| r + o);
         let error_m = self.slot_error_m(position_m);
         let routed = error_m > 2.0 * reach_m;
-        let detour_hops = (routes.headway.stuck(error_m, routed, now_s)).then(|| route::detour_hops(error_m, reach_m));
+        let detour_hops = routes
+            .headway
+            .stuck(error_m, routed, now_s)
+            .then(|| route::detour_hops(error_m, reach_m));
         let next_m = slot_m.filter(|_| routed).and_then(|slot_m| {
             let with_counts = neighbours
                 .iter()

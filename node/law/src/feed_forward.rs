@@ -76,7 +76,7 @@
 //! one start; that line converges at 12.9 s and rests at 28.4 s.
 //!
 //! **Decision (one order for every pair of starts, 2026-12-25):** a start of another
-//! origin is taken when it is later at all ([`FeedForward::start_to_take`]): between
+//! origin is taken when it is later at all ([`FeedForward::speed_mps`]): between
 //! origins no delay is at stake, and the max is one order, the same at every robot. The
 //! rule before took, within the tolerance, a start of a lower origin, later or
 //! earlier; with three starts each within the tolerance of the next and the outer two
@@ -210,9 +210,6 @@ pub struct Progress {
     /// The largest difference between a neighbour's last commanded linear speed and
     /// the robot's own when that state was heard, m/s.
     pub speed_gap_mps: f64,
-    /// The neighbour's bump start the robot takes in place of the one it holds, on the
-    /// law's clock ([`FeedForward::start_to_take`]).
-    pub neighbour_start: Option<BumpStart>,
     /// This robot's tag: the origin of a start it sets.
     pub tag: u32,
     /// How long the news of the fleet's farthest robots took to reach this one, s
@@ -227,12 +224,21 @@ pub struct Progress {
 
 impl FeedForward {
     /// `v_d` at `t_s`, m/s, updating the timer with the robot's progress (`None`: no
-    /// neighbours, the timer is kept); `peak_mps` is [`Gains::peak_feed_forward_mps`].
-    pub fn speed_mps(&mut self, progress: Option<Progress>, t_s: f64, peak_mps: f64, gains: &Gains) -> f64 {
+    /// neighbours, the timer is kept) and its neighbours' bump starts (`starts`, on the
+    /// law's clock; a neighbour at the peak: `bump_delay_s` after its state was heard,
+    /// set by itself); `peak_mps` is [`Gains::peak_feed_forward_mps`].
+    pub fn speed_mps(
+        &mut self,
+        progress: Option<Progress>,
+        starts: impl Iterator<Item = BumpStart>,
+        t_s: f64,
+        peak_mps: f64,
+        gains: &Gains,
+    ) -> f64 {
         match (progress, self.bump_started_s) {
             (Some(p), Some(_)) if p.spread_m >= gains.reform_tolerance_m => self.bump_started_s = None,
             (Some(p), Some(_)) => {
-                if let Some(b) = p.neighbour_start {
+                if let Some(b) = self.start_to_take(starts, gains) {
                     self.bump_started_s = Some(b.start_s.min(t_s + ahead_s(p.window_age_s, gains)));
                     self.origin = b.origin;
                 }
@@ -252,14 +258,13 @@ impl FeedForward {
         }
     }
 
-    /// Of the neighbours' bump starts (`starts`, on the law's clock; a neighbour at the
-    /// peak: `bump_delay_s` after its state was heard, set by itself), the one this
-    /// timer takes in place of the start it holds, if it holds one: the latest of those
+    /// Of the neighbours' bump starts `starts`, the one this timer takes in place of the
+    /// start it holds, if it holds one: the latest of those
     /// later than it (of the start's own origin, only beyond [`Gains::bump_sync_s`],
     /// which its copies' delay on the way stays within), or else the earliest copy of
     /// its own origin within the tolerance. One order for every pair of starts, so a
     /// cycle of the graph cannot hold starts that chase each other round it.
-    pub fn start_to_take(&self, starts: impl Iterator<Item = BumpStart>, gains: &Gains) -> Option<BumpStart> {
+    fn start_to_take(&self, starts: impl Iterator<Item = BumpStart>, gains: &Gains) -> Option<BumpStart> {
         let t0 = self.bump_started_s?;
         let (mut later, mut earlier) = (None::<BumpStart>, None::<BumpStart>);
         for b in starts.filter(|b| b.start_s.is_finite()) {
@@ -311,7 +316,7 @@ mod tests {
 
     /// `v_d` from `ff` at `t_s`, with the peak of `g` as the law works it out.
     fn speed(ff: &mut FeedForward, progress: Option<Progress>, t_s: f64, g: &Gains) -> f64 {
-        ff.speed_mps(progress, t_s, g.peak_feed_forward_mps(), g)
+        ff.speed_mps(progress, std::iter::empty(), t_s, g.peak_feed_forward_mps(), g)
     }
 
     /// A timer that found its robot settled (formed, speeds agreeing) at `t_s`.
@@ -325,7 +330,6 @@ mod tests {
         Some(Progress {
             spread_m,
             speed_gap_mps: if speeds_agree { 0.0 } else { 1.0 },
-            neighbour_start: None,
             tag: 5,
             news_age_s: 0.0,
             window_age_s: 10.0,
@@ -336,11 +340,13 @@ mod tests {
     /// bump starts at `start_s`, set by the robot of tag `origin`.
     fn hear(ff: &mut FeedForward, start_s: f64, origin: u32, t_s: f64, g: &Gains) -> f64 {
         let heard = BumpStart { start_s, origin };
-        let p = progress(0.0, false).map(|p| Progress {
-            neighbour_start: ff.start_to_take(std::iter::once(heard), g),
-            ..p
-        });
-        speed(ff, p, t_s, g)
+        ff.speed_mps(
+            progress(0.0, false),
+            std::iter::once(heard),
+            t_s,
+            g.peak_feed_forward_mps(),
+            g,
+        )
     }
 
     #[test]
@@ -410,11 +416,13 @@ mod tests {
                 })
                 .collect();
             for (ff, heard) in ring.iter_mut().zip(heard) {
-                let p = progress(0.0, true).map(|p| Progress {
-                    neighbour_start: ff.start_to_take(heard.into_iter(), &g),
-                    ..p
-                });
-                speed(ff, p, t_s, &g);
+                ff.speed_mps(
+                    progress(0.0, true),
+                    heard.into_iter(),
+                    t_s,
+                    g.peak_feed_forward_mps(),
+                    &g,
+                );
             }
             t_s += 0.01;
         }

@@ -164,13 +164,12 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
     // How old the news of the fleet's farthest robots is: a hop a tick.
     let news_age_s = f64::from(extent.hops()) * input.period_s;
     let window_age_s = f64::from(gains.formed_window_hops) * input.period_s;
-    if input.neighbours.is_empty() {
-        state.last_alone_s = Some(input.t_s);
-    }
     // Alone for a moment (a switching graph, a lost state): the consensus term is
     // zero and the robot drives on with the fleet's feed-forward; alone for longer, it
     // holds.
-    if !input.neighbours.is_empty() {
+    if input.neighbours.is_empty() {
+        state.last_alone_s = Some(input.t_s);
+    } else {
         state.last_neighbour_s = Some(input.t_s);
     }
     let drifting = state
@@ -183,15 +182,14 @@ fn formation(input: &LawInput<'_>, reference: Vector2<f64>, state: &mut LawState
             .iter()
             .map(|n| (n.commanded_speed_mps - n.own_speed_when_heard_mps).abs())
             .fold(0.0, f64::max),
-        neighbour_start: state
-            .feed_forward
-            .start_to_take(neighbour_starts(input.neighbours), gains),
         tag: input.tag,
         news_age_s: feed_forward::news_age_s(news_age_s, state.last_alone_s.map(|s| input.t_s - s), window_age_s),
         window_age_s,
     });
     let peak_mps = gains.peak_feed_forward_mps();
-    let v_d = state.feed_forward.speed_mps(progress, input.t_s, peak_mps, gains);
+    let v_d = state
+        .feed_forward
+        .speed_mps(progress, neighbour_starts(input.neighbours), input.t_s, peak_mps, gains);
     let drift_mps = heading_unit * v_d;
     let target = if input.neighbours.is_empty() && !drifting {
         // Holding: the robot waits, and its reference drives on at its last drift, where
